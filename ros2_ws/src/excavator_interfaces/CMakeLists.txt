@@ -1,0 +1,21 @@
+cmake_minimum_required(VERSION 3.16)
+project(excavator_interfaces C CXX)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/TaskTrajectory.msg"
+  "msg/LoadGoal.msg"
+  "msg/PayloadStatus.msg"
+  "srv/PlanLoad.srv"
+  "srv/LearnFromBag.srv"
+  "srv/ListPrimitives.srv"
+  "srv/SetTruckPose.srv"
+  DEPENDENCIES std_msgs geometry_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

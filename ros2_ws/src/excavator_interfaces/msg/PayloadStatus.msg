@@ -1,0 +1,8 @@
+# Where the granular payload's particles are. Every particle is in exactly one of the counts.
+std_msgs/Header header        # frame_id: world; stamp: [sim time]
+uint32 total                  # number of particles in the scene
+uint32 in_bucket              # inside the bucket's cavity
+uint32 in_truck               # inside the truck bed (between its walls, above its floor)
+uint32 spilled                # resting on the ground, outside the bed
+uint32 in_flight              # none of the above (falling, or on the machine or truck)
+float64 particle_mass         # [kg] mass of one particle

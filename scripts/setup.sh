@@ -1,0 +1,71 @@
+#!/usr/bin/env bash
+# Install and build everything: Debian packages, the .venv with pinned wheels, and the colcon
+# workspace. Idempotent: a second run with nothing changed takes a few seconds.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="$ROOT/.venv"
+PY="${PYTHON:-python3.11}"
+command -v "$PY" >/dev/null 2>&1 || PY=python3
+log() { printf '[setup] %s\n' "$*"; }
+
+# 1. Debian packages: open3d needs libusb; headless MuJoCo rendering needs EGL and Mesa;
+#    tmux drives the teleop test.
+APT_PKGS=(libusb-1.0-0 libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 tmux)
+missing=()
+for p in "${APT_PKGS[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
+done
+if [ "${#missing[@]}" -gt 0 ]; then
+  log "apt-get install ${missing[*]}"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends \
+    "${missing[@]}" >/dev/null
+else
+  log 'Debian packages present'
+fi
+
+# 2. The venv, reinstalled only when a requirements file changes.
+if [ ! -x "$VENV/bin/python" ]; then
+  log "creating $VENV with $($PY --version)"
+  "$PY" -m venv "$VENV"
+fi
+want="$(cat "$ROOT/requirements.txt" "$ROOT/requirements-test.txt" | sha256sum | cut -c1-64)"
+have="$(cat "$VENV/.requirements.sha256" 2>/dev/null || true)"
+if [ "$want" != "$have" ]; then
+  log 'pip install (pinned requirements; about a minute, 2 GB)'
+  "$VENV/bin/python" -m pip install -q -r "$ROOT/requirements.txt" -r "$ROOT/requirements-test.txt"
+  # The wheels' exported CMake files name the include paths of the machine that built them.
+  # Point them at this interpreter's and numpy's, so that rosidl's Python generator builds.
+  pyinc="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
+  npinc="$("$VENV/bin/python" -c 'import numpy; print(numpy.get_include())')"
+  grep -rlE '/opt/python/cp311-cp311' "$VENV/share" --include='*.cmake' 2>/dev/null | while read -r f; do
+    sed -i -E "s#/opt/python/cp311-cp311/lib/python3\.11/site-packages/numpy/_core/include#${npinc}#g; \
+s#/opt/python/cp311-cp311/include/python3\.11#${pyinc}#g" "$f"
+  done
+  echo "$want" > "$VENV/.requirements.sha256"
+  rm -f "$ROOT/ros2_ws/.build.sha256"
+else
+  log 'venv up to date'
+fi
+
+# 3. The colcon workspace, rebuilt only when a source file changes.
+# shellcheck source=scripts/env.sh
+source "$ROOT/scripts/env.sh" --no-overlay
+cd "$ROOT/ros2_ws"
+src_hash="$(find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' -printf '%P %T@ %s\n' \
+  | sort | sha256sum | cut -c1-64)"
+if [ "$src_hash" != "$(cat .build.sha256 2>/dev/null || true)" ] || [ ! -f install/setup.bash ]; then
+  log 'colcon build'
+  mkdir -p "$ROOT/ros2_ws/log"
+  colcon build --symlink-install --event-handlers console_cohesion- summary+ \
+    --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" 2>&1 \
+    > "$ROOT/ros2_ws/log/colcon_build.txt" || {
+    tail -n 40 "$ROOT/ros2_ws/log/colcon_build.txt"
+    log "colcon build failed; the whole log is in ros2_ws/log/colcon_build.txt"; exit 1; }
+  tail -n 4 "$ROOT/ros2_ws/log/colcon_build.txt"
+  echo "$src_hash" > .build.sha256
+else
+  log 'workspace up to date'
+fi
+log "done. Next: source scripts/env.sh, or run scripts/run_demo.sh / scripts/test.sh"
