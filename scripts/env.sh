@@ -11,7 +11,7 @@ fi
 export VIRTUAL_ENV="$_EXC_VENV"
 case ":$PATH:" in *":$_EXC_VENV/bin:"*) ;; *) export PATH="$_EXC_VENV/bin:$PATH" ;; esac
 # What ros-wheels-bootstrapper would otherwise do by re-executing every Python process.
-_EXC_SITE="$("$_EXC_VENV/bin/python" -S -c 'import sys; print(sys.prefix + "/lib/python%d.%d/site-packages" % sys.version_info[:2])')"
+_EXC_SITE="$(ls -d "$_EXC_VENV"/lib/python3.*/site-packages | head -n 1)"
 _EXC_LD="$_EXC_VENV/lib"
 for _d in "$_EXC_SITE"/ros_*.libs; do [ -d "$_d" ] && _EXC_LD="$_EXC_LD:$_d"; done
 export LD_LIBRARY_PATH="$_EXC_LD${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"

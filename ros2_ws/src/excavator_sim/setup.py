@@ -23,6 +23,7 @@ setup(
         'console_scripts': [
             'sim_node = excavator_sim.sim_node:main',
             'stereo_node = excavator_sim.stereo_node:main',
+            'topic_monitor = excavator_sim.topic_monitor:main',
         ],
     },
 )

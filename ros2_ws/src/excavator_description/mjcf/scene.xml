@@ -10,8 +10,9 @@
 <mujoco model="truck_loading_site">
   <include file="excavator.xml"/>
 
-  <option timestep="0.002" integrator="implicitfast" solver="Newton" iterations="30"
-          tolerance="1e-8" cone="pyramidal" gravity="0 0 -9.81"/>
+  <!-- 2 ms fixed step. Newton with a loose tolerance: the payload's contacts dominate the cost. -->
+  <option timestep="0.002" integrator="implicitfast" solver="Newton" iterations="20"
+          tolerance="1e-6" cone="pyramidal" gravity="0 0 -9.81"/>
   <size memory="64M"/>
 
   <visual>
@@ -71,4 +72,18 @@
             euler="1.5708 0 0" rgba="0.1 0.1 0.1 1" material=""/>
     </body>
   </worldbody>
+
+  <!-- The machine's brakes: hydraulic load-holding valves lock each joint where it is. The
+       simulator activates them (setting polycoef[0] to the joint's position) when effort
+       commands stop; with joint1 alone the constraint is joint1 = polycoef[0]. -->
+  <equality>
+    <joint name="brake_swing" joint1="swing_joint" polycoef="0 0 0 0 0" active="false"
+           solref="0.005 1" solimp="0.995 0.999 0.001"/>
+    <joint name="brake_boom" joint1="boom_joint" polycoef="0 0 0 0 0" active="false"
+           solref="0.005 1" solimp="0.995 0.999 0.001"/>
+    <joint name="brake_stick" joint1="stick_joint" polycoef="0 0 0 0 0" active="false"
+           solref="0.005 1" solimp="0.995 0.999 0.001"/>
+    <joint name="brake_bucket" joint1="bucket_joint" polycoef="0 0 0 0 0" active="false"
+           solref="0.005 1" solimp="0.995 0.999 0.001"/>
+  </equality>
 </mujoco>

@@ -1,0 +1,331 @@
+"""The MuJoCo bridge's physics process: the `mujoco_sim` node and the `mujoco_lasers` node.
+
+The two nodes share one process because the lasers must see the exact MuJoCo state of the step
+they are stamped with. The physics steps in a thread of its own at a fixed 2 ms step, on sim time
+that it publishes on /clock; the executor thread serves commands and services. Stereo rendering
+is far heavier and runs in another process (stereo_node) from the state published here.
+"""
+import array
+import math
+import threading
+import time
+from typing import List, Optional
+
+from builtin_interfaces.msg import Time
+from excavator_interfaces.msg import PayloadStatus
+from excavator_interfaces.srv import SetTruckPose
+from geometry_msgs.msg import PoseStamped
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState, LaserScan
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from .params import declare, length_check, Param, stamp
+from .scene import JOINT_NAMES, quat_to_yaw, Scene, SceneConfig, yaw_to_quat
+from .sensors import LaserConfig, PlanarLaser
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def to_time(seconds: float) -> Time:
+    sec, nanosec = stamp(seconds)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+class Schedule:
+    """Fires at a fixed rate of sim time, at the first step at or after each due time."""
+
+    def __init__(self, rate_hz: float):
+        self.period = 1.0 / rate_hz if rate_hz > 0 else math.inf
+        self.next = 0.0
+
+    def due(self, t: float) -> bool:
+        if t + 1e-9 >= self.next:
+            self.next += self.period
+            if self.next <= t:  # after a reset or a stall, do not fire a burst
+                self.next = t + self.period
+            return True
+        return False
+
+    def restart(self) -> None:
+        self.next = 0.0
+
+
+class LaserNode(Node):
+    """Publishes one sensor_msgs/LaserScan per laser on scan/<name>, sensor-data QoS."""
+
+    def __init__(self, scene: Scene, names: List[str], config: LaserConfig, seed: int):
+        super().__init__('mujoco_lasers')
+        self.lasers = {}
+        self.pubs = {}
+        for i, name in enumerate(names):
+            self.lasers[name] = PlanarLaser(scene.model, f'laser_{name}', config, seed=seed + i)
+            self.pubs[name] = self.create_publisher(LaserScan, f'scan/{name}',
+                                                    qos_profile_sensor_data)
+        self.config = config
+        self.schedule = Schedule(config.rate)
+
+    def build(self, scene: Scene) -> list:
+        """Cast every laser on the current state; return (publisher, message) pairs."""
+        cfg = self.config
+        out = []
+        for name, laser in self.lasers.items():
+            msg = LaserScan()
+            msg.header.stamp = to_time(scene.time)
+            msg.header.frame_id = f'laser_{name}'
+            msg.angle_min, msg.angle_max = cfg.angle_min, cfg.angle_max
+            msg.angle_increment = cfg.angle_increment
+            msg.time_increment = 0.0
+            msg.scan_time = 1.0 / cfg.rate
+            msg.range_min, msg.range_max = cfg.range_min, cfg.range_max
+            ranges = array.array('f')
+            ranges.frombytes(laser.scan(scene.data).tobytes())
+            msg.ranges = ranges
+            out.append((self.pubs[name], msg))
+        return out
+
+
+class SimNode(Node):
+    """Physics: /clock, joint states, ground truth, payload; efforts in; reset and truck pose."""
+
+    def __init__(self):
+        super().__init__('mujoco_sim')
+        p = declare(self, [
+            Param('real_time_factor', 1.0, 'sim seconds per wall second; 0 runs as fast as it '
+                  'can', '', 0.0, 100.0),
+            Param('n_particles', 100, 'granular payload particles', '', 0, 400, read_only=True),
+            Param('particle_radius', 0.085, 'payload particle radius', 'm', 0.02, 0.2,
+                  read_only=True),
+            Param('particle_mass', 16.0, 'mass of one payload particle', 'kg', 0.1, 200.0,
+                  read_only=True),
+            Param('command_timeout', 0.2, 'sim time without an effort command before the brakes '
+                  'hold the joints', 's', 0.01, 10.0),
+            Param('start_joints', [0.0, -0.60, 1.50, 2.20], 'joint positions at reset, in joint '
+                  'order', 'rad', check=length_check(4)),
+            Param('truck_pose', [1.0, 6.0, 0.0], 'truck x, y [m] and yaw [rad] in base_link at '
+                  'reset', '', check=length_check(3)),
+            Param('clock_rate', 100.0, '/clock publishing rate in sim time', 'Hz', 10.0, 500.0),
+            Param('joint_state_rate', 100.0, '/joint_states rate in sim time', 'Hz', 10.0,
+                  500.0),
+            Param('ground_truth_rate', 10.0, '/sim/truck_pose and /sim/payload rate', 'Hz', 0.1,
+                  100.0),
+            Param('state_rate', 10.0, 'rate of the render state sent to the stereo process',
+                  'Hz', 0.0, 100.0),
+            Param('enable_lasers', True, 'cast and publish the planar lasers'),
+            Param('laser_names', ['upper', 'lower'], 'lasers to publish: sites laser_<name> of '
+                  'the model, topics scan/<name>'),
+            Param('laser_rate', 40.0, 'laser scan rate in sim time', 'Hz', 1.0, 100.0),
+            Param('laser_noise_std', 0.01, 'Gaussian range noise of the lasers', 'm', 0.0, 1.0),
+            Param('seed', 0, 'seed of the sensor noise', '', 0, 2**31 - 1),
+            Param('frame_id', 'base_link', 'frame of the ground-truth truck pose'),
+        ])
+        self.scene = Scene(SceneConfig(
+            n_particles=p['n_particles'], particle_radius=p['particle_radius'],
+            particle_mass=p['particle_mass'], command_timeout=p['command_timeout'],
+            start_joints=tuple(p['start_joints']), truck_pose=tuple(p['truck_pose'])))
+        err = self.scene.check_truck_pose(*p['truck_pose'])
+        if err:
+            raise ValueError(f'parameter truck_pose refused: {err}')
+        self.lock = threading.Lock()
+        self.rtf = p['real_time_factor']
+        self.frame_id = p['frame_id']
+        self.add_post_set_parameters_callback(self._on_params_applied)
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.joint_pub = self.create_publisher(JointState, 'joint_states', RELIABLE)
+        self.truck_pub = self.create_publisher(PoseStamped, 'sim/truck_pose', LATCHED)
+        self.payload_pub = self.create_publisher(PayloadStatus, 'sim/payload', RELIABLE)
+        self.state_pub = self.create_publisher(Float64MultiArray, 'mujoco_sim/state',
+                                               qos_profile_sensor_data)
+        self.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                                 self._on_command, RELIABLE)
+        self.create_service(Trigger, 'mujoco_sim/reset', self._on_reset)
+        self.create_service(SetTruckPose, 'mujoco_sim/set_truck_pose', self._on_set_truck)
+        self.schedules = {
+            'clock': Schedule(p['clock_rate']), 'joints': Schedule(p['joint_state_rate']),
+            'truth': Schedule(p['ground_truth_rate']), 'state': Schedule(p['state_rate'])}
+        self.lasers: Optional[LaserNode] = None
+        if p['enable_lasers']:
+            cfg = LaserConfig(rate=p['laser_rate'], noise_std=p['laser_noise_std'])
+            self.lasers = LaserNode(self.scene, list(p['laser_names']), cfg, p['seed'])
+        self.steps = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='physics', daemon=True)
+        self.get_logger().info(
+            f'MuJoCo {self.scene.model.nq} qpos, {self.scene.config.n_particles} payload '
+            f'particles, step {self.scene.model.opt.timestep * 1e3:.1f} ms, real-time factor '
+            f'{"max" if self.rtf == 0 else self.rtf}, lasers '
+            f'{list(self.lasers.lasers) if self.lasers else "off"}')
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+
+    # --- parameters that change while running -------------------------------------------------
+    def _on_params_applied(self, changes) -> None:
+        """Apply values that passed the checks in params.declare."""
+        for change in changes:
+            if change.name == 'real_time_factor':
+                self.rtf = float(change.value)
+                self._pace_reset = True
+            elif change.name == 'command_timeout':
+                with self.lock:
+                    self.scene.config.command_timeout = float(change.value)
+
+    # --- the physics thread -----------------------------------------------------------------------
+    def _run(self) -> None:
+        wall0, sim0 = time.monotonic(), 0.0
+        self._pace_reset = False
+        while not self._stop.is_set() and rclpy.ok():
+            with self.lock:
+                self.scene.step(1)
+                self.steps += 1
+                t = self.scene.time
+                out = self._due_messages(t)
+            for pub, msg in out:
+                pub.publish(msg)
+            if self._pace_reset or t < sim0:
+                wall0, sim0 = time.monotonic(), t
+                self._pace_reset = False
+            if self.rtf > 0.0:
+                ahead = (t - sim0) / self.rtf - (time.monotonic() - wall0)
+                if ahead > 0.002:
+                    time.sleep(ahead)
+                elif ahead < -0.5:  # cannot keep up: do not try to catch up in a burst
+                    wall0, sim0 = time.monotonic(), t
+
+    def _due_messages(self, t: float) -> list:
+        out = []
+        s = self.schedules
+        if s['clock'].due(t):
+            out.append((self.clock_pub, Clock(clock=to_time(t))))
+        if s['joints'].due(t):
+            out.append((self.joint_pub, self._joint_state_msg(t)))
+        if self.lasers and self.lasers.schedule.due(t):
+            out.extend(self.lasers.build(self.scene))
+        if s['truth'].due(t):
+            out.append((self.truck_pub, self._truck_msg(t)))
+            out.append((self.payload_pub, self._payload_msg(t)))
+        if s['state'].due(t):
+            msg = Float64MultiArray()
+            msg.data = array.array('d', self.scene.state_vector().tobytes())
+            out.append((self.state_pub, msg))
+        return out
+
+    def _joint_state_msg(self, t: float) -> JointState:
+        q, qd, tau = self.scene.joint_state()
+        msg = JointState()
+        msg.header.stamp = to_time(t)
+        msg.name = list(JOINT_NAMES)
+        msg.position, msg.velocity, msg.effort = q.tolist(), qd.tolist(), tau.tolist()
+        return msg
+
+    def _truck_msg(self, t: float) -> PoseStamped:
+        x, y, yaw = self.scene.truck_pose()
+        msg = PoseStamped()
+        msg.header.stamp = to_time(t)
+        msg.header.frame_id = self.frame_id
+        msg.pose.position.x, msg.pose.position.y = x, y
+        w, _, _, z = yaw_to_quat(yaw)
+        msg.pose.orientation.w, msg.pose.orientation.z = float(w), float(z)
+        return msg
+
+    def _payload_msg(self, t: float) -> PayloadStatus:
+        c = self.scene.payload_status()
+        msg = PayloadStatus(total=c['total'], in_bucket=c['in_bucket'], in_truck=c['in_truck'],
+                            spilled=c['spilled'], in_flight=c['in_flight'],
+                            particle_mass=self.scene.config.particle_mass)
+        msg.header.stamp = to_time(t)
+        msg.header.frame_id = 'world'
+        return msg
+
+    # --- inputs -----------------------------------------------------------------------------------
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        try:
+            with self.lock:
+                self.scene.set_command(msg.data)
+        except ValueError as exc:
+            self.get_logger().warning(f'effort command ignored: {exc}',
+                                      throttle_duration_sec=2.0)
+
+    def _on_reset(self, request, response):
+        with self.lock:
+            self.scene.reset()
+            for s in self.schedules.values():
+                s.restart()
+            if self.lasers:
+                self.lasers.schedule.restart()
+        response.success = True
+        response.message = 'machine, payload and truck are back in their starting state; t = 0'
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_set_truck(self, request, response):
+        pose = request.pose
+        q = (pose.orientation.w, pose.orientation.x, pose.orientation.y, pose.orientation.z)
+        values = (pose.position.x, pose.position.y, pose.position.z) + q
+        norm = math.sqrt(sum(v * v for v in q)) if all(map(math.isfinite, q)) else math.nan
+        if not all(map(math.isfinite, values)) or not norm > 1e-6:
+            response.success = False
+            response.message = ('the truck pose must be finite with a non-zero quaternion; '
+                                f'got position {values[:3]} and quaternion {q}')
+        elif abs(pose.position.z) > 1e-3:
+            response.success = False
+            response.message = (f'the truck stands on the ground: position.z must be 0, got '
+                                f'{pose.position.z:.3f} m')
+        elif math.hypot(q[1], q[2]) / norm > 1e-3:
+            response.success = False
+            response.message = ('the truck can only turn about z (yaw); the quaternion has roll '
+                                f'or pitch: {q}')
+        else:
+            yaw = quat_to_yaw([v / norm for v in q])
+            try:
+                with self.lock:
+                    self.scene.set_truck_pose(pose.position.x, pose.position.y, yaw)
+                response.success = True
+                response.message = (f'truck moved to x={pose.position.x:.3f} m, '
+                                    f'y={pose.position.y:.3f} m, yaw={math.degrees(yaw):.2f} deg')
+            except ValueError as exc:
+                response.success = False
+                response.message = str(exc)
+        log = self.get_logger().info if response.success else self.get_logger().warning
+        log(f'set_truck_pose: {response.message}')
+        return response
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    executor = SingleThreadedExecutor()
+    try:
+        node = SimNode()
+        executor.add_node(node)
+        if node.lasers:
+            executor.add_node(node.lasers)
+        node.start()
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.stop()
+            if node.lasers:
+                node.lasers.destroy_node()
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

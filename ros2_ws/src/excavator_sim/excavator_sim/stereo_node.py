@@ -1,0 +1,153 @@
+"""The MuJoCo bridge's stereo process: the `mujoco_stereo` node.
+
+It renders the left and right cameras of the same scene offscreen (MUJOCO_GL=egl) from the state
+that the physics process publishes on mujoco_sim/state, and stamps each pair with the sim time of
+the state it shows. Rendering is the heaviest part of the simulator, so it has a process of its
+own; when it cannot keep up it renders the newest state and drops older ones.
+"""
+import threading
+from typing import Optional
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Float64MultiArray
+
+from .params import declare, Param
+from .scene import Scene, SceneConfig
+from .sim_node import to_time
+from .sensors import StereoRig
+
+
+class StereoNode(Node):
+    """Publishes stereo/{left,right}/image_raw and camera_info, rectified pinhole images."""
+
+    def __init__(self):
+        super().__init__('mujoco_stereo',
+                         parameter_overrides=[rclpy.parameter.Parameter(
+                             'use_sim_time', rclpy.parameter.Parameter.Type.BOOL, True)])
+        p = declare(self, [
+            Param('width', 640, 'image width', 'px', 64, 1920, read_only=True),
+            Param('height', 480, 'image height', 'px', 48, 1080, read_only=True),
+            Param('rate', 10.0, 'highest stereo rate in sim time', 'Hz', 0.1, 60.0),
+            Param('left_frame_id', 'stereo_left_optical', 'optical frame of the left camera'),
+            Param('right_frame_id', 'stereo_right_optical', 'optical frame of the right camera'),
+        ])
+        self.p = p
+        self.scene: Optional[Scene] = None
+        self.rig: Optional[StereoRig] = None
+        self._latest = None
+        self._last_stamp = -1.0
+        self._cv = threading.Condition()
+        self._stop = False
+        self.frames = 0
+        qos = qos_profile_sensor_data
+        self.pubs = {side: (self.create_publisher(Image, f'stereo/{side}/image_raw', qos),
+                            self.create_publisher(CameraInfo, f'stereo/{side}/camera_info', qos))
+                     for side in ('left', 'right')}
+        self.create_subscription(Float64MultiArray, 'mujoco_sim/state', self._on_state, qos)
+        self._thread = threading.Thread(target=self._render_loop, name='render', daemon=True)
+        self._thread.start()
+        self.get_logger().info(f'stereo {p["width"]}x{p["height"]} at up to {p["rate"]} Hz '
+                               'of sim time, waiting for mujoco_sim/state')
+
+    def _on_state(self, msg: Float64MultiArray) -> None:
+        with self._cv:
+            self._latest = np.asarray(msg.data, dtype=float)
+            self._cv.notify()
+
+    def _ensure_scene(self, state: np.ndarray) -> None:
+        """Build the scene once, with as many particles as the physics process has."""
+        if self.scene is not None:
+            return
+        n_particles = (state.size - 1 - 7 - 4) // 3
+        self.scene = Scene(SceneConfig(n_particles=n_particles, settle_time=0.0))
+        self.rig = StereoRig(self.scene.model, self.p['width'], self.p['height'])
+        self.get_logger().info(f'scene built with {n_particles} particles; baseline '
+                               f'{self.rig.baseline:.3f} m, fx {self.rig.camera.fx:.1f} px')
+
+    def _render_loop(self) -> None:
+        period = 1.0 / self.p['rate']
+        while True:
+            with self._cv:
+                while self._latest is None and not self._stop:
+                    self._cv.wait(0.5)
+                if self._stop:
+                    break
+                state, self._latest = self._latest, None
+            try:
+                self._ensure_scene(state)
+                t = state[0]
+                if t < self._last_stamp:
+                    self._last_stamp = -1.0  # the sim was reset
+                if self._last_stamp >= 0.0 and t - self._last_stamp < period - 1e-6:
+                    continue
+                self.scene.apply_state_vector(state)
+                left, right = self.rig.render(self.scene.data)
+                self._publish(t, left, right)
+                self._last_stamp = t
+                self.frames += 1
+            except Exception as exc:  # noqa: BLE001 - keep rendering; say what went wrong
+                if not rclpy.ok():
+                    break  # shutting down: the publishers are gone
+                self.get_logger().error(f'stereo render failed: {exc}',
+                                        throttle_duration_sec=5.0)
+        if self.rig:  # the GL context belongs to this thread: free it here
+            self.rig.close()
+
+    def camera_info(self, side: str, stamp) -> CameraInfo:
+        cam = self.rig.camera
+        info = CameraInfo()
+        info.header.stamp = stamp
+        info.header.frame_id = self.p[f'{side}_frame_id']
+        info.width, info.height = cam.width, cam.height
+        info.distortion_model = 'plumb_bob'
+        info.d = [0.0] * 5
+        info.k = cam.k().reshape(-1).tolist()
+        info.r = np.eye(3).reshape(-1).tolist()
+        tx = -cam.fx * self.rig.baseline if side == 'right' else 0.0
+        info.p = [cam.fx, 0.0, cam.cx, tx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+        return info
+
+    def _publish(self, t: float, left: np.ndarray, right: np.ndarray) -> None:
+        stamp = to_time(t)
+        for side, pixels in (('left', left), ('right', right)):
+            img = Image()
+            img.header.stamp = stamp
+            img.header.frame_id = self.p[f'{side}_frame_id']
+            img.height, img.width = pixels.shape[:2]
+            img.encoding = 'rgb8'
+            img.is_bigendian = 0
+            img.step = img.width * 3
+            img.data = pixels.tobytes()
+            image_pub, info_pub = self.pubs[side]
+            image_pub.publish(img)
+            info_pub.publish(self.camera_info(side, stamp))
+
+    def stop(self) -> None:
+        with self._cv:
+            self._stop = True
+            self._cv.notify()
+        self._thread.join(timeout=5.0)
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = StereoNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
