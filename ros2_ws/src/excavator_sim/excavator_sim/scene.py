@@ -129,6 +129,9 @@ class Scene:
         self.particle_qadr = np.array(
             [m.joint(f'particle_{i}_x').qposadr[0] for i in range(self.config.n_particles)],
             dtype=int)
+        self.particle_dadr = np.array(
+            [m.joint(f'particle_{i}_x').dofadr[0] for i in range(self.config.n_particles)],
+            dtype=int)
         self._command = np.zeros(4)
         self._command_time = -math.inf
         self.braked = True
@@ -309,7 +312,10 @@ class Scene:
         (tx0, tx1), (ty0, ty1), (tz0, tz1) = BED_INSIDE
         in_truck = ((lx > tx0) & (lx < tx1) & (ly > ty0) & (ly < ty1)
                     & (pts[:, 2] > tz0) & (pts[:, 2] < tz1 + 1.0)) & ~in_bucket
-        spilled = (pts[:, 2] < 3.0 * r) & ~in_truck & ~in_bucket
+        # Spilled: at rest outside the bucket and the bed, on the ground or on anything else.
+        idx = self.particle_dadr[:, None] + np.arange(3)[None, :]
+        speed = np.linalg.norm(d.qvel[idx], axis=1) if len(pts) else np.zeros(0)
+        spilled = ((pts[:, 2] < 3.0 * r) | (speed < 0.05)) & ~in_truck & ~in_bucket
         total = len(pts)
         counts = {'total': total, 'in_bucket': int(in_bucket.sum()),
                   'in_truck': int(in_truck.sum()), 'spilled': int(spilled.sum())}

@@ -156,6 +156,7 @@ class SimNode(Node):
             cfg = LaserConfig(rate=p['laser_rate'], noise_std=p['laser_noise_std'])
             self.lasers = LaserNode(self.scene, list(p['laser_names']), cfg, p['seed'])
         self.steps = 0
+        self._warned = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='physics', daemon=True)
         self.get_logger().info(
@@ -193,8 +194,13 @@ class SimNode(Node):
                 self.steps += 1
                 t = self.scene.time
                 out = self._due_messages(t)
-            for pub, msg in out:
-                pub.publish(msg)
+            try:
+                for pub, msg in out:
+                    pub.publish(msg)
+            except Exception:  # noqa: BLE001 - publishers go away at shutdown
+                if not rclpy.ok():
+                    return
+                raise
             if self._pace_reset or t < sim0:
                 wall0, sim0 = time.monotonic(), t
                 self._pace_reset = False
@@ -256,8 +262,14 @@ class SimNode(Node):
             with self.lock:
                 self.scene.set_command(msg.data)
         except ValueError as exc:
-            self.get_logger().warning(f'effort command ignored: {exc}',
-                                      throttle_duration_sec=2.0)
+            self._warn_throttled(str(exc).split(',')[0], f'effort command ignored: {exc}')
+
+    def _warn_throttled(self, key: str, text: str, period: float = 2.0) -> None:
+        """Warn at most once per `period` [s] of wall time for each kind of problem."""
+        now = time.monotonic()
+        if now - self._warned.get(key, -math.inf) >= period:
+            self._warned[key] = now
+            self.get_logger().warning(text)
 
     def _on_reset(self, request, response):
         with self.lock:
@@ -299,8 +311,10 @@ class SimNode(Node):
             except ValueError as exc:
                 response.success = False
                 response.message = str(exc)
-        log = self.get_logger().info if response.success else self.get_logger().warning
-        log(f'set_truck_pose: {response.message}')
+        if response.success:  # rclpy refuses two severities at one call site
+            self.get_logger().info(f'set_truck_pose: {response.message}')
+        else:
+            self.get_logger().warning(f'set_truck_pose refused: {response.message}')
         return response
 
 
