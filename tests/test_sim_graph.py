@@ -12,16 +12,15 @@ from excavator_interfaces.srv import SetTruckPose
 from excavator_sim.scene import Scene, SceneConfig
 from excavator_sim.sensors import StereoRig
 from geometry_msgs.msg import PoseStamped
+from graph import fresh_domain, Listener, ros_env, Script, stamp_s
 import mujoco
 import numpy as np
 import pytest
-from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-
-from graph import fresh_domain, Listener, ros_env, Script, stamp_s
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,

@@ -10,9 +10,10 @@
 <mujoco model="truck_loading_site">
   <include file="excavator.xml"/>
 
-  <!-- 2 ms fixed step. Newton with a loose tolerance: the payload's contacts dominate the cost. -->
-  <option timestep="0.002" integrator="implicitfast" solver="Newton" iterations="20"
-          tolerance="1e-6" cone="pyramidal" gravity="0 0 -9.81"/>
+  <!-- 2 ms fixed step. CG with a loose tolerance: the payload contacts dominate the cost, and CG
+       ran 1.6x faster than Newton here with the bucket full and swinging (bench/bench_sim.py). -->
+  <option timestep="0.002" integrator="implicitfast" solver="CG" iterations="10"
+          tolerance="1e-4" cone="pyramidal" gravity="0 0 -9.81"/>
   <size memory="64M"/>
 
   <visual>

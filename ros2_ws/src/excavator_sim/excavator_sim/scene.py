@@ -137,7 +137,7 @@ class Scene:
         self.braked = True
         self.reset()
 
-    # --- construction -------------------------------------------------------------------------
+    # --- construction ---------------------------------------------------------------------------
     def _add_particles(self, spec) -> None:
         """Add the granular payload: spheres on three slide joints each.
 
@@ -322,7 +322,7 @@ class Scene:
         counts['in_flight'] = total - counts['in_bucket'] - counts['in_truck'] - counts['spilled']
         return counts
 
-    # --- state vector shared with the stereo process -------------------------------------------
+    # --- state vector shared with the stereo process --------------------------------------------
     def state_vector(self) -> np.ndarray:
         """Return [time, qpos..., truck x, y, z, qw, qx, qy, qz]: what rendering needs."""
         d = self.data

@@ -110,8 +110,8 @@ class StereoRig:
             images.append(self.renderer.render().copy())
         return images[0], images[1]
 
-    def camera_pose(self, data: mujoco.MjData, which: str = 'left') -> Tuple[np.ndarray,
-                                                                            np.ndarray]:
+    def camera_pose(self, data: mujoco.MjData,
+                    which: str = 'left') -> Tuple[np.ndarray, np.ndarray]:
         """Return the optical frame (x right, y down, z forward) of a camera in the world.
 
         MuJoCo's camera frame has x right, y up and looks along -z; the optical frame of ROS

@@ -173,7 +173,7 @@ class SimNode(Node):
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
 
-    # --- parameters that change while running -------------------------------------------------
+    # --- parameters that change while running ---------------------------------------------------
     def _on_params_applied(self, changes) -> None:
         """Apply values that passed the checks in params.declare."""
         for change in changes:
@@ -184,7 +184,7 @@ class SimNode(Node):
                 with self.lock:
                     self.scene.config.command_timeout = float(change.value)
 
-    # --- the physics thread -----------------------------------------------------------------------
+    # --- the physics thread ---------------------------------------------------------------------
     def _run(self) -> None:
         wall0, sim0 = time.monotonic(), 0.0
         self._pace_reset = False
@@ -256,7 +256,7 @@ class SimNode(Node):
         msg.header.frame_id = 'world'
         return msg
 
-    # --- inputs -----------------------------------------------------------------------------------
+    # --- inputs ---------------------------------------------------------------------------------
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:
             with self.lock:

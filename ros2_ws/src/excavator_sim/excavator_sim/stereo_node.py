@@ -18,8 +18,8 @@ from std_msgs.msg import Float64MultiArray
 
 from .params import declare, Param
 from .scene import Scene, SceneConfig
-from .sim_node import to_time
 from .sensors import StereoRig
+from .sim_node import to_time
 
 
 class StereoNode(Node):

@@ -1,0 +1,138 @@
+#!/usr/bin/env python3
+"""Real-time factor of the simulator, three ways, and the cost of each sensor.
+
+    python bench/bench_sim.py [--seconds S] [--skip-graph]
+
+1. physics alone: the scene with no payload, stepped in this process;
+2. physics with the payload (100 particles), at rest under the brakes and while swinging;
+3. the whole simulator from scripts/start_sim.sh --fast (physics, two lasers at 40 Hz, stereo
+   at 10 Hz, three nodes in two processes), measured on /clock from a third process; and the
+   same at real_time_factor 1, to check that it keeps up and at what stereo rate.
+Also the time per laser scan (1081 beams) and per stereo pair (2 x 640x480 RGB, offscreen EGL).
+"""
+import argparse
+import os
+from pathlib import Path
+import platform
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from excavator_sim.scene import Scene, SceneConfig
+from excavator_sim.sensors import PlanarLaser, StereoRig
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def rtf_core(n_particles: int, seconds: float, swing: bool) -> float:
+    scene = Scene(SceneConfig(n_particles=n_particles))
+    q0 = scene.joint_state()[0]
+    steps = int(seconds / scene.model.opt.timestep)
+    t0 = time.perf_counter()
+    for k in range(steps):
+        if swing:  # a joint PD tracking a 0.5 rad swing sinusoid, the bucket full
+            q, qd, _ = scene.joint_state()
+            target = q0 + np.array([0.5 * np.sin(0.8 * scene.time), 0.0, 0.0, 0.0])
+            tau = scene.data.qfrc_bias[scene.dadr] + np.array([4e5, 6e6, 3e6, 8e5]) * (
+                target - q) - np.array([1e5, 1.5e6, 6e5, 1e5]) * qd
+            scene.set_command(tau)
+        scene.step(1)
+    wall = time.perf_counter() - t0
+    if n_particles:
+        assert scene.payload_status()['in_bucket'] == n_particles, 'the payload spilled'
+    return seconds / wall
+
+
+def sensor_costs(repeats: int = 50):
+    scene = Scene()
+    laser = PlanarLaser(scene.model, 'laser_upper')
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        laser.scan(scene.data)
+    scan_ms = (time.perf_counter() - t0) / repeats * 1e3
+    rig = StereoRig(scene.model)
+    rig.render(scene.data)
+    t0 = time.perf_counter()
+    for _ in range(repeats // 5):
+        rig.render(scene.data)
+    pair_ms = (time.perf_counter() - t0) / (repeats // 5) * 1e3
+    rig.close()
+    return scan_ms, pair_ms
+
+
+def rtf_graph(fast: bool, wall_seconds: float):
+    """Start start_sim.sh, listen to /clock and the stereo stamps from this process."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import qos_profile_sensor_data
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import CameraInfo
+    env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50))
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    args = [str(ROOT / 'scripts' / 'start_sim.sh')] + (['--fast'] if fast else [])
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    rclpy.init()
+    node = rclpy.create_node('bench_listener')
+    clocks, pairs = [], []
+    node.create_subscription(Clock, '/clock', lambda m: clocks.append(
+        (time.monotonic(), m.clock.sec + m.clock.nanosec * 1e-9)), 100)
+    node.create_subscription(CameraInfo, '/stereo/right/camera_info', lambda m: pairs.append(
+        m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), qos_profile_sensor_data)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    th = threading.Thread(target=ex.spin, daemon=True)
+    th.start()
+    try:
+        deadline = time.monotonic() + 60
+        while not pairs and time.monotonic() < deadline:
+            time.sleep(0.1)
+        w0, s0 = clocks[-1]
+        n0 = len(pairs)
+        time.sleep(wall_seconds)
+        w1, s1 = clocks[-1]
+        stereo_hz = (len(pairs) - n0) / (s1 - s0)
+        return (s1 - s0) / (w1 - w0), stereo_hz
+    finally:
+        ex.shutdown()
+        th.join(2)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(30)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--seconds', type=float, default=10.0, help='[s] of sim time per core run')
+    ap.add_argument('--skip-graph', action='store_true', help='only the in-process figures')
+    ns = ap.parse_args()
+    print(f'machine: {platform.machine()}, {os.cpu_count()} cores, Python '
+          f'{platform.python_version()}, MuJoCo {__import__("mujoco").__version__}')
+    rows = [
+        ('physics alone (no payload), brakes', rtf_core(0, ns.seconds, False)),
+        ('physics alone (no payload), swinging', rtf_core(0, ns.seconds, True)),
+        ('physics + payload (100), at rest, brakes', rtf_core(100, ns.seconds, False)),
+        ('physics + payload (100), swinging', rtf_core(100, ns.seconds, True)),
+    ]
+    scan_ms, pair_ms = sensor_costs()
+    print('\n| configuration | real-time factor |\n|---|---:|')
+    for name, rtf in rows:
+        print(f'| {name} | {rtf:.1f}x |')
+    if not ns.skip_graph:
+        fast_rtf, fast_stereo = rtf_graph(True, 20.0)
+        rt_rtf, rt_stereo = rtf_graph(False, 20.0)
+        print(f'| whole simulator, --fast (lasers 40 Hz, stereo as fast as it renders) | '
+              f'{fast_rtf:.2f}x (stereo {fast_stereo:.1f} Hz of sim time) |')
+        print(f'| whole simulator, real time (lasers 40 Hz, stereo 10 Hz) | {rt_rtf:.2f}x '
+              f'(stereo {rt_stereo:.1f} Hz of sim time) |')
+    print(f'\n| sensor | time |\n|---|---:|\n| one laser scan, 1081 beams | {scan_ms:.2f} ms |\n'
+          f'| one stereo pair, 2 x 640x480 RGB | {pair_ms:.1f} ms |')
+    sys.stdout.flush()
+
+
+if __name__ == '__main__':
+    main()
