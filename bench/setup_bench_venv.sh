@@ -2,10 +2,11 @@
 # Create the bench-only virtual environment with the peer DMP libraries.
 #
 # The peers (pydmps, movement_primitives) are NOT runtime dependencies of
-# excavator_dmp_planner; they live in their own venv so that the planner
-# itself keeps depending on numpy only.
+# excavator_dmp_planner; they live in their own venv so that the planner itself
+# keeps depending on numpy only.  bench/bench_dmp.py runs in this venv.
 #
-# Usage: bench/setup_bench_venv.sh [PYTHON]   (default PYTHON: python3)
+# bench/bench_ik.py runs here too (ikpy, with pinocchio).
+# Usage: bench/setup_bench_venv.sh [PYTHON]   (default PYTHON: python3, >= 3.9)
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -14,16 +15,20 @@ PYTHON="${1:-python3}"
 
 "${PYTHON}" -m venv "${VENV}"
 PIP="${VENV}/bin/pip"
-"${PIP}" install --quiet --upgrade pip
-# numpy and Cython first: movement_primitives' setup.py only builds its
-# Cython step functions (dmp_fast) when both import at build time.
-"${PIP}" install --quiet numpy==NUMPY_V cython==CYTHON_V scipy==SCIPY_V
-"${PIP}" install --quiet pytransform3d==PT3D_V pydmps==0.2
+"${PIP}" install --quiet --upgrade pip==26.3
+# Build tools and numpy first: movement_primitives' setup.py builds its Cython
+# step functions (movement_primitives.dmp_fast) only when Cython and numpy import
+# at build time.  --no-build-isolation builds them against these pinned versions
+# instead of whatever an isolated build environment would fetch.
+"${PIP}" install --quiet setuptools==84.2.1 wheel==0.48.0 cython==3.3.2 numpy==2.4.6
+"${PIP}" install --quiet scipy==1.17.1 pytransform3d==3.18.0 pydmps==0.2
 "${PIP}" install --quiet --no-build-isolation movement-primitives==0.9.1
+# The IK peer (bench/bench_ik.py), beside pinocchio so that both run in one interpreter.
+"${PIP}" install --quiet pin==4.1.0 ikpy==3.4.2
 "${VENV}/bin/python" - <<'PY'
 import importlib.metadata as md
 for name in ('numpy', 'scipy', 'cython', 'pytransform3d', 'pydmps',
-             'movement_primitives'):
+             'movement_primitives', 'pin', 'ikpy'):
     print(f'{name}=={md.version(name)}')
 try:
     from movement_primitives import dmp_fast  # noqa: F401

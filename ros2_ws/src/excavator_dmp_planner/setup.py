@@ -21,6 +21,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'planner_node = excavator_dmp_planner.planner_node:main',
+            'plan_load = excavator_dmp_planner.cli:plan_main',
+            'learn = excavator_dmp_planner.cli:learn_main',
+            'list_primitives = excavator_dmp_planner.cli:list_main',
         ],
     },
 )

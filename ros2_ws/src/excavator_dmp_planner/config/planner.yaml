@@ -1,0 +1,12 @@
+# Parameters of the dmp_planner node. Units in brackets.
+dmp_planner:
+  ros__parameters:
+    dt: 0.01             # [s] plan sample spacing
+    pos_tol: 0.001       # [m] x, y, z end within this of the goal, at rest
+    q_tol: 0.002         # [rad] q ends within this of the goal, at rest
+    goal_max_age: 2.0    # [s] of sim time: an older /truck/load_goal is refused
+    tau_scale: 1.0       # plan duration relative to the demonstration's
+    speed_margin: 0.95   # joint speeds stay below this share of their limits
+    n_basis: 50          # Gaussian kernels per dimension when learning
+    frame_id: base_link
+    accept_timeout: 2.0  # [s] wall time to wait for control to accept an executed plan

@@ -1,0 +1,246 @@
+"""The planner's logic behind the ROS services (no rclpy).
+
+It owns the DMP library on disk, learns entries from demonstration bags, and plans truck-loading
+motions: it picks the primitive (by the truck's side when none is named), takes the start from the
+current joints (FK) or the request, the goal from the perceived load goal or the request, plans
+until the goal is reached at rest, slows the plan down (a longer tau, the DMP's temporal scaling)
+until every joint is within its speed limit, and checks the whole plan against the machine's
+reach and joint limits. Every refusal is a sentence a person can act on.
+"""
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+import threading
+from typing import Dict, List, Optional, Sequence
+
+from excavator_description.kinematics import ExcavatorKinematics
+import numpy as np
+
+from .demo_bag import DemoBagError, read_demo
+from .dmp import DMP, DMPConfig, Plan
+from .library import load_library, save_primitive, validate_name
+
+DIMS = ('x', 'y', 'z', 'q')
+SIDES = ('left', 'right')
+
+
+@dataclass
+class PlannerConfig:
+    """Parameters of planning. Units: s, m, rad."""
+
+    dt: float = 0.01                 # [s] plan sample spacing
+    pos_tol: float = 1e-3            # [m] the pivot ends within this of the goal, at rest
+    q_tol: float = 2e-3              # [rad] q within this of the goal, at rest
+    vel_tol: float = 5e-3            # [m/s], [rad/s] "at rest"
+    max_duration_factor: float = 3.0  # plans are cut at this times tau (never reached)
+    goal_max_age: float = 2.0        # [s] of sim time: an older load goal is refused
+    tau_scale: float = 1.0           # plan duration relative to the demonstration's
+    speed_margin: float = 0.95       # joint speeds stay below this share of their limits
+    n_basis: int = 50
+    K: float = 100.0
+    alpha: float = 4.0
+
+
+@dataclass
+class LoadGoalState:
+    """The latest perceived load goal."""
+
+    goal: np.ndarray                 # x, y, z [m], q [rad]
+    side: str                        # 'left' or 'right'
+    stamp: float                     # [s] sim time of the data it came from
+
+
+@dataclass
+class PlanResult:
+    success: bool
+    message: str
+    primitive: str = ''
+    goal: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    plan: Optional[Plan] = None
+    joint_speed_ratio: float = 0.0   # highest |qd| / limit along the plan
+
+
+@dataclass
+class LearnResult:
+    success: bool
+    message: str
+    fit_rms: float = 0.0             # [m] position RMS of the reproduction
+    samples: int = 0
+
+
+def _finite4(name: str, value: Sequence[float]) -> Optional[str]:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (4,):
+        return f'{name} must have 4 values (x, y, z [m], q [rad]), got {arr.size}'
+    if not np.all(np.isfinite(arr)):
+        return f'{name} must be finite, got {arr.tolist()}'
+    return None
+
+
+def position_rms(dmp: DMP) -> float:
+    """Euclidean RMS [m] of the x, y, z reproduction errors of a primitive."""
+    return float(math.sqrt(np.sum(np.square(dmp.fit_rms[:3]))))
+
+
+class Planner:
+    """The DMP library and planning, thread-safe."""
+
+    def __init__(self, library_dir: str, config: Optional[PlannerConfig] = None,
+                 kinematics: Optional[ExcavatorKinematics] = None):
+        self.config = config or PlannerConfig()
+        self.kin = kinematics or ExcavatorKinematics()
+        self.library_dir = Path(library_dir).expanduser()
+        self.lock = threading.Lock()
+        self.primitives: Dict[str, DMP] = {}
+        self.load_errors: List[str] = []
+        self.reload()
+
+    # --- the library ------------------------------------------------------------------------
+    def reload(self) -> List[str]:
+        """(Re)load every primitive file; return the errors of the files skipped."""
+        with self.lock:
+            if self.library_dir.is_dir():
+                self.primitives, self.load_errors = load_library(self.library_dir)
+            else:
+                self.primitives, self.load_errors = {}, []
+            return list(self.load_errors)
+
+    def names(self) -> List[str]:
+        with self.lock:
+            return sorted(self.primitives)
+
+    def entries(self) -> List[DMP]:
+        with self.lock:
+            return [self.primitives[n] for n in sorted(self.primitives)]
+
+    def learn(self, bag_path: str, name: str, topic: str = '') -> LearnResult:
+        """Learn (or replace) a library entry from one demonstration bag."""
+        try:
+            validate_name(name)
+        except ValueError as exc:
+            return LearnResult(False, str(exc))
+        if not bag_path:
+            return LearnResult(False, 'bag_path is empty; give a rosbag2 directory.')
+        try:
+            demo = read_demo(bag_path, topic or '/joint_states', self.kin)
+        except DemoBagError as exc:
+            return LearnResult(False, str(exc))
+        cfg = self.config
+        try:
+            dmp = DMP.fit([(demo.t, demo.task)], dims=DIMS,
+                          config=DMPConfig(n_basis=cfg.n_basis, K=cfg.K, alpha=cfg.alpha))
+        except ValueError as exc:
+            return LearnResult(False, f'cannot learn from {bag_path}: {exc}',
+                               samples=len(demo.t))
+        rms = position_rms(dmp)
+        try:
+            self.library_dir.mkdir(parents=True, exist_ok=True)
+            save_primitive(self.library_dir, name, dmp, sources=[str(Path(bag_path).resolve())],
+                           metadata={'topic': demo.topic, 'bag_samples': int(len(demo.t))})
+        except OSError as exc:
+            return LearnResult(False, f'learned {name} but cannot save it in '
+                               f'{self.library_dir}: {exc}', rms, len(demo.t))
+        self.reload()
+        return LearnResult(True, f'learned {name} from {len(demo.t)} joint states of '
+                           f'{bag_path}: tau {dmp.tau:.2f} s, reproduction RMS '
+                           f'{rms * 1000:.1f} mm', rms, len(demo.t))
+
+    # --- planning ---------------------------------------------------------------------------
+    def plan(self, primitive: str = '', start: Optional[Sequence[float]] = None,
+             goal: Optional[Sequence[float]] = None, joints: Optional[Sequence[float]] = None,
+             load_goal: Optional[LoadGoalState] = None, now: float = 0.0) -> PlanResult:
+        """Plan a load. start/goal None: from the joints (FK) / to the load goal."""
+        cfg = self.config
+        with self.lock:
+            library = dict(self.primitives)
+        if not library:
+            return PlanResult(False, f'the DMP library in {self.library_dir} is empty: learn a '
+                              'primitive first (learn_from_bag, or scripts/learn.sh BAG NAME).')
+        # The goal: the request's, or the perceived one if it is fresh.
+        if goal is not None:
+            why = _finite4('goal', goal)
+            if why:
+                return PlanResult(False, why + '.')
+            g = np.asarray(goal, dtype=float)
+        else:
+            if load_goal is None:
+                return PlanResult(False, 'no load goal has been perceived yet (/truck/load_goal)'
+                                  '; give a goal with use_goal, or start perception.')
+            age = now - load_goal.stamp
+            if age > cfg.goal_max_age:
+                return PlanResult(False, f'the perceived load goal is {age:.2f} s old, older '
+                                  f'than goal_max_age {cfg.goal_max_age:.2f} s: is perception '
+                                  'still seeing the truck?')
+            g = np.asarray(load_goal.goal, dtype=float)
+            why = _finite4('the perceived load goal', g)
+            if why:
+                return PlanResult(False, why + '.')
+        # The primitive: named, or chosen by the truck's side.
+        if not primitive:
+            if load_goal is None or load_goal.side not in SIDES:
+                return PlanResult(False, 'no primitive named and no truck side perceived; name '
+                                  f'one of {", ".join(sorted(library))}.', goal=g)
+            primitive = f'load_{load_goal.side}'
+        dmp = library.get(primitive)
+        if dmp is None:
+            return PlanResult(False, f'unknown primitive {primitive!r}; the library has '
+                              f'{", ".join(sorted(library))}.', primitive, g)
+        # The start: the request's, or FK of the current joints.
+        if start is not None:
+            why = _finite4('start', start)
+            if why:
+                return PlanResult(False, why + '.', primitive, g)
+            x0 = np.asarray(start, dtype=float)
+            seed = None
+        else:
+            if joints is None:
+                return PlanResult(False, 'no joint state received yet (/joint_states); is the '
+                                  'simulator or the machine running? Or give use_start.',
+                                  primitive, g)
+            seed = np.asarray(joints, dtype=float)
+            if seed.shape != (4,) or not np.all(np.isfinite(seed)):
+                return PlanResult(False, f'the current joint state is not usable: {seed}.',
+                                  primitive, g)
+            x0 = self.kin.fk(seed)
+        reach = self.kin.ik(g, seed if seed is not None else self.kin.nominal)
+        if not reach.success:
+            return PlanResult(False, f'the goal {np.round(g, 3).tolist()} cannot be reached: '
+                              f'{reach.reason}', primitive, g)
+        return self._plan_within_limits(dmp, primitive, x0, g, seed)
+
+    def _plan_within_limits(self, dmp: DMP, primitive: str, x0: np.ndarray, g: np.ndarray,
+                            seed: Optional[np.ndarray]) -> PlanResult:
+        cfg = self.config
+        # pos_tol bounds the Euclidean x, y, z error: each axis gets pos_tol / sqrt(3).
+        tol = np.array([cfg.pos_tol / math.sqrt(3.0)] * 3 + [cfg.q_tol])
+        tau = dmp.tau * cfg.tau_scale
+        ratio = 0.0
+        for _ in range(4):
+            try:
+                plan = dmp.plan(x0, g, tau=tau, dt=cfg.dt, pos_tol=tol, vel_tol=cfg.vel_tol,
+                                max_duration=cfg.max_duration_factor * tau)
+            except ValueError as exc:
+                return PlanResult(False, f'planning {primitive} failed: {exc}', primitive, g)
+            if not plan.reached:
+                return PlanResult(False, f'{primitive} did not reach the goal within '
+                                  f'{cfg.max_duration_factor * tau:.1f} s; final error '
+                                  f'{np.round(plan.final_error, 4).tolist()}', primitive, g)
+            ik = self.kin.ik_trajectory(plan.pos, plan.vel,
+                                        seed if seed is not None else self.kin.nominal)
+            if not ik.success:
+                t_bad = plan.t[ik.bad_index] if ik.bad_index >= 0 else float('nan')
+                return PlanResult(False, f"the plan leaves the machine's reach or joint limits "
+                                  f'at t = {t_bad:.2f} s (point {ik.bad_index}): {ik.reason}',
+                                  primitive, g, plan)
+            ratio = float(np.max(np.abs(ik.qd) / self.kin.velocity_limit))
+            if ratio <= cfg.speed_margin:
+                slowed = tau / (dmp.tau * cfg.tau_scale)
+                note = f', slowed down {slowed:.2f}x for the joint speed limits' \
+                    if slowed > 1.0 + 1e-9 else ''
+                return PlanResult(True, f'planned {primitive}: {len(plan.t)} points over '
+                                  f'{plan.t[-1]:.2f} s to {np.round(g, 3).tolist()}, final '
+                                  f'error {1000 * np.linalg.norm(plan.final_error[:3]):.2f} mm'
+                                  f'{note}', primitive, g, plan, ratio)
+            tau *= ratio / cfg.speed_margin * 1.02
+        return PlanResult(False, f'{primitive} exceeds the joint speed limits ({ratio:.2f}x) '
+                          'even slowed down; check the demonstration.', primitive, g, plan, ratio)

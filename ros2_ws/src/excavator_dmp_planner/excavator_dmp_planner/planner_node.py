@@ -1,0 +1,238 @@
+"""The `dmp_planner` node: the DMP library and truck-load planning, as services.
+
+Services (relative names, under the node's namespace and name):
+  dmp_planner/plan_load         excavator_interfaces/PlanLoad
+  dmp_planner/learn_from_bag    excavator_interfaces/LearnFromBag
+  dmp_planner/list_primitives   excavator_interfaces/ListPrimitives
+Subscribes joint_states (start by FK) and truck/load_goal (TRANSIENT_LOCAL: a planner started
+later still gets the last goal); publishes control/task_trajectory when a plan is executed.
+Learning can take a second; it runs in its own callback group so planning keeps answering.
+"""
+import os
+from pathlib import Path
+import threading
+import time
+from typing import Optional
+
+from builtin_interfaces.msg import Time
+from excavator_interfaces.msg import ControlStatus, LoadGoal, TaskTrajectory
+from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad
+from excavator_sim.params import declare, Param
+import numpy as np
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from .demo_bag import JOINT_NAMES
+from .planner import LoadGoalState, Planner, PlannerConfig, position_rms
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def default_library_dir() -> str:
+    root = os.environ.get('EXCAVATOR_ROOT')
+    return str(Path(root) / 'library') if root else str(Path.home() / '.excavator' / 'library')
+
+
+def to_seconds(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class PlannerNode(Node):
+    """A thin layer over planner.Planner."""
+
+    def __init__(self, **kwargs):
+        super().__init__('dmp_planner', parameter_overrides=[
+            Parameter('use_sim_time', Parameter.Type.BOOL, True)], **kwargs)
+        p = declare(self, [
+            Param('library_dir', default_library_dir(), 'directory of the DMP library, one '
+                  'JSON file per primitive', read_only=True),
+            Param('dt', 0.01, 'plan sample spacing', 's', 0.001, 0.1),
+            Param('pos_tol', 0.001, 'x, y, z must end within this of the goal, at rest', 'm',
+                  1e-5, 0.1),
+            Param('q_tol', 0.002, 'q must end within this of the goal, at rest', 'rad', 1e-5,
+                  0.1),
+            Param('goal_max_age', 2.0, 'a perceived load goal older than this is refused', 's',
+                  0.01, 3600.0),
+            Param('tau_scale', 1.0, 'plan duration relative to the demonstration', '', 0.2,
+                  10.0),
+            Param('speed_margin', 0.95, 'joint speeds stay below this share of their limits',
+                  '', 0.1, 1.0),
+            Param('n_basis', 50, 'Gaussian kernels per dimension when learning', '', 2, 500),
+            Param('frame_id', 'base_link', 'frame of plans and goals'),
+            Param('accept_timeout', 2.0, 'with execute: wall time to wait for control to accept '
+                  'the plan', 's', 0.0, 60.0),
+        ])
+        self.frame_id = p['frame_id']
+        self.accept_timeout = p['accept_timeout']
+        self.planner = Planner(p['library_dir'], PlannerConfig(
+            dt=p['dt'], pos_tol=p['pos_tol'], q_tol=p['q_tol'], goal_max_age=p['goal_max_age'],
+            tau_scale=p['tau_scale'], speed_margin=p['speed_margin'], n_basis=p['n_basis']))
+        self.add_post_set_parameters_callback(self._on_params)
+        for error in self.planner.load_errors:
+            self.get_logger().error(f'library entry skipped: {error}')
+        self.get_logger().info(f'library {self.planner.library_dir}: '
+                               f'{", ".join(self.planner.names()) or "empty"}')
+        self._joints: Optional[np.ndarray] = None
+        self._goal: Optional[LoadGoalState] = None
+        self._status: Optional[ControlStatus] = None
+        self._status_cv = threading.Condition()
+        self._lock = threading.Lock()
+        fast = ReentrantCallbackGroup()
+        self.create_subscription(JointState, 'joint_states', self._on_joints, RELIABLE,
+                                 callback_group=fast)
+        self.create_subscription(LoadGoal, 'truck/load_goal', self._on_goal, LATCHED,
+                                 callback_group=fast)
+        self.create_subscription(ControlStatus, 'control/status', self._on_status, LATCHED,
+                                 callback_group=fast)
+        self.traj_pub = self.create_publisher(TaskTrajectory, 'control/task_trajectory',
+                                              RELIABLE)
+        self.create_service(PlanLoad, 'dmp_planner/plan_load', self._on_plan, callback_group=fast)
+        self.create_service(ListPrimitives, 'dmp_planner/list_primitives', self._on_list,
+                            callback_group=fast)
+        self.create_service(LearnFromBag, 'dmp_planner/learn_from_bag', self._on_learn,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+
+    def _on_params(self, params) -> None:
+        cfg = self.planner.config
+        for prm in params:
+            if hasattr(cfg, prm.name):
+                setattr(cfg, prm.name, prm.value)
+            elif prm.name == 'accept_timeout':
+                self.accept_timeout = prm.value
+
+    # --- inputs -----------------------------------------------------------------------------
+    def _on_joints(self, msg: JointState) -> None:
+        try:
+            idx = [list(msg.name).index(j) for j in JOINT_NAMES]
+            q = np.asarray(msg.position, dtype=float)[idx]
+        except (ValueError, IndexError):
+            self.get_logger().warning(f'joint_states without {", ".join(JOINT_NAMES)}: '
+                                      f'{list(msg.name)}', throttle_duration_sec=5.0)
+            return
+        with self._lock:
+            self._joints = q
+
+    def _on_goal(self, msg: LoadGoal) -> None:
+        with self._lock:
+            self._goal = LoadGoalState(np.asarray(msg.goal, dtype=float), msg.side,
+                                       to_seconds(msg.header.stamp))
+
+    def _on_status(self, msg: ControlStatus) -> None:
+        with self._status_cv:
+            self._status = msg
+            self._status_cv.notify_all()
+
+    # --- services ---------------------------------------------------------------------------
+    def _on_plan(self, request: PlanLoad.Request, response: PlanLoad.Response):
+        try:
+            self._plan(request, response)
+        except Exception as exc:  # noqa: BLE001 - answer, never die in a callback
+            response.success = False
+            response.message = f'internal error while planning: {exc!r}'
+            self.get_logger().error(response.message)
+        return response
+
+    def _plan(self, request, response) -> None:
+        with self._lock:
+            joints, goal = self._joints, self._goal
+        now = self.get_clock().now().nanoseconds * 1e-9
+        result = self.planner.plan(
+            primitive=request.primitive,
+            start=list(request.start) if request.use_start else None,
+            goal=list(request.goal) if request.use_goal else None,
+            joints=joints, load_goal=goal, now=now)
+        response.success, response.message = result.success, result.message
+        response.primitive = result.primitive
+        response.goal = np.asarray(result.goal, dtype=float)
+        if not result.success:
+            self.get_logger().warning(f'plan_load refused: {result.message}')
+            return
+        traj = self._trajectory_msg(result.plan)
+        response.trajectory = traj
+        if request.execute:
+            accepted, why = self._execute(traj)
+            response.success = accepted
+            response.message = f'{result.message}; {why}'
+        self.get_logger().info(f'plan_load: {response.message}')
+
+    def _trajectory_msg(self, plan) -> TaskTrajectory:
+        msg = TaskTrajectory()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.frame_id
+        msg.dims = ['x', 'y', 'z', 'q']
+        msg.time_from_start = plan.t.astype(float)
+        msg.positions = plan.pos.reshape(-1)
+        msg.velocities = plan.vel.reshape(-1)
+        msg.accelerations = plan.acc.reshape(-1)
+        return msg
+
+    def _execute(self, traj: TaskTrajectory):
+        """Publish the plan; wait for control's status about it, if control is running."""
+        if self.traj_pub.get_subscription_count() == 0:
+            return False, 'not executed: no controller subscribes to control/task_trajectory'
+        self.traj_pub.publish(traj)
+        if self.accept_timeout <= 0.0:
+            return True, 'handed to control'
+        deadline = time.monotonic() + self.accept_timeout
+        with self._status_cv:
+            while time.monotonic() < deadline:
+                st = self._status
+                if st is not None and st.trajectory_stamp == traj.header.stamp:
+                    if st.state in ('rejected', 'estop', 'watchdog'):
+                        return False, f'control refused it ({st.state}): {st.message}'
+                    return True, f'control accepted it ({st.state})'
+                self._status_cv.wait(0.05)
+        return False, (f'control did not confirm within {self.accept_timeout:.1f} s '
+                       '(no status about this plan on control/status)')
+
+    def _on_list(self, request, response):
+        entries = self.planner.entries()
+        response.names = [e.name for e in entries]
+        response.tau = [float(e.tau) for e in entries]
+        response.fit_rms = [position_rms(e) for e in entries]
+        response.samples = [int(e.n_samples) for e in entries]
+        response.sources = [','.join(map(str, e.info.get('sources', []))) for e in entries]
+        return response
+
+    def _on_learn(self, request, response):
+        try:
+            result = self.planner.learn(request.bag_path, request.name, request.topic)
+        except Exception as exc:  # noqa: BLE001 - answer, never die in a callback
+            response.success, response.message = False, f'internal error: {exc!r}'
+            self.get_logger().error(response.message)
+            return response
+        response.success, response.message = result.success, result.message
+        response.fit_rms, response.samples = float(result.fit_rms), int(result.samples)
+        if result.success:
+            self.get_logger().info(f'learn_from_bag: {result.message}')
+        else:
+            self.get_logger().warning(f'learn_from_bag refused: {result.message}')
+        return response
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    executor = MultiThreadedExecutor(num_threads=3)
+    try:
+        node = PlannerNode()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

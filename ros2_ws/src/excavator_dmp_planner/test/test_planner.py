@@ -1,0 +1,144 @@
+"""Tests of the planner's logic (no ROS): learning from bags, plan_load's choices and refusals."""
+import math
+from pathlib import Path
+
+from excavator_description.kinematics import ExcavatorKinematics
+from excavator_dmp_planner.demo import LOADING_GOAL, LOADING_START
+from excavator_dmp_planner.demo_bag import DemoBagError, read_demo
+from excavator_dmp_planner.planner import LoadGoalState, Planner
+from excavator_dmp_planner.synthetic_bag import demo_joints, write_bag
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope='module')
+def kin():
+    return ExcavatorKinematics()
+
+
+@pytest.fixture(scope='module')
+def demo_bag(tmp_path_factory, kin):
+    t, joints, _ = demo_joints(kinematics=kin)
+    return write_bag(str(tmp_path_factory.mktemp('bags') / 'demo_left'), t, joints)
+
+
+@pytest.fixture()
+def planner(tmp_path, kin, demo_bag):
+    p = Planner(str(tmp_path / 'library'), kinematics=kin)
+    result = p.learn(str(demo_bag), 'load_left')
+    assert result.success, result.message
+    return p
+
+
+def test_read_demo_gives_the_task_space_path(demo_bag, kin):
+    demo = read_demo(str(demo_bag), kinematics=kin)
+    assert demo.joints.shape == demo.task.shape == (len(demo.t), 4)
+    assert np.all(np.diff(demo.t) > 0)
+    assert np.allclose(demo.task[0], LOADING_START, atol=0.01)
+    assert np.allclose(demo.task[-1], LOADING_GOAL, atol=0.01)
+
+
+def test_sqlite3_bags_are_read_too(tmp_path, kin):
+    t, joints, _ = demo_joints(kinematics=kin)
+    bag = write_bag(str(tmp_path / 'sqlite'), t, joints, storage='sqlite3')
+    assert len(read_demo(str(bag), kinematics=kin).t) == len(t)
+
+
+def test_learning_reports_fit_and_samples(planner, demo_bag):
+    result = planner.learn(str(demo_bag), 'load_left')
+    assert result.success
+    assert result.samples == len(read_demo(str(demo_bag)).t)
+    assert 0.0 < result.fit_rms < 0.005
+    assert planner.names() == ['load_left']
+    entry = planner.entries()[0]
+    assert str(Path(demo_bag).resolve()) in entry.info['sources']
+
+
+def test_plan_reproduces_the_demo_between_its_start_and_goal(planner, demo_bag, kin):
+    demo = read_demo(str(demo_bag), kinematics=kin)
+    result = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL)
+    assert result.success, result.message
+    plan = result.plan
+    assert np.linalg.norm(plan.pos[-1, :3] - np.asarray(LOADING_GOAL[:3])) <= 1e-3
+    assert abs(plan.pos[-1, 3] - LOADING_GOAL[3]) <= 2e-3
+    # Every planned point lies near the demonstrated path (shape kept).
+    d = np.linalg.norm(plan.pos[:, None, :3] - demo.task[None, :, :3], axis=2).min(axis=1)
+    assert d.max() < 0.02
+
+
+def test_plan_from_the_current_joints_and_the_perceived_goal(planner, kin):
+    joints = kin.ik(np.array([6.5, 0.5, 2.5, 2.8]), kin.nominal).q
+    goal = LoadGoalState(np.array([1.5, 5.5, 4.4, 1.2]), 'left', stamp=10.0)
+    result = planner.plan('', joints=joints, load_goal=goal, now=10.5)
+    assert result.success, result.message
+    assert result.primitive == 'load_left'
+    assert np.allclose(result.plan.pos[0], kin.fk(joints))
+    assert np.linalg.norm(result.plan.pos[-1, :3] - goal.goal[:3]) <= 1e-3
+
+
+def test_plans_respect_the_joint_speed_limits(planner, kin):
+    planner.config.tau_scale = 0.3  # asks for a 3x faster motion than the demo
+    result = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL)
+    assert result.success, result.message
+    assert 'slowed down' in result.message
+    ik = kin.ik_trajectory(result.plan.pos, result.plan.vel, kin.nominal)
+    assert np.all(np.abs(ik.qd) <= kin.velocity_limit * planner.config.speed_margin + 1e-9)
+
+
+@pytest.mark.parametrize('kwargs, words', [
+    (dict(primitive='load_nowhere', start=LOADING_START, goal=LOADING_GOAL), 'unknown primitive'),
+    (dict(primitive='load_left', start=LOADING_START, goal=[math.nan, 0, 0, 0]), 'finite'),
+    (dict(primitive='load_left', start=[math.inf, 0, 0, 0], goal=LOADING_GOAL), 'finite'),
+    (dict(primitive='load_left', start=LOADING_START, goal=[30.0, 0.0, 2.0, 1.0]), 'reach'),
+    (dict(primitive='load_left', goal=LOADING_GOAL), 'no joint state'),
+    (dict(primitive='load_left', start=LOADING_START), 'no load goal'),
+    (dict(start=LOADING_START, goal=LOADING_GOAL), 'no primitive named'),
+])
+def test_bad_requests_are_refused_with_a_reason(planner, kwargs, words):
+    result = planner.plan(**kwargs)
+    assert not result.success
+    assert words in result.message
+
+
+def test_a_stale_load_goal_is_refused(planner):
+    goal = LoadGoalState(np.array([1.5, 5.5, 4.4, 1.2]), 'left', stamp=10.0)
+    result = planner.plan('', start=LOADING_START, load_goal=goal, now=10.0 + 5.0)
+    assert not result.success and 'old' in result.message
+
+
+def test_an_empty_library_is_refused(tmp_path):
+    result = Planner(str(tmp_path / 'none')).plan('load_left', LOADING_START, LOADING_GOAL)
+    assert not result.success and 'empty' in result.message
+
+
+def _bad_bags(tmp_path, kin):
+    missing = tmp_path / 'missing'
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    t, joints, _ = demo_joints(kinematics=kin)
+    no_meta = write_bag(str(tmp_path / 'no_meta'), t, joints)
+    (no_meta / 'metadata.yaml').unlink()
+    truncated = write_bag(str(tmp_path / 'truncated'), t, joints)
+    mcap = next(truncated.glob('*.mcap'))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:len(data) // 3])
+    other = write_bag(str(tmp_path / 'other_topic'), t, joints, topic='/other')
+    few = write_bag(str(tmp_path / 'few'), t[:5], joints[:5])
+    return [(missing, 'does not exist'), (empty, 'metadata.yaml'), (no_meta, 'metadata.yaml'),
+            (truncated, 'bag'), (other, 'no topic /joint_states'), (few, 'only 5')]
+
+
+def test_bad_bags_are_refused_naming_the_bag(tmp_path, kin, planner):
+    for bag, words in _bad_bags(tmp_path, kin):
+        with pytest.raises(DemoBagError, match=words) as info:
+            read_demo(str(bag), kinematics=kin)
+        assert str(bag) in str(info.value)
+        result = planner.learn(str(bag), 'load_right')
+        assert not result.success and str(bag) in result.message
+    assert planner.names() == ['load_left']  # nothing was lost or half-written
+
+
+def test_bad_names_are_refused(planner, demo_bag):
+    for name in ('', '../evil', 'a/b', '1abc'):
+        result = planner.learn(str(demo_bag), name)
+        assert not result.success and 'name' in result.message

@@ -1,0 +1,198 @@
+"""The planner as a user starts it: scripts/start_planner.sh beside scripts/start_sim.sh.
+
+Separate processes, real DDS. The services are called from this pytest process and through the
+user's own commands (scripts/learn.sh, scripts/plan_load.sh).
+"""
+import json
+import math
+import os
+import signal
+import subprocess
+import time
+
+from excavator_description.kinematics import ExcavatorKinematics
+from excavator_dmp_planner.demo import LOADING_GOAL, LOADING_START
+from excavator_dmp_planner.synthetic_bag import demo_joints, write_bag
+from excavator_interfaces.msg import LoadGoal
+from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad
+from graph import fresh_domain, Listener, ROOT, ros_env, Script, stamp_s
+import numpy as np
+import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@pytest.fixture(scope='module')
+def graph(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp('planner')
+    domain = fresh_domain()
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    env = ros_env(domain)
+    kin = ExcavatorKinematics()
+    t, joints, _ = demo_joints(kinematics=kin)
+    bag = write_bag(str(tmp / 'demo_left'), t, joints)
+    sim = Script(['start_sim.sh', '--no-stereo', '--no-lasers'], env, tmp / 'sim.log')
+    planner = Script(['start_planner.sh', '--library', str(tmp / 'library')], env,
+                     tmp / 'planner.log')
+    listener = Listener('planner_test')
+    listener.record(Clock, '/clock', RELIABLE, keep=10)
+    listener.record(JointState, '/joint_states', RELIABLE, keep=10)
+    try:
+        listener.wait_for(lambda: listener.get('/joint_states'), 60.0, 'the simulator')
+        yield {'listener': listener, 'bag': bag, 'tmp': tmp, 'env': env, 'kin': kin,
+               'planner': planner}
+    finally:
+        listener.close()
+        for script in (planner, sim):
+            rc = script.stop(signal.SIGTERM)
+            assert rc in (0, -15, 143), f'{script.log_path.name} ended {rc}:\n{script.output()}'
+
+
+def _plan(listener, **fields) -> PlanLoad.Response:
+    req = PlanLoad.Request()
+    for key, value in fields.items():
+        setattr(req, key, np.asarray(value, dtype=float) if key in ('start', 'goal') else value)
+    return listener.call(PlanLoad, '/dmp_planner/plan_load', req, timeout=30.0)
+
+
+def test_an_empty_library_is_refused(graph):
+    res = _plan(graph['listener'], primitive='load_left', use_start=True, start=LOADING_START,
+                use_goal=True, goal=LOADING_GOAL)
+    assert not res.success and 'empty' in res.message
+
+
+def test_learn_from_a_bag_over_dds(graph):
+    req = LearnFromBag.Request(bag_path=str(graph['bag']), name='load_left', topic='')
+    res = graph['listener'].call(LearnFromBag, '/dmp_planner/learn_from_bag', req, 60.0)
+    assert res.success, res.message
+    assert res.samples > 400
+    assert 0.0 < res.fit_rms < 0.005
+    listing = graph['listener'].call(ListPrimitives, '/dmp_planner/list_primitives',
+                                     ListPrimitives.Request())
+    assert list(listing.names) == ['load_left']
+    assert listing.tau[0] > 3.0 and str(graph['bag']) in listing.sources[0]
+    assert (graph['tmp'] / 'library' / 'load_left.json').is_file()
+
+
+def test_plan_between_given_start_and_goal(graph):
+    goal = [1.5, 5.5, 4.4, 1.2]
+    res = _plan(graph['listener'], primitive='load_left', use_start=True, start=LOADING_START,
+                use_goal=True, goal=goal)
+    assert res.success, res.message
+    traj = res.trajectory
+    n = len(traj.time_from_start)
+    assert list(traj.dims) == ['x', 'y', 'z', 'q'] and traj.header.frame_id == 'base_link'
+    assert len(traj.positions) == len(traj.velocities) == len(traj.accelerations) == 4 * n
+    pos = np.asarray(traj.positions).reshape(n, 4)
+    assert np.allclose(pos[0], LOADING_START)
+    assert np.linalg.norm(pos[-1, :3] - goal[:3]) <= 1e-3 and abs(pos[-1, 3] - goal[3]) <= 2e-3
+    assert np.all(np.diff(traj.time_from_start) > 0)
+
+
+def test_plan_from_the_current_joints(graph):
+    joints = np.asarray(graph['listener'].get('/joint_states')[-1].position)
+    res = _plan(graph['listener'], primitive='load_left', use_goal=True, goal=LOADING_GOAL)
+    assert res.success, res.message
+    pos0 = np.asarray(res.trajectory.positions[:4])
+    assert np.allclose(pos0, graph['kin'].fk(joints), atol=1e-3)
+
+
+def test_plan_to_the_perceived_goal_chooses_by_side(graph):
+    listener = graph['listener']
+    pub = listener.node.create_publisher(LoadGoal, '/truck/load_goal', LATCHED)
+    # Sim time must be past 10 s to stamp a goal 10 s old.
+    listener.wait_for(lambda: stamp_s(listener.get('/clock')[-1].clock) > 11.0, 60.0, 't > 11 s')
+
+    def stamped(msg, t):
+        msg.header.stamp.sec = int(math.floor(t))
+        msg.header.stamp.nanosec = min(int(round((t - math.floor(t)) * 1e9)), 999999999)
+        return msg
+    now = stamp_s(listener.get('/clock')[-1].clock)
+    msg = LoadGoal(goal=np.array([1.5, 5.5, 4.4, 1.2]), side='left', bed_height=2.5)
+    msg.header.frame_id = 'base_link'
+    pub.publish(stamped(msg, now))
+    listener.wait_for(lambda: pub.get_subscription_count() > 0, 10.0, 'the planner')
+    deadline_ok = None
+    for _ in range(40):  # the latched goal arrives asynchronously
+        res = _plan(listener, use_start=True, start=LOADING_START)
+        if res.success:
+            deadline_ok = res
+            break
+        time.sleep(0.05)
+    assert deadline_ok is not None, res.message
+    assert deadline_ok.primitive == 'load_left'
+    assert list(deadline_ok.goal) == pytest.approx([1.5, 5.5, 4.4, 1.2])
+    # An old goal is refused: stamp it 10 s in the past.
+    pub.publish(stamped(msg, now - 10.0))
+    time.sleep(0.3)
+    res = _plan(listener, use_start=True, start=LOADING_START)
+    assert not res.success and 'old' in res.message
+    # No primitive for the right side yet.
+    msg.side = 'right'
+    pub.publish(stamped(msg, stamp_s(listener.get('/clock')[-1].clock)))
+    time.sleep(0.3)
+    res = _plan(listener, use_start=True, start=LOADING_START)
+    assert not res.success and ('load_right' in res.message or 'old' in res.message)
+    listener.node.destroy_publisher(pub)
+
+
+@pytest.mark.parametrize('fields, words', [
+    (dict(primitive='load_left', use_start=True, start=LOADING_START, use_goal=True,
+          goal=[math.nan, 1.0, 1.0, 1.0]), 'finite'),
+    (dict(primitive='load_left', use_start=True, start=LOADING_START, use_goal=True,
+          goal=[25.0, 0.0, 3.0, 1.0]), 'reach'),
+    (dict(primitive='no_such', use_start=True, start=LOADING_START, use_goal=True,
+          goal=LOADING_GOAL), 'unknown primitive'),
+])
+def test_bad_plan_requests_are_refused_and_the_node_keeps_serving(graph, fields, words):
+    res = _plan(graph['listener'], **fields)
+    assert not res.success and words in res.message
+    good = _plan(graph['listener'], primitive='load_left', use_start=True, start=LOADING_START,
+                 use_goal=True, goal=LOADING_GOAL)
+    assert good.success
+
+
+def test_bad_bags_are_refused(graph):
+    tmp = graph['tmp']
+    t, joints, _ = demo_joints(kinematics=graph['kin'])
+    corrupt = write_bag(str(tmp / 'corrupt'), t, joints)
+    mcap = next(corrupt.glob('*.mcap'))
+    mcap.write_bytes(mcap.read_bytes()[:2000])
+    other = write_bag(str(tmp / 'other'), t, joints, topic='/other_states')
+    for bag, words in ((tmp / 'missing', 'does not exist'), (corrupt, 'bag'),
+                       (other, 'no topic /joint_states')):
+        req = LearnFromBag.Request(bag_path=str(bag), name='load_right')
+        res = graph['listener'].call(LearnFromBag, '/dmp_planner/learn_from_bag', req, 30.0)
+        assert not res.success and words in res.message and str(bag) in res.message
+    listing = graph['listener'].call(ListPrimitives, '/dmp_planner/list_primitives',
+                                     ListPrimitives.Request())
+    assert list(listing.names) == ['load_left']
+
+
+def test_execute_without_a_controller_says_so(graph):
+    res = _plan(graph['listener'], primitive='load_left', use_start=True, start=LOADING_START,
+                use_goal=True, goal=LOADING_GOAL, execute=True)
+    assert not res.success and 'no controller' in res.message
+
+
+def test_the_users_commands(graph):
+    env = graph['env']
+    out = subprocess.run([str(ROOT / 'scripts' / 'learn.sh'), str(graph['bag']), 'load_left'],
+                         env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and 'learned load_left' in out.stdout, out.stdout + out.stderr
+    answer = graph['tmp'] / 'plan.json'
+    out = subprocess.run([str(ROOT / 'scripts' / 'plan_load.sh'), '--primitive', 'load_left',
+                          '--goal', '1.5', '5.5', '4.4', '1.2', '--json', str(answer)],
+                         env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.startswith('OK'), out.stdout + out.stderr
+    data = json.loads(answer.read_text())
+    assert data['success'] and len(data['positions']) == 4 * len(data['time_from_start'])
+    out = subprocess.run([str(ROOT / 'scripts' / 'plan_load.sh'), '--primitive', 'nope',
+                          '--goal', '1.5', '5.5', '4.4', '1.2'],
+                         env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 1 and 'unknown primitive' in out.stdout
