@@ -400,13 +400,26 @@ class ExcavatorKinematics:
         if not damping > 0.0:
             # Zero damping would make a singular J J^T a LinAlgError instead of a finite answer.
             raise ValueError(f'damping must be > 0 [m/rad], got {damping}')
-        sigma_min = np.linalg.svd(J, compute_uv=False)[:, -1]
-        ratio = np.minimum(sigma_min / self.sigma_threshold, 1.0)
-        lam2 = damping * damping * (1.0 - ratio * ratio)
-        A = J @ np.swapaxes(J, 1, 2)
-        A[:, range(4), range(4)] += lam2[:, None]
-        y = np.linalg.solve(A, v[:, :, None])
-        return (np.swapaxes(J, 1, 2) @ y)[:, :, 0]
+        # sigma_min >= |det J| / sigma_max^3 >= |det J| / |J|_F^3: where that cheap bound is
+        # above the threshold no damping applies and J^-1 v is a plain solve. Only the rest pay
+        # for an SVD (it was 60 % of the time of a 1000-point ik_trajectory).
+        out = np.empty_like(v, dtype=float)
+        frob = np.linalg.norm(J, axis=(1, 2))
+        bound = np.abs(np.linalg.det(J)) / np.maximum(frob ** 3, 1e-300)
+        safe = bound >= self.sigma_threshold
+        if np.any(safe):
+            out[safe] = np.linalg.solve(J[safe], v[safe][:, :, None])[:, :, 0]
+        rest = ~safe
+        if np.any(rest):
+            Jr = J[rest]
+            sigma_min = np.linalg.svd(Jr, compute_uv=False)[:, -1]
+            ratio = np.minimum(sigma_min / self.sigma_threshold, 1.0)
+            lam2 = damping * damping * (1.0 - ratio * ratio)
+            A = Jr @ np.swapaxes(Jr, 1, 2)
+            A[:, range(4), range(4)] += lam2[:, None]
+            y = np.linalg.solve(A, v[rest][:, :, None])
+            out[rest] = (np.swapaxes(Jr, 1, 2) @ y)[:, :, 0]
+        return out
 
     def joint_velocities(self, qj: ArrayLike, task_vel: ArrayLike,
                          damping: float = 0.05) -> np.ndarray:

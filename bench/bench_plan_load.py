@@ -1,0 +1,103 @@
+#!/usr/bin/env python3
+"""Round trip of /dmp_planner/plan_load from another process over DDS, p50 and p99.
+
+    python bench/bench_plan_load.py [--calls 500]
+
+Starts scripts/start_sim.sh (physics only, for /clock and /joint_states) and
+scripts/start_planner.sh with a library learned from the synthetic demonstration bag, then calls
+plan_load from this process with an executor spinning in a background thread and
+client.call(). Each call plans a full truck load to a new goal (about 900 points), checks it with
+the IK against reach, joint and speed limits, and returns the whole trajectory.
+The same plan is also timed in-process (Planner.plan, no DDS) for comparison.
+"""
+import argparse
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+from excavator_dmp_planner.demo import LOADING_START
+from excavator_dmp_planner.planner import Planner
+from excavator_dmp_planner.synthetic_bag import demo_joints, write_bag
+from excavator_interfaces.srv import LearnFromBag, PlanLoad
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--calls', type=int, default=500)
+    ns = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix='bench_plan_'))
+    t, joints, _ = demo_joints()
+    bag = write_bag(str(tmp / 'demo'), t, joints)
+    os.environ['ROS_DOMAIN_ID'] = str(160 + os.getpid() % 40)
+    env = dict(os.environ)
+    procs = [subprocess.Popen([str(ROOT / 'scripts' / s)] + a, env=env, start_new_session=True,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+             for s, a in (('start_sim.sh', ['--no-stereo', '--no-lasers']),
+                          ('start_planner.sh', ['--library', str(tmp / 'library')]))]
+    rclpy.init()
+    node = rclpy.create_node('bench_plan_load')
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    th = threading.Thread(target=ex.spin, daemon=True)
+    th.start()
+    try:
+        learn = node.create_client(LearnFromBag, '/dmp_planner/learn_from_bag')
+        assert learn.wait_for_service(timeout_sec=60.0), 'the planner did not start'
+        res = learn.call(LearnFromBag.Request(bag_path=str(bag), name='load_left'), 60.0)
+        assert res.success, res.message
+        client = node.create_client(PlanLoad, '/dmp_planner/plan_load')
+        client.wait_for_service(timeout_sec=10.0)
+        rng = np.random.default_rng(0)
+        goals = np.column_stack([rng.uniform(0.5, 2.5, ns.calls), rng.uniform(4.5, 6.5, ns.calls),
+                                 rng.uniform(4.0, 4.8, ns.calls), rng.uniform(1.0, 1.4, ns.calls)])
+        times, points = [], []
+        for i in range(ns.calls + 20):
+            req = PlanLoad.Request(primitive='load_left', use_start=True,
+                                   start=np.asarray(LOADING_START, dtype=float), use_goal=True,
+                                   goal=goals[i % ns.calls])
+            t0 = time.perf_counter()
+            out = client.call(req, timeout_sec=10.0)
+            dt = time.perf_counter() - t0
+            assert out is not None and out.success, out.message if out else 'no answer'
+            if i >= 20:  # warm-up
+                times.append(dt)
+                points.append(len(out.trajectory.time_from_start))
+        planner = Planner(str(tmp / 'library'))
+        local = []
+        for g in goals[:100]:
+            t0 = time.perf_counter()
+            assert planner.plan('load_left', LOADING_START, g).success
+            local.append(time.perf_counter() - t0)
+    finally:
+        ex.shutdown()
+        th.join(2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        for p in procs:
+            p.send_signal(signal.SIGTERM)
+        for p in procs:
+            p.wait(30)
+    ms = np.array(times) * 1e3
+    print(f'machine: {os.cpu_count()} cores; {ns.calls} calls; plan points: median '
+          f'{int(np.median(points))}')
+    print('\n| measure | p50 [ms] | p99 [ms] | max [ms] |\n|---|---:|---:|---:|')
+    print(f'| plan_load round trip over DDS | {np.percentile(ms, 50):.2f} | '
+          f'{np.percentile(ms, 99):.2f} | {ms.max():.2f} |')
+    lm = np.array(local) * 1e3
+    print(f'| Planner.plan in-process (DMP + IK check) | {np.percentile(lm, 50):.2f} | '
+          f'{np.percentile(lm, 99):.2f} | {lm.max():.2f} |')
+    sys.stdout.flush()
+
+
+if __name__ == '__main__':
+    main()
