@@ -11,7 +11,8 @@ import subprocess
 import time
 
 from excavator_description.kinematics import ExcavatorKinematics
-from excavator_dmp_planner.demo import LOADING_GOAL, LOADING_START
+from excavator_dmp_planner.demo import LOADING_GOAL, LOADING_START, preprocess
+from excavator_dmp_planner.demo_bag import read_demo
 from excavator_dmp_planner.synthetic_bag import demo_joints, write_bag
 from excavator_interfaces.msg import LoadGoal
 from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad
@@ -34,8 +35,7 @@ def graph(tmp_path_factory):
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     env = ros_env(domain)
     kin = ExcavatorKinematics()
-    t, joints, _ = demo_joints(kinematics=kin)
-    bag = write_bag(str(tmp / 'demo_left'), t, joints)
+    bag = ROOT / 'bags' / 'synthetic_load_left'  # shipped; see bags/README.md
     sim = Script(['start_sim.sh', '--no-stereo', '--no-lasers'], env, tmp / 'sim.log')
     planner = Script(['start_planner.sh', '--library', str(tmp / 'library')], env,
                      tmp / 'planner.log')
@@ -77,6 +77,25 @@ def test_learn_from_a_bag_over_dds(graph):
     assert list(listing.names) == ['load_left']
     assert listing.tau[0] > 3.0 and str(graph['bag']) in listing.sources[0]
     assert (graph['tmp'] / 'library' / 'load_left.json').is_file()
+
+
+def test_the_learned_primitive_reproduces_the_shipped_demonstration(graph):
+    """Plan with the demo's own start and goal: within 1 cm RMS of the demonstrated path.
+
+    The demonstration is taken as learning sees it: resampled, smoothed and with the idle time
+    before and after the motion trimmed (demo.preprocess).
+    """
+    raw = read_demo(str(graph['bag']), kinematics=graph['kin'])
+    demo = preprocess(raw.t, raw.task)
+    res = _plan(graph['listener'], primitive='load_left', use_start=True, start=demo.pos[0],
+                use_goal=True, goal=demo.pos[-1])
+    assert res.success, res.message
+    n = len(res.trajectory.time_from_start)
+    pos = np.asarray(res.trajectory.positions).reshape(n, 4)
+    t = np.asarray(res.trajectory.time_from_start)
+    planned = np.column_stack([np.interp(demo.t, t, pos[:, k]) for k in range(3)])
+    rms = np.sqrt(np.mean(np.sum((planned - demo.pos[:, :3]) ** 2, axis=1)))
+    assert rms <= 0.01, f'reproduction RMS {rms * 1000:.1f} mm'
 
 
 def test_plan_between_given_start_and_goal(graph):

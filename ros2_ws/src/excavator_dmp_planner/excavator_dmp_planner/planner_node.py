@@ -227,6 +227,10 @@ def main(args=None) -> None:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: BLE001
+        # SIGTERM shuts the context down while the executor's threads still wait on it.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
