@@ -7,7 +7,7 @@ import math
 import os
 import signal
 
-from excavator_interfaces.msg import PayloadStatus
+from excavator_interfaces.msg import Clearance, PayloadStatus
 from excavator_interfaces.srv import SetTruckPose
 from excavator_sim.scene import Scene, SceneConfig
 from excavator_sim.sensors import StereoRig
@@ -47,6 +47,7 @@ def sim(tmp_path_factory):
     listener.record(CameraInfo, '/stereo/right/camera_info', qos_profile_sensor_data, keep=200)
     listener.record(PoseStamped, '/sim/truck_pose', LATCHED, keep=50)
     listener.record(PayloadStatus, '/sim/payload', RELIABLE, keep=50)
+    listener.record(Clearance, '/sim/clearance', RELIABLE, keep=400)
     try:
         listener.wait_for(lambda: len(listener.get('/stereo/right/image_raw')) > 0, 90.0,
                           'the first stereo image (is the simulator starting?)\n'
@@ -106,6 +107,9 @@ def test_topics_types_frames_and_rates(sim):
     assert truck.header.frame_id == 'base_link'
     assert (truck.pose.position.x, truck.pose.position.y) == pytest.approx(TRUCK[:2])
     assert _rate(listener.get('/sim/payload'), header) == pytest.approx(10.0, rel=0.05)
+    clearance = listener.get('/sim/clearance')
+    assert _rate(clearance, header) == pytest.approx(50.0, rel=0.03)
+    assert 3.0 < clearance[-1].bucket_truck < 5.0 and clearance[-1].machine_truck_contacts == 0
 
 
 def test_stamps_are_sim_time_and_consistent(sim):

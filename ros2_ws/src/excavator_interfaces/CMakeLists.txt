@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/LoadGoal.msg"
   "msg/PayloadStatus.msg"
   "msg/ControlStatus.msg"
+  "msg/Clearance.msg"
   "srv/PlanLoad.srv"
   "srv/LearnFromBag.srv"
   "srv/ListPrimitives.srv"

@@ -11,6 +11,7 @@ mujoco_sim:
     clock_rate: 100.0            # [Hz]
     joint_state_rate: 100.0      # [Hz]
     ground_truth_rate: 10.0      # [Hz] /sim/truck_pose, /sim/payload
+    clearance_rate: 50.0         # [Hz] /sim/clearance
     state_rate: 10.0             # [Hz] render state for the stereo process
     enable_lasers: true
     laser_names: [upper, lower]

@@ -124,6 +124,14 @@ class Scene:
             else self.config.scene_file.replace('scene.xml', 'excavator.xml')
         self.velocity_limit = read_velocity_limits(machine_file)
         self.truck_mocap = m.body_mocapid[m.body('truck').id]
+        truck_body = m.body('truck').id
+        machine = {m.body(b).id for b in ('base_link', 'turret', 'boom', 'stick', 'bucket')}
+        self.truck_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == truck_body]
+        self.machine_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in machine]
+        self.bucket_geoms = [g for g in self.machine_geoms
+                             if m.geom_bodyid[g] == m.body('bucket').id]
+        self.arm_geoms = [g for g in self.machine_geoms
+                          if m.geom_bodyid[g] in (m.body('boom').id, m.body('stick').id)]
         self.bucket_body = m.body('bucket').id
         self.turret_body = m.body('turret').id
         self.particle_qadr = np.array(
@@ -347,6 +355,23 @@ class Scene:
     def bucket_pivot(self) -> np.ndarray:
         """Return the bucket pivot (the task-space point) in the world frame [m]."""
         return self.data.xpos[self.bucket_body].copy()
+
+    def clearance(self, distmax: float = 5.0) -> Dict[str, float]:
+        """Least distances [m] from the bucket and from the arm to the truck, and the contacts.
+
+        Distances beyond distmax are reported as distmax (mj_geomDistance's cut-off).
+        """
+        m, d = self.model, self.data
+
+        def least(geoms) -> float:
+            return min(mujoco.mj_geomDistance(m, d, a, b, distmax, None)
+                       for a in geoms for b in self.truck_geoms)
+        truck, machine = set(self.truck_geoms), set(self.machine_geoms)
+        contacts = sum(1 for i in range(d.ncon)
+                       if (d.contact[i].geom1 in truck and d.contact[i].geom2 in machine)
+                       or (d.contact[i].geom2 in truck and d.contact[i].geom1 in machine))
+        return {'bucket_truck': float(least(self.bucket_geoms)),
+                'arm_truck': float(least(self.arm_geoms)), 'contacts': int(contacts)}
 
     def contacts_between(self, body_a: Sequence[int], body_b: Sequence[int]) -> int:
         """Count active contacts between geoms of two sets of bodies."""

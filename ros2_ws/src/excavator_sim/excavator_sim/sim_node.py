@@ -12,7 +12,7 @@ import time
 from typing import List, Optional
 
 from builtin_interfaces.msg import Time
-from excavator_interfaces.msg import PayloadStatus
+from excavator_interfaces.msg import Clearance, PayloadStatus
 from excavator_interfaces.srv import SetTruckPose
 from geometry_msgs.msg import PoseStamped
 import rclpy
@@ -117,6 +117,8 @@ class SimNode(Node):
                   500.0),
             Param('ground_truth_rate', 10.0, '/sim/truck_pose and /sim/payload rate', 'Hz', 0.1,
                   100.0),
+            Param('clearance_rate', 50.0, '/sim/clearance rate (bucket and arm to truck, '
+                  'contacts)', 'Hz', 0.0, 500.0),
             Param('state_rate', 10.0, 'rate of the render state sent to the stereo process',
                   'Hz', 0.0, 100.0),
             Param('enable_lasers', True, 'cast and publish the planar lasers'),
@@ -142,6 +144,7 @@ class SimNode(Node):
         self.joint_pub = self.create_publisher(JointState, 'joint_states', RELIABLE)
         self.truck_pub = self.create_publisher(PoseStamped, 'sim/truck_pose', LATCHED)
         self.payload_pub = self.create_publisher(PayloadStatus, 'sim/payload', RELIABLE)
+        self.clearance_pub = self.create_publisher(Clearance, 'sim/clearance', RELIABLE)
         self.state_pub = self.create_publisher(Float64MultiArray, 'mujoco_sim/state',
                                                qos_profile_sensor_data)
         self.create_subscription(Float64MultiArray, 'effort_controller/commands',
@@ -150,7 +153,8 @@ class SimNode(Node):
         self.create_service(SetTruckPose, 'mujoco_sim/set_truck_pose', self._on_set_truck)
         self.schedules = {
             'clock': Schedule(p['clock_rate']), 'joints': Schedule(p['joint_state_rate']),
-            'truth': Schedule(p['ground_truth_rate']), 'state': Schedule(p['state_rate'])}
+            'truth': Schedule(p['ground_truth_rate']), 'state': Schedule(p['state_rate']),
+            'clearance': Schedule(p['clearance_rate'])}
         self.lasers: Optional[LaserNode] = None
         if p['enable_lasers']:
             cfg = LaserConfig(rate=p['laser_rate'], noise_std=p['laser_noise_std'])
@@ -223,6 +227,13 @@ class SimNode(Node):
         if s['truth'].due(t):
             out.append((self.truck_pub, self._truck_msg(t)))
             out.append((self.payload_pub, self._payload_msg(t)))
+        if s['clearance'].due(t):
+            c = self.scene.clearance()
+            msg = Clearance(bucket_truck=c['bucket_truck'], arm_truck=c['arm_truck'],
+                            machine_truck_contacts=c['contacts'])
+            msg.header.stamp = to_time(t)
+            msg.header.frame_id = 'world'
+            out.append((self.clearance_pub, msg))
         if s['state'].due(t):
             msg = Float64MultiArray()
             msg.data = array.array('d', self.scene.state_vector().tobytes())

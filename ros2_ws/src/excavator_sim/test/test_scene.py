@@ -145,3 +145,15 @@ def test_state_vector_round_trip(scene):
 def test_joint_names_match_the_model(scene):
     assert [scene.model.joint(int(i)).name for i in
             [scene.model.joint(n).id for n in JOINT_NAMES]] == list(JOINT_NAMES)
+
+
+def test_clearance_and_contacts_between_machine_and_truck():
+    scene = Scene(SceneConfig(n_particles=0, settle_time=0.0))
+    far = scene.clearance()
+    assert 3.0 < far['bucket_truck'] < 5.0 and far['contacts'] == 0
+    # Park the truck under the bucket, the bed's walls through it: penetration and contacts.
+    scene.set_truck_pose(7.5, 0.0, math.pi / 2)
+    scene.step(1)
+    near = scene.clearance()
+    assert near['bucket_truck'] < 0.0
+    assert near['contacts'] > 0
