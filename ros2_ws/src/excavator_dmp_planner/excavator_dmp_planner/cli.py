@@ -9,6 +9,7 @@ Exit status 0 when the service answered success, 1 when it refused (its message 
 """
 import argparse
 import json
+import os
 import sys
 import threading
 
@@ -79,10 +80,12 @@ def learn_main(argv=None) -> int:
     ap.add_argument('bag', help='rosbag2 directory of an operator demonstration')
     ap.add_argument('name', help='library entry to create or replace, e.g. load_left')
     ap.add_argument('--topic', default='', help='joint states topic (default /joint_states)')
+    ap.add_argument('--reverse', action='store_true',
+                    help='learn the demonstration played backwards (the return from the truck)')
     ap.add_argument('--timeout', type=float, default=60.0, help='[s] wall time')
     ns = ap.parse_args(argv)
-    import os
-    req = LearnFromBag.Request(bag_path=os.path.abspath(ns.bag), name=ns.name, topic=ns.topic)
+    req = LearnFromBag.Request(bag_path=os.path.abspath(ns.bag), name=ns.name, topic=ns.topic,
+                               reverse=ns.reverse)
     res = _call(LearnFromBag, '/dmp_planner/learn_from_bag', req, ns.timeout)
     if res is None:
         return 2

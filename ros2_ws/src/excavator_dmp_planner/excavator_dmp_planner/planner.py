@@ -113,8 +113,13 @@ class Planner:
         with self.lock:
             return [self.primitives[n] for n in sorted(self.primitives)]
 
-    def learn(self, bag_path: str, name: str, topic: str = '') -> LearnResult:
-        """Learn (or replace) a library entry from one demonstration bag."""
+    def learn(self, bag_path: str, name: str, topic: str = '',
+              reverse: bool = False) -> LearnResult:
+        """Learn (or replace) a library entry from one demonstration bag.
+
+        reverse: learn the demonstration played backwards in time, the way back from the truck
+        along the demonstrated path (lifting over the wall where the load lifted over it).
+        """
         try:
             validate_name(name)
         except ValueError as exc:
@@ -126,8 +131,11 @@ class Planner:
         except DemoBagError as exc:
             return LearnResult(False, str(exc))
         cfg = self.config
+        t, task = demo.t, demo.task
+        if reverse:
+            t, task = t[-1] - t[::-1], task[::-1]
         try:
-            dmp = DMP.fit([(demo.t, demo.task)], dims=DIMS,
+            dmp = DMP.fit([(t, task)], dims=DIMS,
                           config=DMPConfig(n_basis=cfg.n_basis, K=cfg.K, alpha=cfg.alpha))
         except ValueError as exc:
             return LearnResult(False, f'cannot learn from {bag_path}: {exc}',
@@ -136,12 +144,14 @@ class Planner:
         try:
             self.library_dir.mkdir(parents=True, exist_ok=True)
             save_primitive(self.library_dir, name, dmp, sources=[str(Path(bag_path).resolve())],
-                           metadata={'topic': demo.topic, 'bag_samples': int(len(demo.t))})
+                           metadata={'topic': demo.topic, 'bag_samples': int(len(demo.t)),
+                                     'reversed': bool(reverse)})
         except OSError as exc:
             return LearnResult(False, f'learned {name} but cannot save it in '
                                f'{self.library_dir}: {exc}', rms, len(demo.t))
         self.reload()
-        return LearnResult(True, f'learned {name} from {len(demo.t)} joint states of '
+        how = ' (played backwards)' if reverse else ''
+        return LearnResult(True, f'learned {name}{how} from {len(demo.t)} joint states of '
                            f'{bag_path}: tau {dmp.tau:.2f} s, reproduction RMS '
                            f'{rms * 1000:.1f} mm', rms, len(demo.t))
 

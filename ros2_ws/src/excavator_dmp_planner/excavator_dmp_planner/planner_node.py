@@ -203,7 +203,8 @@ class PlannerNode(Node):
 
     def _on_learn(self, request, response):
         try:
-            result = self.planner.learn(request.bag_path, request.name, request.topic)
+            result = self.planner.learn(request.bag_path, request.name, request.topic,
+                                        request.reverse)
         except Exception as exc:  # noqa: BLE001 - answer, never die in a callback
             response.success, response.message = False, f'internal error: {exc!r}'
             self.get_logger().error(response.message)

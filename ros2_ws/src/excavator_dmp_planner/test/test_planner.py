@@ -142,3 +142,14 @@ def test_bad_names_are_refused(planner, demo_bag):
     for name in ('', '../evil', 'a/b', '1abc'):
         result = planner.learn(str(demo_bag), name)
         assert not result.success and 'name' in result.message
+
+
+def test_a_reversed_demonstration_learns_the_way_back(planner, demo_bag):
+    result = planner.learn(str(demo_bag), 'return_left', reverse=True)
+    assert result.success and 'backwards' in result.message
+    back = planner.plan('return_left', start=LOADING_GOAL, goal=LOADING_START)
+    assert back.success, back.message
+    forward = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL)
+    # The way back retraces the way there: every point lies near the forward path.
+    d = np.linalg.norm(back.plan.pos[:, None, :3] - forward.plan.pos[None, :, :3], axis=2)
+    assert d.min(axis=1).max() < 0.03
