@@ -4,7 +4,8 @@ The motion is demo.loading_motion (a left-side truck load), mapped to joints by 
 one machine model and written as sensor_msgs/JointState at 100 Hz with a little joint noise,
 idle time before and after, into a real rosbag2 directory (MCAP or sqlite3) with rosbags.
 
-    python -m excavator_dmp_planner.synthetic_bag OUT_DIR [--storage mcap|sqlite3]
+    python -m excavator_dmp_planner.synthetic_bag OUT_DIR [--side left|right]
+                                                  [--storage mcap|sqlite3]
 """
 import argparse
 from pathlib import Path
@@ -59,8 +60,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('out', help='bag directory to create (must not exist)')
     ap.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    ap.add_argument('--side', choices=('left', 'right'), default='left',
+                    help='the truck on the left (y > 0) or mirrored to the right')
     ns = ap.parse_args(argv)
-    t, joints, _ = demo_joints()
+    mirror = np.array([1.0, -1.0, 1.0, 1.0]) if ns.side == 'right' else np.ones(4)
+    t, joints, _ = demo_joints(start=np.asarray(LOADING_START) * mirror,
+                               goal=np.asarray(LOADING_GOAL) * mirror)
     print(write_bag(ns.out, t, joints, storage=ns.storage))
     return 0
 
