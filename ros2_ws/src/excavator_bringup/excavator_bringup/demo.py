@@ -1,0 +1,114 @@
+"""The main job's client: one autonomous truck load, with a summary, a plot and a video.
+
+    demo --out DIR [--primitive NAME] [--demo-left BAG] [--demo-right BAG] [--no-video]
+
+It expects the graph to be running (scripts/run_demo.sh starts it): the simulator, perception,
+the planner and control. It exits 0 only if the load succeeded by the thresholds in --help.
+"""
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+import sys
+import threading
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from .load_run import LoadRunner, RunConfig
+from .metrics import pose_error, Thresholds
+from .outputs import plot_paths, write_gif
+
+
+def default_bag(side: str) -> Path:
+    root = Path(os.environ.get('EXCAVATOR_ROOT', Path(__file__).resolve().parents[4]))
+    for name in (f'demo_load_{side}', f'synthetic_load_{side}'):
+        if (root / 'bags' / name / 'metadata.yaml').is_file():
+            return root / 'bags' / name
+    return root / 'bags' / f'demo_load_{side}'
+
+
+def summary_text(m, wall: float) -> str:
+    def f(v, scale=1.0, unit='', digits=2):
+        return 'n/a' if v is None or (isinstance(v, float) and math.isnan(v)) \
+            else f'{v * scale:.{digits}f}{unit}'
+    err = pose_error(m.truck_true, m.truck_estimate)
+    lines = [
+        f'result            {"SUCCESS" if m.success else "FAILED at " + (m.failed_step or "?")}',
+        f'truck true        x {f(m.truck_true[0])} m, y {f(m.truck_true[1])} m, '
+        f'yaw {f(m.truck_true[2], 180 / math.pi, " deg", 1)}',
+        f'truck estimated   x {f(m.truck_estimate[0])} m, y {f(m.truck_estimate[1])} m, '
+        f'yaw {f(m.truck_estimate[2], 180 / math.pi, " deg", 1)}  (error '
+        f'{f(err["position"], 100, " cm", 1)}, {f(err["yaw"], 180 / math.pi, " deg", 2)})',
+        f'primitive         {m.primitive or "n/a"} (truck on the {m.side or "?"})',
+        f'cycle time        {f(m.cycle_time, 1, " s")} of sim time (load motion '
+        f'{f(m.load_time, 1, " s")}); wall time {wall:.0f} s',
+        f'tracking          RMS {f(m.tracking_rms, 100, " cm")}, max '
+        f'{f(m.tracking_max, 100, " cm")}, pitch RMS {f(m.pitch_rms, 180 / math.pi, " deg")}',
+        f'final error       {f(m.final_error, 100, " cm")} (pivot to goal)',
+        f'payload           {f(m.delivered, 100, " %", 1)} delivered, '
+        f'{f(m.spilled, 100, " %", 1)} spilled',
+        f'clearance         bucket-truck {f(m.least_clearance, 1, " m", 3)}, arm-truck '
+        f'{f(m.least_arm_clearance, 1, " m", 3)}, contacts {m.max_contacts}',
+    ]
+    lines += [f'why               {r}' for r in m.reasons]
+    return '\n'.join(lines)
+
+
+def main(argv=None) -> int:
+    th = Thresholds()
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0], epilog=(
+        f'Success: delivered >= {th.min_delivered:.0%}, spilled <= {th.max_spilled:.0%}, '
+        f'least bucket-truck clearance >= {th.min_clearance} m with {th.max_contacts} contacts, '
+        f'final pivot error <= {th.max_final_error * 100:.0f} cm.'))
+    ap.add_argument('--out', required=True, help='output folder')
+    ap.add_argument('--primitive', default='', help='library entry; default: by the truck side')
+    ap.add_argument('--demo-left', type=Path, default=default_bag('left'))
+    ap.add_argument('--demo-right', type=Path, default=default_bag('right'))
+    ap.add_argument('--no-video', action='store_true', help='skip the GIF')
+    ns = ap.parse_args(argv)
+    out = Path(ns.out)
+    out.mkdir(parents=True, exist_ok=True)
+    wall0 = time.monotonic()
+    rclpy.init()
+    node = rclpy.create_node('load_demo', parameter_overrides=[
+        rclpy.parameter.Parameter('use_sim_time', rclpy.parameter.Parameter.Type.BOOL, True)])
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    spin = threading.Thread(target=ex.spin, daemon=True)
+    spin.start()
+    try:
+        runner = LoadRunner(node, RunConfig(record_states=not ns.no_video), th,
+                            log=lambda s: print(s, flush=True))
+        runner.ensure_library({'left': ns.demo_left, 'right': ns.demo_right})
+        metrics = runner.run(ns.primitive)
+        executed, plans = runner.executed_path(), runner.planned_paths()
+        with runner.obs.lock:
+            states = list(runner.obs.states)
+    finally:
+        ex.shutdown()
+        spin.join(2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    wall = time.monotonic() - wall0
+    text = summary_text(metrics, wall)
+    (out / 'summary.txt').write_text(text + '\n')
+    (out / 'summary.json').write_text(json.dumps(dict(metrics.to_dict(), wall_time=wall),
+                                                 indent=1))
+    if len(executed) or plans:
+        plot_paths(out / 'paths.png', plans, executed, metrics.truck_true,
+                   metrics.truck_estimate, metrics.goal,
+                   title=f'{metrics.primitive or "load"}: planned and executed bucket pivot')
+    if states and not ns.no_video:
+        print(f'[video] rendering {len(states)} frames', flush=True)
+        n_particles = (states[0].size - 1 - 7 - 4) // 3
+        write_gif(out / 'run.gif', states, n_particles)
+    print('\n' + text, flush=True)
+    print(f'\noutputs in {out}: {", ".join(sorted(p.name for p in out.iterdir()))}')
+    return 0 if metrics.success else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
