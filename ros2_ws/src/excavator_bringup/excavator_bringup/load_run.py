@@ -259,7 +259,8 @@ class LoadRunner:
         def fresh_goal() -> bool:
             with obs.lock:
                 g, now = obs.goal, obs.now
-            return g is not None and now - stamp_s(g.header.stamp) <= cfg.goal_fresh
+            # Stamps after now come from before a reset of the sim: not fresh.
+            return g is not None and 0.0 <= now - stamp_s(g.header.stamp) <= cfg.goal_fresh
         if not self.wait_sim(fresh_goal, cfg.goal_timeout):
             m.failed_step = 'perception'
             m.reasons.append(f'no fresh load goal within {cfg.goal_timeout:.0f} s of sim time: '

@@ -177,6 +177,9 @@ class Planner:
                 return PlanResult(False, 'no load goal has been perceived yet (/truck/load_goal)'
                                   '; give a goal with use_goal, or start perception.')
             age = now - load_goal.stamp
+            if age < -0.1:
+                return PlanResult(False, f'the perceived load goal is stamped {-age:.2f} s in '
+                                  'the future: was the simulator reset? Wait for a new one.')
             if age > cfg.goal_max_age:
                 return PlanResult(False, f'the perceived load goal is {age:.2f} s old, older '
                                   f'than goal_max_age {cfg.goal_max_age:.2f} s: is perception '

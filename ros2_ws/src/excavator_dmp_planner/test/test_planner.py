@@ -106,6 +106,12 @@ def test_a_stale_load_goal_is_refused(planner):
     assert not result.success and 'old' in result.message
 
 
+def test_a_load_goal_from_before_a_reset_is_refused(planner):
+    goal = LoadGoalState(np.array([1.5, 5.5, 4.4, 1.2]), 'left', stamp=30.0)
+    result = planner.plan('', start=LOADING_START, load_goal=goal, now=2.0)
+    assert not result.success and 'future' in result.message
+
+
 def test_an_empty_library_is_refused(tmp_path):
     result = Planner(str(tmp_path / 'none')).plan('load_left', LOADING_START, LOADING_GOAL)
     assert not result.success and 'empty' in result.message
