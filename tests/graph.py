@@ -12,6 +12,7 @@ import time
 from typing import Callable, Dict, List, Optional
 
 import rclpy
+from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
@@ -70,13 +71,19 @@ def ros_env(domain: int) -> Dict[str, str]:
 
 
 class Listener:
-    """An rclpy node spinning in a background thread of the test process."""
+    """An rclpy node on a domain and context of its own, spinning in a background thread.
 
-    def __init__(self, name: str = 'test_listener'):
-        if not rclpy.ok():
-            rclpy.init()
-        self.node = Node(name)
-        self.executor = SingleThreadedExecutor()
+    Each Listener has its own rclpy Context, so that test modules in one pytest process, each
+    on its own ROS_DOMAIN_ID, do not hear each other's graphs.
+    """
+
+    def __init__(self, name: str = 'test_listener', domain: Optional[int] = None):
+        if domain is None:
+            domain = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
@@ -125,6 +132,7 @@ class Listener:
         self.executor.shutdown()
         self.thread.join(timeout=2.0)
         self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
 
 
 def stamp_s(stamp) -> float:

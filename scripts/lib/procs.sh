@@ -1,5 +1,6 @@
 # Sourced: run a few nodes as child processes in the foreground, and end them all cleanly.
-#   procs_start NAME CMD...   start a child (its output prefixed with [NAME])
+#   procs_start NAME CMD...   start a child (its output prefixed with [NAME], or into
+#                             $PROCS_LOG_DIR/NAME.log when PROCS_LOG_DIR is set)
 #   procs_wait                wait until Ctrl-C, SIGTERM, or any child exits; then stop them all
 # Children get SIGTERM first (rclpy ends its nodes cleanly; SIGINT would be ignored, since a
 # non-interactive shell starts background jobs with SIGINT ignored), SIGKILL after PROCS_GRACE s.
@@ -10,7 +11,12 @@ PROCS_GRACE="${PROCS_GRACE:-5}"
 procs_start() {
   local name="$1"; shift
   # setsid: each child leads its own process group, so a stop reaches its helpers too.
-  setsid "$@" > >(sed -u "s/^/[$name] /") 2>&1 &
+  if [ -n "${PROCS_LOG_DIR:-}" ]; then
+    mkdir -p "$PROCS_LOG_DIR"
+    setsid "$@" > "$PROCS_LOG_DIR/$name.log" 2>&1 &
+  else
+    setsid "$@" > >(sed -u "s/^/[$name] /") 2>&1 &
+  fi
   PROCS_PIDS+=("$!")
   PROCS_NAMES+=("$name")
 }

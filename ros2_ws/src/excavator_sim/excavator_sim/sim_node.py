@@ -22,7 +22,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, LaserScan
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from .params import declare, length_check, Param, stamp
@@ -121,6 +121,10 @@ class SimNode(Node):
                   'contacts)', 'Hz', 0.0, 500.0),
             Param('state_rate', 10.0, 'rate of the render state sent to the stereo process',
                   'Hz', 0.0, 100.0),
+            Param('stereo_sync', True, 'hold sim time until the stereo process has rendered the '
+                  'last state, so that images keep their rate in sim time on a slow machine'),
+            Param('stereo_sync_timeout', 2.0, 'wall time to wait for the stereo process before '
+                  'going on without it', 's', 0.01, 60.0),
             Param('enable_lasers', True, 'cast and publish the planar lasers'),
             Param('laser_names', ['upper', 'lower'], 'lasers to publish: sites laser_<name> of '
                   'the model, topics scan/<name>'),
@@ -149,6 +153,13 @@ class SimNode(Node):
                                                qos_profile_sensor_data)
         self.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                  self._on_command, RELIABLE)
+        self.stereo_sync = p['stereo_sync']
+        self.sync_timeout = p['stereo_sync_timeout']
+        self.state_period = 1.0 / p['state_rate'] if p['state_rate'] > 0 else math.inf
+        self._sent_state = None      # sim time of the last state sent to the stereo process
+        self._acked = -math.inf      # sim time of the last state it rendered
+        self._ack_cv = threading.Condition()
+        self.create_subscription(Float64, 'mujoco_sim/stereo_ack', self._on_ack, RELIABLE)
         self.create_service(Trigger, 'mujoco_sim/reset', self._on_reset)
         self.create_service(SetTruckPose, 'mujoco_sim/set_truck_pose', self._on_set_truck)
         self.schedules = {
@@ -189,10 +200,35 @@ class SimNode(Node):
                     self.scene.config.command_timeout = float(change.value)
 
     # --- the physics thread ---------------------------------------------------------------------
+    def _on_ack(self, msg: Float64) -> None:
+        with self._ack_cv:
+            self._acked = msg.data
+            self._ack_cv.notify_all()
+
+    def _wait_for_stereo(self, t: float) -> None:
+        """Before the next state is due, wait until the stereo process rendered the last one."""
+        sent = self._sent_state
+        if (not self.stereo_sync or sent is None
+                or t + self.scene.model.opt.timestep < sent + self.state_period - 1e-9
+                or self.count_publishers('mujoco_sim/stereo_ack') == 0):
+            return
+        deadline = time.monotonic() + self.sync_timeout
+        with self._ack_cv:
+            while self._acked < sent - 1e-9 and not self._stop.is_set():
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    self._warn_throttled('stereo_sync', 'the stereo process did not render the '
+                                         f'state of t = {sent:.2f} s within '
+                                         f'{self.sync_timeout:.1f} s; going on without it')
+                    break
+                self._ack_cv.wait(min(left, 0.1))
+        self._sent_state = None
+
     def _run(self) -> None:
         wall0, sim0 = time.monotonic(), 0.0
         self._pace_reset = False
         while not self._stop.is_set() and rclpy.ok():
+            self._wait_for_stereo(self.scene.time)
             with self.lock:
                 self.scene.step(1)
                 self.steps += 1
@@ -235,6 +271,7 @@ class SimNode(Node):
             msg.header.frame_id = 'world'
             out.append((self.clearance_pub, msg))
         if s['state'].due(t):
+            self._sent_state = t
             msg = Float64MultiArray()
             msg.data = array.array('d', self.scene.state_vector().tobytes())
             out.append((self.state_pub, msg))
@@ -287,6 +324,7 @@ class SimNode(Node):
             self.scene.reset()
             for s in self.schedules.values():
                 s.restart()
+            self._sent_state = None
             if self.lasers:
                 self.lasers.schedule.restart()
         response.success = True

@@ -14,7 +14,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray
 
 from .params import declare, Param
 from .scene import Scene, SceneConfig
@@ -49,6 +49,8 @@ class StereoNode(Node):
                             self.create_publisher(CameraInfo, f'stereo/{side}/camera_info', qos))
                      for side in ('left', 'right')}
         self.create_subscription(Float64MultiArray, 'mujoco_sim/state', self._on_state, qos)
+        # Tells the physics which state was rendered (or skipped), for its stereo_sync.
+        self.ack_pub = self.create_publisher(Float64, 'mujoco_sim/stereo_ack', 10)
         self._thread = threading.Thread(target=self._render_loop, name='render', daemon=True)
         self._thread.start()
         self.get_logger().info(f'stereo {p["width"]}x{p["height"]} at up to {p["rate"]} Hz '
@@ -84,10 +86,12 @@ class StereoNode(Node):
                 if t < self._last_stamp:
                     self._last_stamp = -1.0  # the sim was reset
                 if self._last_stamp >= 0.0 and t - self._last_stamp < period - 1e-6:
+                    self.ack_pub.publish(Float64(data=float(t)))
                     continue
                 self.scene.apply_state_vector(state)
                 left, right = self.rig.render(self.scene.data)
                 self._publish(t, left, right)
+                self.ack_pub.publish(Float64(data=float(t)))
                 self._last_stamp = t
                 self.frames += 1
             except Exception as exc:  # noqa: BLE001 - keep rendering; say what went wrong
