@@ -6,8 +6,10 @@ Services (relative names, under the node's namespace and name):
   dmp_planner/list_primitives   excavator_interfaces/ListPrimitives
 Subscribes joint_states (start by FK) and truck/load_goal (TRANSIENT_LOCAL: a planner started
 later still gets the last goal); publishes control/task_trajectory when a plan is executed.
-Learning can take a second; it runs in its own callback group so planning keeps answering.
+One single-threaded executor serves everything (a plan_load that arrives during a
+learn_from_bag, well under a second, waits); control/status has a node and thread of its own.
 """
+import array
 import os
 from pathlib import Path
 import threading
@@ -20,8 +22,7 @@ from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad
 from excavator_sim.params import declare, Param
 import numpy as np
 import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -38,6 +39,12 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 def default_library_dir() -> str:
     root = os.environ.get('EXCAVATOR_ROOT')
     return str(Path(root) / 'library') if root else str(Path.home() / '.excavator' / 'library')
+
+
+def _doubles(values: np.ndarray) -> array.array:
+    out = array.array('d')
+    out.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return out
 
 
 def to_seconds(stamp: Time) -> float:
@@ -84,20 +91,36 @@ class PlannerNode(Node):
         self._status: Optional[ControlStatus] = None
         self._status_cv = threading.Condition()
         self._lock = threading.Lock()
-        fast = ReentrantCallbackGroup()
-        self.create_subscription(JointState, 'joint_states', self._on_joints, RELIABLE,
-                                 callback_group=fast)
-        self.create_subscription(LoadGoal, 'truck/load_goal', self._on_goal, LATCHED,
-                                 callback_group=fast)
-        self.create_subscription(ControlStatus, 'control/status', self._on_status, LATCHED,
-                                 callback_group=fast)
+        self.create_subscription(JointState, 'joint_states', self._on_joints, RELIABLE)
+        self.create_subscription(LoadGoal, 'truck/load_goal', self._on_goal, LATCHED)
+        # control/status arrives while plan_load's callback waits for it: it needs an executor
+        # of its own (the node's executor is single-threaded, for speed).
+        self._status_node = rclpy.create_node('dmp_planner_status', context=self.context,
+                                              parameter_overrides=[Parameter(
+                                                  'use_sim_time', Parameter.Type.BOOL, True)])
+        self._status_node.create_subscription(ControlStatus, 'control/status', self._on_status,
+                                              LATCHED)
+        self._status_executor = SingleThreadedExecutor(context=self.context)
+        self._status_executor.add_node(self._status_node)
+        self._status_thread = threading.Thread(target=self._spin_status, daemon=True)
+        self._status_thread.start()
         self.traj_pub = self.create_publisher(TaskTrajectory, 'control/task_trajectory',
                                               RELIABLE)
-        self.create_service(PlanLoad, 'dmp_planner/plan_load', self._on_plan, callback_group=fast)
-        self.create_service(ListPrimitives, 'dmp_planner/list_primitives', self._on_list,
-                            callback_group=fast)
-        self.create_service(LearnFromBag, 'dmp_planner/learn_from_bag', self._on_learn,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(PlanLoad, 'dmp_planner/plan_load', self._on_plan)
+        self.create_service(ListPrimitives, 'dmp_planner/list_primitives', self._on_list)
+        self.create_service(LearnFromBag, 'dmp_planner/learn_from_bag', self._on_learn)
+
+    def _spin_status(self) -> None:
+        try:
+            self._status_executor.spin()
+        except Exception:  # noqa: BLE001 - the context goes away at shutdown
+            pass
+
+    def destroy_node(self) -> None:
+        self._status_executor.shutdown(timeout_sec=1.0)
+        self._status_thread.join(timeout=2.0)  # a thread left in rcl's wait aborts the exit
+        self._status_node.destroy_node()
+        super().destroy_node()
 
     def _on_params(self, params) -> None:
         cfg = self.planner.config
@@ -167,10 +190,11 @@ class PlannerNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = self.frame_id
         msg.dims = ['x', 'y', 'z', 'q']
-        msg.time_from_start = plan.t.astype(float)
-        msg.positions = plan.pos.reshape(-1)
-        msg.velocities = plan.vel.reshape(-1)
-        msg.accelerations = plan.acc.reshape(-1)
+        # array.array from raw bytes is the fastest way into a float64[] field of rclpy.
+        msg.time_from_start = _doubles(plan.t)
+        msg.positions = _doubles(plan.pos)
+        msg.velocities = _doubles(plan.vel)
+        msg.accelerations = _doubles(plan.acc)
         return msg
 
     def _execute(self, traj: TaskTrajectory):
@@ -221,7 +245,9 @@ class PlannerNode(Node):
 def main(args=None) -> None:
     rclpy.init(args=args)
     node = None
-    executor = MultiThreadedExecutor(num_threads=3)
+    # MultiThreadedExecutor doubled plan_load's round trip in rclpy; a plan_load that arrives
+    # during a learn_from_bag (well under a second) waits for it.
+    executor = SingleThreadedExecutor()
     try:
         node = PlannerNode()
         executor.add_node(node)
