@@ -21,6 +21,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'control_node = excavator_control.control_node:main',
+            'estop = excavator_control.estop:main',
         ],
     },
 )

@@ -13,6 +13,8 @@ mujoco_sim:
     ground_truth_rate: 10.0      # [Hz] /sim/truck_pose, /sim/payload
     clearance_rate: 50.0         # [Hz] /sim/clearance
     state_rate: 10.0             # [Hz] render state for the stereo process
+    lockstep: true               # wait for the controller after each joint state while it commands
+    lockstep_timeout: 0.5        # [s] wall time before going on without a command
     stereo_sync: true            # sim time waits for the stereo renderer on a slow machine
     stereo_sync_timeout: 2.0     # [s] wall time before going on without it
     enable_lasers: true

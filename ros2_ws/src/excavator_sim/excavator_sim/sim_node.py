@@ -121,6 +121,11 @@ class SimNode(Node):
                   'contacts)', 'Hz', 0.0, 500.0),
             Param('state_rate', 10.0, 'rate of the render state sent to the stereo process',
                   'Hz', 0.0, 100.0),
+            Param('lockstep', True, 'while a controller is sending efforts, wait for its command '
+                  'after each joint state, so that control sees the same delays in sim time '
+                  'however fast the machine is'),
+            Param('lockstep_timeout', 0.5, 'wall time to wait for a command before going on',
+                  's', 0.001, 60.0),
             Param('stereo_sync', True, 'hold sim time until the stereo process has rendered the '
                   'last state, so that images keep their rate in sim time on a slow machine'),
             Param('stereo_sync_timeout', 2.0, 'wall time to wait for the stereo process before '
@@ -153,6 +158,12 @@ class SimNode(Node):
                                                qos_profile_sensor_data)
         self.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                  self._on_command, RELIABLE)
+        self.lockstep = p['lockstep']
+        self.lockstep_timeout = p['lockstep_timeout']
+        self._cmd_seq = 0            # valid commands received
+        self._cmd_cv = threading.Condition()
+        self._await_cmd = None       # _cmd_seq when the last joint state was sent
+        self._lockstep_suspended = False  # after a timeout, until the next command
         self.stereo_sync = p['stereo_sync']
         self.sync_timeout = p['stereo_sync_timeout']
         self.state_period = 1.0 / p['state_rate'] if p['state_rate'] > 0 else math.inf
@@ -224,6 +235,23 @@ class SimNode(Node):
                 self._ack_cv.wait(min(left, 0.1))
         self._sent_state = None
 
+    def _wait_for_command(self) -> None:
+        """Lockstep: wait for the controller's answer to the joint state just sent."""
+        seen, self._await_cmd = self._await_cmd, None
+        deadline = time.monotonic() + self.lockstep_timeout
+        with self._cmd_cv:
+            while self._cmd_seq == seen and not self._stop.is_set():
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    # The controller stopped or lags: run free until its next command.
+                    self._lockstep_suspended = True
+                    self._warn_throttled('lockstep', 'no effort command within '
+                                         f'{self.lockstep_timeout:.2f} s of wall time after a '
+                                         'joint state; running without lockstep until the next '
+                                         'command')
+                    return
+                self._cmd_cv.wait(min(left, 0.05))
+
     def _run(self) -> None:
         wall0, sim0 = time.monotonic(), 0.0
         self._pace_reset = False
@@ -241,6 +269,8 @@ class SimNode(Node):
                 if not rclpy.ok():
                     return
                 raise
+            if self._await_cmd is not None:
+                self._wait_for_command()
             if self._pace_reset or t < sim0:
                 wall0, sim0 = time.monotonic(), t
                 self._pace_reset = False
@@ -258,6 +288,10 @@ class SimNode(Node):
             out.append((self.clock_pub, Clock(clock=to_time(t))))
         if s['joints'].due(t):
             out.append((self.joint_pub, self._joint_state_msg(t)))
+            # Lockstep only while commands flow: with the brakes on nobody is controlling.
+            if (self.lockstep and not self._lockstep_suspended
+                    and self.scene.command_age() <= self.scene.config.command_timeout):
+                self._await_cmd = self._cmd_seq
         if self.lasers and self.lasers.schedule.due(t):
             out.extend(self.lasers.build(self.scene))
         if s['truth'].due(t):
@@ -309,6 +343,10 @@ class SimNode(Node):
         try:
             with self.lock:
                 self.scene.set_command(msg.data)
+            with self._cmd_cv:
+                self._cmd_seq += 1
+                self._lockstep_suspended = False
+                self._cmd_cv.notify_all()
         except ValueError as exc:
             self._warn_throttled(str(exc).split(',')[0], f'effort command ignored: {exc}')
 

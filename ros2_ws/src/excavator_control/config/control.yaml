@@ -1,0 +1,28 @@
+# Parameters of the control process (scripts/start_control.sh): two nodes, one executor.
+# Units in brackets; each node's descriptors say the same, with the allowed ranges.
+/**:
+  ros__parameters:
+    use_sim_time: true           # every timing in control is sim time (/clock)
+joint_controller:
+  ros__parameters:
+    # Gains per joint, in joint order: swing, boom, stick, bucket. Changeable while running;
+    # a negative or non-finite value is refused with a reason.
+    kp: [4000000.0, 12000000.0, 6000000.0, 800000.0]     # [N*m/rad]
+    ki: [8000000.0, 48000000.0, 24000000.0, 3200000.0]   # [N*m/(rad*s)]
+    kd: [1500000.0, 2500000.0, 600000.0, 50000.0]        # [N*m*s/rad] on the velocity error
+    i_limit: [40000.0, 300000.0, 100000.0, 40000.0]      # [N*m] largest integrator torque
+    payload_kg: 1600.0           # [kg] mass in the bucket for the feed-forward (full: 1600)
+    watchdog_timeout: 0.1        # [s] sim time without a fresh joint state: stop, brakes hold
+    estop_stop_time: 0.5         # [s] longest damping to rest after an e-stop, then no commands
+    estop_rest_speed: 0.01       # [rad/s] joint speed that counts as at rest after an e-stop
+    joint_names: [swing_joint, boom_joint, stick_joint, bucket_joint]  # command order (read-only)
+trajectory_follower:
+  ros__parameters:
+    frame_id: base_link          # frame of the plans and of control/status
+    sample_period: 0.01          # [s] grid on which plans are resampled, checked and executed
+    velocity_limit_fraction: 1.0  # [-] share of the model's joint velocity limits a plan may use
+    effort_limit_fraction: 1.0   # [-] share of the effort limits a plan's feed-forward may use
+    start_tolerance: 0.05        # [m] point 0 vs the measured pivot
+    start_tolerance_pitch: 0.05  # [rad] point 0 vs the measured bucket pitch
+    start_tolerance_joint: 0.1   # [rad] IK of point 0 vs the measured joints
+    status_rate: 10.0            # [Hz] of sim time, control/status heartbeat (read-only)
