@@ -7,6 +7,8 @@ dmp_planner:
     goal_max_age: 2.0    # [s] of sim time: an older /truck/load_goal is refused
     tau_scale: 1.0       # plan duration relative to the demonstration's
     speed_margin: 0.95   # joint speeds stay below this share of their limits
-    n_basis: 50          # Gaussian kernels per dimension when learning
+    n_basis: 100         # Gaussian kernels per dimension when learning
+    K: 400.0             # [1/s^2] DMP spring constant at tau = 1 s (D = 2 sqrt(K))
+    alpha: 5.0           # DMP phase decay: s(tau) = exp(-alpha)
     frame_id: base_link
     accept_timeout: 2.0  # [s] wall time to wait for control to accept an executed plan

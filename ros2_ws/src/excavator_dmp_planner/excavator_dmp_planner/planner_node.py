@@ -71,7 +71,11 @@ class PlannerNode(Node):
                   10.0),
             Param('speed_margin', 0.95, 'joint speeds stay below this share of their limits',
                   '', 0.1, 1.0),
-            Param('n_basis', 50, 'Gaussian kernels per dimension when learning', '', 2, 500),
+            Param('n_basis', 100, 'Gaussian kernels per dimension when learning', '', 2, 500),
+            Param('K', 400.0, 'DMP spring constant at tau = 1 s when learning', '1/s^2', 1.0,
+                  1e5),
+            Param('alpha', 5.0, 'DMP phase decay when learning: s(tau) = exp(-alpha)', '', 0.1,
+                  50.0),
             Param('frame_id', 'base_link', 'frame of plans and goals'),
             Param('accept_timeout', 2.0, 'with execute: wall time to wait for control to accept '
                   'the plan', 's', 0.0, 60.0),
@@ -80,7 +84,8 @@ class PlannerNode(Node):
         self.accept_timeout = p['accept_timeout']
         self.planner = Planner(p['library_dir'], PlannerConfig(
             dt=p['dt'], pos_tol=p['pos_tol'], q_tol=p['q_tol'], goal_max_age=p['goal_max_age'],
-            tau_scale=p['tau_scale'], speed_margin=p['speed_margin'], n_basis=p['n_basis']))
+            tau_scale=p['tau_scale'], speed_margin=p['speed_margin'], n_basis=p['n_basis'],
+            K=p['K'], alpha=p['alpha']))
         self.add_post_set_parameters_callback(self._on_params)
         for error in self.planner.load_errors:
             self.get_logger().error(f'library entry skipped: {error}')
