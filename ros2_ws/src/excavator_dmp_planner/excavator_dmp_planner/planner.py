@@ -36,6 +36,9 @@ class PlannerConfig:
     goal_max_age: float = 2.0        # [s] of sim time: an older load goal is refused
     tau_scale: float = 1.0           # plan duration relative to the demonstration's
     speed_margin: float = 0.95       # joint speeds stay below this share of their limits
+    effort_margin: float = 0.9       # feed-forward efforts stay below this share of the limits
+    payload_kg: float = 1600.0       # [kg] in the bucket, for the effort check (full bucket)
+    effort_stride: int = 10          # check the efforts every this many points (0.1 s at dt 0.01)
     # Stiffer than the classic K = 100, alpha = 4: plans to new goals converge at 1.5 tau
     # instead of 2.1 tau, with 100 kernels to keep the reproduction error near 1.6 mm.
     n_basis: int = 100
@@ -230,7 +233,7 @@ class Planner:
         tol = np.array([cfg.pos_tol / math.sqrt(3.0)] * 3 + [cfg.q_tol])
         tau = dmp.tau * cfg.tau_scale
         ratio = 0.0
-        for _ in range(4):
+        for _ in range(6):
             try:
                 plan = dmp.plan(x0, g, tau=tau, dt=cfg.dt, pos_tol=tol, vel_tol=cfg.vel_tol,
                                 max_duration=cfg.max_duration_factor * tau)
@@ -248,14 +251,31 @@ class Planner:
                                   f'at t = {t_bad:.2f} s (point {ik.bad_index}): {ik.reason}',
                                   primitive, g, plan)
             ratio = float(np.max(np.abs(ik.qd) / self.kin.velocity_limit))
+            effort = self._effort_ratio(plan.t, ik.q, ik.qd)
+            if ratio <= cfg.speed_margin and effort > cfg.effort_margin:
+                # Inertial efforts scale with 1/tau^2 (gravity does not): stretch tau.
+                tau *= math.sqrt(effort / cfg.effort_margin) * 1.03
+                continue
             if ratio <= cfg.speed_margin:
                 slowed = tau / (dmp.tau * cfg.tau_scale)
-                note = f', slowed down {slowed:.2f}x for the joint speed limits' \
+                note = f', slowed down {slowed:.2f}x for the joint speed and effort limits' \
                     if slowed > 1.0 + 1e-9 else ''
                 return PlanResult(True, f'planned {primitive}: {len(plan.t)} points over '
                                   f'{plan.t[-1]:.2f} s to {np.round(g, 3).tolist()}, final '
                                   f'error {1000 * np.linalg.norm(plan.final_error[:3]):.2f} mm'
                                   f'{note}', primitive, g, plan, ratio)
             tau *= ratio / cfg.speed_margin * 1.02
-        return PlanResult(False, f'{primitive} exceeds the joint speed limits ({ratio:.2f}x) '
-                          'even slowed down; check the demonstration.', primitive, g, plan, ratio)
+        return PlanResult(False, f'{primitive} exceeds the joint speed or effort limits (speed '
+                          f'{ratio:.2f}x, effort {effort:.2f}x of the limits) even slowed down; '
+                          'check the demonstration.', primitive, g, plan, ratio)
+
+    def _effort_ratio(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> float:
+        """Highest |tau| / effort limit of the rigid-body efforts the plan needs (RNEA)."""
+        cfg = self.config
+        qdd = np.gradient(qd, t, axis=0)
+        worst = 0.0
+        for i in range(0, len(t), max(1, cfg.effort_stride)):
+            tau = self.kin.inverse_dynamics(q[i], qd[i], qdd[i], payload_kg=cfg.payload_kg,
+                                            include_damping=True)
+            worst = max(worst, float(np.max(np.abs(tau) / self.kin.effort_limit)))
+        return worst
