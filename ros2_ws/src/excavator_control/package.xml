@@ -18,6 +18,7 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>rosgraph_msgs</test_depend>
+  <test_depend>excavator_dmp_planner</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -23,6 +23,8 @@ setup(
         'console_scripts': [
             'control_node = excavator_control.control_node:main',
             'estop = excavator_control.estop:main',
+            'scripted_operator = excavator_control.scripted_operator:main',
+            'teleop = excavator_control.teleop:main',
         ],
     },
 )

@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PayloadStatus.msg"
   "msg/ControlStatus.msg"
   "msg/Clearance.msg"
+  "msg/TeleopCommand.msg"
   "srv/PlanLoad.srv"
   "srv/LearnFromBag.srv"
   "srv/ListPrimitives.srv"

@@ -16,6 +16,14 @@ joint_controller:
     estop_stop_time: 0.5         # [s] longest damping to rest after an e-stop, then no commands
     estop_rest_speed: 0.01       # [rad/s] joint speed that counts as at rest after an e-stop
     joint_names: [swing_joint, boom_joint, stick_joint, bucket_joint]  # command order (read-only)
+    # Teleoperation (teleop/command): rates integrated into the reference within these limits.
+    teleop_deadman_timeout: 0.3  # [s] of sim time without a command: come to rest and hold
+    teleop_speed_fraction: 0.9   # [-] share of the model's joint velocity limits teleop may use
+    teleop_task_speed_limit: 3.0  # [m/s] largest bucket pivot speed in task mode
+    teleop_pitch_rate_limit: 1.2  # [rad/s] largest bucket pitch rate in task mode
+    teleop_accel_limit: [0.3, 1.0, 1.5, 3.0]  # [rad/s^2] per joint (swing: a full bucket, reach)
+    teleop_limit_margin: 0.02    # [rad] the reference stops this far inside the joint limits
+    teleop_max_lead: 0.1         # [rad] largest lead of the reference over the measured joints
 trajectory_follower:
   ros__parameters:
     frame_id: base_link          # frame of the plans and of control/status

@@ -25,7 +25,33 @@ publishes effort_controller/commands. All timing is sim time (use_sim_time).
 
 States (control/status, excavator_interfaces/ControlStatus, latched, on change and at
 status_rate): idle (no joint state yet), holding, executing, done (holding the plan's last
-point), rejected (the last plan was refused; holding), watchdog, estop.
+point), rejected (the last plan was refused; holding), teleop (an operator drives the arm
+through teleop/command), watchdog, estop.
+
+Teleoperation (teleop/command, excavator_interfaces/TeleopCommand, RELIABLE): joint rates
+[rad/s] or task rates (pivot x, y, z [m/s], pitch q [rad/s]), integrated into the reference by
+teleop_reference.py (speed, acceleration and joint limits; task rates through the kinematics
+core's joint_velocities). It goes through this controller like a plan does: the feed-forward and
+the PID track the integrated reference, and the simulator's brakes, the watchdog and the
+e-stop act on it the same way. Who has the arm, in order:
+
+1. the emergency stop: while it is engaged every teleop command is ignored (said once);
+   after the release the arm holds, and the next non-zero command drives again;
+2. the operator: a non-zero teleop command takes over from holding, from a finished or
+   refused plan, and from a plan in progress (the plan is aborted: the person at the controls
+   overrides the autonomy, as on a machine). The takeover is bumpless: the teleop reference
+   starts from the reference of that instant (the plan's position and velocity, or the hold
+   pose at rest). Zero commands never take over (a UI left open does not fight the planner);
+   they only keep a teleop session alive;
+3. plans: a plan that arrives while the operator drives (a non-zero command within
+   teleop_deadman_timeout, or the teleop reference still moving) is refused with a reason;
+   once the arm rests under teleop, a plan is accepted and takes over.
+
+The deadman: when no command (zero or not) has come for teleop_deadman_timeout [s of sim
+time], the teleop reference is brought to rest within the acceleration limits and the
+controller holds that pose (state holding). A command older than that timeout when it arrives
+(by its sim-time stamp) is ignored. The watchdog, the e-stop and a sim time jump back end a
+teleop session at once.
 
 Faults, and the choices made:
 
@@ -63,7 +89,7 @@ from typing import Callable, List, Optional
 
 from builtin_interfaces.msg import Time
 from excavator_description.kinematics import ExcavatorKinematics
-from excavator_interfaces.msg import ControlStatus, TaskTrajectory
+from excavator_interfaces.msg import ControlStatus, TaskTrajectory, TeleopCommand
 from excavator_sim.params import declare, length_check, Param
 import numpy as np
 import rclpy
@@ -76,6 +102,7 @@ from std_srvs.srv import SetBool
 
 from .follower import FollowerConfig, JointPlan, validate, Validation
 from .pid import FeedForward, gain_problem, JointController, PidGains
+from .teleop_reference import command_problem, TeleopConfig, TeleopReference
 
 # Commands and plans: reliable. Status: latched for late joiners. Joint states: the newest only
 # (a control loop that falls behind must not work through a queue of old measurements).
@@ -107,6 +134,21 @@ def _cm(metres: float) -> str:
     return f'{metres * 100.0:.1f} cm'
 
 
+def _accel_check(value) -> Optional[str]:
+    if len(value) != 4:
+        return f'expected 4 values, one per joint, got {len(value)}'
+    if any(not v > 0.0 for v in value):
+        return f'every acceleration limit must be > 0 [rad/s^2], got {list(value)}'
+    return None
+
+
+TELEOP_PARAMS = {  # parameter name: TeleopConfig field
+    'teleop_deadman_timeout': 'deadman_timeout', 'teleop_speed_fraction': 'speed_fraction',
+    'teleop_task_speed_limit': 'task_speed_limit',
+    'teleop_pitch_rate_limit': 'pitch_rate_limit', 'teleop_accel_limit': 'accel_limit',
+    'teleop_limit_margin': 'limit_margin', 'teleop_max_lead': 'max_lead'}
+
+
 class JointControllerNode(Node):
     """Feed-forward + PID on each joint state; holds, executes plans, watchdog and e-stop."""
 
@@ -131,6 +173,20 @@ class JointControllerNode(Node):
             Param('joint_names', ['swing_joint', 'boom_joint', 'stick_joint', 'bucket_joint'],
                   'the joints in command order (as in the model)', read_only=True,
                   check=length_check(4)),
+            Param('teleop_deadman_timeout', 0.3, 'sim time without a teleop command before the '
+                  'arm comes to rest and holds', 's', 0.01, 10.0),
+            Param('teleop_speed_fraction', 0.9, "share of the model's joint velocity limits "
+                  'teleop may use', '', 0.01, 1.0),
+            Param('teleop_task_speed_limit', 3.0, 'largest bucket pivot speed in task-space '
+                  'teleop', 'm/s', 0.01, 10.0),
+            Param('teleop_pitch_rate_limit', 1.2, 'largest bucket pitch rate in task-space '
+                  'teleop', 'rad/s', 0.01, 10.0),
+            Param('teleop_accel_limit', [0.3, 1.0, 1.5, 3.0], 'largest joint accelerations of '
+                  'the teleop reference, joint order', 'rad/s^2', check=_accel_check),
+            Param('teleop_limit_margin', 0.02, 'the teleop reference stops this far inside the '
+                  'joint limits', 'rad', 0.0, 0.5),
+            Param('teleop_max_lead', 0.1, 'largest lead of the teleop reference over the '
+                  'measured joints', 'rad', 0.001, 1.0),
         ])
         self.kin = ExcavatorKinematics()
         if list(p['joint_names']) != list(self.kin.joint_names):
@@ -140,6 +196,11 @@ class JointControllerNode(Node):
         self.gains = {name: list(p[name]) for name in ('kp', 'ki', 'kd', 'i_limit')}
         self.control = JointController(self.kin, PidGains.from_lists(**self.gains),
                                        p['payload_kg'])
+        self.teleop = TeleopReference(self.kin, TeleopConfig(**{
+            field: (list(p[name]) if name == 'teleop_accel_limit' else p[name])
+            for name, field in TELEOP_PARAMS.items()}))
+        self._ignored_teleop = ''  # why teleop commands are ignored (said once per reason)
+        self._teleop_key = None    # what the teleop status last said
         self.watchdog_timeout = p['watchdog_timeout']
         self.estop_stop_time = p['estop_stop_time']
         self.estop_rest_speed = p['estop_rest_speed']
@@ -149,6 +210,7 @@ class JointControllerNode(Node):
                                              RELIABLE)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, NEWEST)
         self.create_service(SetBool, 'control/emergency_stop', self._on_estop)
+        self.create_subscription(TeleopCommand, 'teleop/command', self._on_teleop, RELIABLE)
         self.create_timer(0.02, self._check_watchdog)  # 50 Hz of sim time
 
         # Measurement.
@@ -201,6 +263,11 @@ class JointControllerNode(Node):
                 self.estop_stop_time = float(change.value)
             elif change.name == 'estop_rest_speed':
                 self.estop_rest_speed = float(change.value)
+            elif change.name in TELEOP_PARAMS:
+                value = change.value
+                value = [float(v) for v in value] if change.name == 'teleop_accel_limit' \
+                    else float(value)
+                setattr(self.teleop.config, TELEOP_PARAMS[change.name], value)
         if gains_changed:
             self.control.pid.set_gains(PidGains.from_lists(**self.gains))
             self.get_logger().info(f'new gains: kp {self.gains["kp"]}, ki {self.gains["ki"]}, '
@@ -228,7 +295,11 @@ class JointControllerNode(Node):
             self._now() - self.last_stamp <= self.watchdog_timeout
 
     def _abort(self, why: str) -> str:
-        """Drop the plan in progress; return a clause for the status message."""
+        """Drop the plan or the teleop session in progress; return a clause for the status."""
+        if self.teleop.active:
+            self.teleop.stop()
+            self.get_logger().warning(f'teleop ended: {why}')
+            return '; teleop ended'
         if self.plan is None:
             return ''
         self.plan = None
@@ -240,6 +311,8 @@ class JointControllerNode(Node):
     def execute(self, plan: JointPlan, start: float, stamp: Time) -> None:
         """Run plan with its t = 0 at sim time start [s]; replaces a plan in progress."""
         replaced = self.plan is not None
+        if self.teleop.active:
+            self.teleop.stop()
         self.plan = plan
         self.plan_start = start
         self.progress = 0.0
@@ -331,6 +404,9 @@ class JointControllerNode(Node):
             self._estop_step(q, qd, t, dt)
             return
 
+        if self.teleop.active:
+            self._teleop_step(q, qd, t, dt)
+            return
         ref = None
         if self.plan is not None:
             ref = self.plan.sample(t - self.plan_start)
@@ -361,6 +437,95 @@ class JointControllerNode(Node):
             err = self._hold_task[1] - self.kin.fk(q)
             err[3] = math.remainder(err[3], 2.0 * math.pi)
             self.tracking_error = err
+
+    # --- teleoperation --------------------------------------------------------------------------
+    def _on_teleop(self, msg: TeleopCommand) -> None:
+        try:
+            self._take_teleop(msg)
+        except Exception as exc:  # noqa: BLE001 - an exception would end the node
+            self.get_logger().error(f'teleop command not taken: {exc!r}',
+                                    throttle_duration_sec=2.0)
+
+    def _ignore_teleop(self, key: str, text: str) -> None:
+        """Say once (per reason, until a command is taken again) why commands are ignored."""
+        if key != self._ignored_teleop:
+            self._ignored_teleop = key
+            self.get_logger().warning(f'teleop commands ignored: {text}')
+
+    def _take_teleop(self, msg: TeleopCommand) -> None:
+        now = self._now()
+        velocity = np.asarray(msg.velocity, dtype=float)
+        why = command_problem(msg.mode, velocity)
+        if why:
+            self._ignore_teleop('bad', why)
+            return
+        timeout = self.teleop.config.deadman_timeout
+        stamp = to_seconds(msg.header.stamp)
+        if abs(now - stamp) > timeout:
+            self._ignore_teleop('stale', f'a command stamped {stamp:.3f} s arrived at sim time '
+                                f'{now:.3f} s, more than teleop_deadman_timeout {timeout:g} s '
+                                'apart; stamp commands with sim time (use_sim_time)')
+            return
+        if self.estop:
+            self._ignore_teleop('estop', 'the emergency stop is engaged; release it '
+                                '(control/emergency_stop with data: false) to drive again')
+            return
+        if self.q is None or self.watchdog_tripped or not self.fresh():
+            self._ignore_teleop('watchdog', 'no fresh joint states: the arm cannot be driven')
+            return
+        self._ignored_teleop = ''
+        if self.teleop.active:
+            self.teleop.command(msg.mode, velocity, now)
+            return
+        if not np.any(velocity != 0.0):
+            return  # zero commands never take over
+        zero = np.zeros(4)
+        if self.plan is not None:
+            ref = self.plan.sample(self.last_stamp - self.plan_start)
+            q0, qd0 = ref.q, ref.qd
+            note = self._abort('an operator took over (teleop/command)')
+            note = note.replace('; the trajectory was aborted', ', aborting the trajectory')
+        else:
+            q0, qd0, note = self.hold_q, zero, ''
+        self.teleop.start(q0, qd0, self.last_stamp)
+        self.teleop.command(msg.mode, velocity, now)
+        self._teleop_key = None
+        self.progress = 0.0
+        self.get_logger().info(f'teleop: an operator drives the arm in {msg.mode} mode{note}')
+        self.set_state('teleop', f'teleop: driving in {msg.mode} mode{note}')
+
+    def _teleop_step(self, q: np.ndarray, qd: np.ndarray, t: float, dt: float) -> None:
+        r = self.teleop.step(t, q, dt)
+        terms = self.control.command(r.q, r.qd, r.qdd, q, qd, dt)
+        self._publish(terms.tau)
+        err = self.kin.fk(r.q) - self.kin.fk(q)
+        err[3] = math.remainder(err[3], 2.0 * math.pi)
+        self.tracking_error = err
+        timeout = self.teleop.config.deadman_timeout
+        if r.finished:
+            self.teleop.stop()
+            # An arm that lags its reference (against an obstacle) is held where it is, not
+            # pushed on towards where the operator wanted it.
+            stuck = bool(np.any(np.abs(r.q - q) > 0.5 * self.teleop.config.max_lead))
+            self.hold_q = q.copy() if stuck else r.q
+            text = (f'teleop ended: no command for {timeout:g} s of sim time; holding the pose '
+                    'the arm came to rest at' + (' (the measured one: the arm lagged its '
+                                                 'reference, stuck?)' if stuck else ''))
+            self.get_logger().info(text)
+            self.set_state('holding', text)
+            return
+        key = (self.teleop.mode, r.expired, r.at_limit, r.leash)
+        if key != self._teleop_key:
+            self._teleop_key = key
+            text = f'teleop: driving in {self.teleop.mode} mode'
+            if r.expired:
+                text = f'teleop: no command for {timeout:g} s of sim time; coming to rest'
+            if r.at_limit:
+                text += '; a joint limit stops part of the motion'
+            if r.leash:
+                text += (f'; the arm lags its reference by over {self.teleop.config.max_lead:g} '
+                         'rad (stuck or overloaded?)')
+            self.set_state('teleop', text)
 
     def _finish(self, err: np.ndarray) -> None:
         self.hold_q = self.plan.final_q
@@ -555,6 +720,10 @@ class TrajectoryFollowerNode(Node):
                     f'"{self.frame_id}"')
         if c.q is None or not c.fresh():
             return "no fresh joint states (watchdog): the arm's pose is unknown"
+        if c.teleop.driving(c.last_stamp if c.last_stamp is not None else 0.0):
+            return ('an operator is driving the arm (teleop/command); stop teleoperating (no '
+                    'non-zero command for teleop_deadman_timeout, the arm at rest) before '
+                    'sending a plan')
         return None
 
     def _take_plan(self, msg: TaskTrajectory) -> None:

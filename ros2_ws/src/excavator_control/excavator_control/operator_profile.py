@@ -1,0 +1,417 @@
+"""A scripted operator: a deterministic stand-in for a person loading a truck (no rclpy).
+
+It sends what a person with a task-space teleop interface would send: pivot rates x, y, z
+[m/s] and the bucket pitch rate q [rad/s] (TeleopCommand mode 'task'), looking at where the
+bucket is (the FK of the measured joints), in the order an operator works:
+
+1. wait: a reaction time at rest after the start (0.3 to 0.5 s);
+2. lift: raise the pivot from the dig pose (about (7.0, 0, 2.95) m, q 3.1 rad, bucket full) to
+   the carry height (4.52 to 4.65 m), rolling the bucket out a little (q to 2.93 to 3.0 rad:
+   with q kept at 3.1 the bucket joint would reach its limit as the boom rises; the load stays
+   in);
+3. lift and swing: after about a tenth of the lift, the swing to the carry point above the bed
+   begins while the lift goes on: the bed's centre pulled in towards the machine by 0.55 to
+   0.75 m, so that the bucket's cavity (out from the pivot at the dump pitch) ends over the
+   centre, and up to 10 cm off to either side. The path lies between the arc about the swing
+   axis and the straight line (the person cuts the corner by 40 to 70 %). The lift is done in
+   about 4 s, long before the bucket is over the bed (the swing's last quarter, after 5 s): the
+   bucket, which hangs up to 1.5 m below the pivot, clears the walls' tops (2.5 m) and the cab;
+4. settle: both moves done, hands off for 0.25 s; a bucket more than 3 cm off where the person
+   meant it gets one short corrective move (people make these);
+5. pause: 0.2 to 0.4 s at rest, as a person checks the bucket's place;
+6. dump: open the bucket, the pivot held, to q 0.75 to 0.85 rad (in this simulator about half
+   the load stays in at 1.2 rad, and all of it leaves below 0.85 rad within 2 s);
+7. done: zero rates; the caller goes on sending zeros for a moment and stops.
+
+How a person moves (the human part). Each move has a speed profile with smooth raised-cosine
+rises and falls (the swing's is a bell close to the minimum-jerk profile of human reaching,
+Flash and Hogan 1985; the lift pushes off more briskly), whose progress runs at an uneven pace:
+two slow sinusoids (5 to 8 % at 0.15 to 0.3 Hz, 2 to 4 % at 0.4 to 0.6 Hz) and a hesitation in
+the lift and in the dump (a smooth dip of 25 to 50 % for 0.25 to 0.7 s). The swing wavers off
+its path by a few cm (sums of slow sinusoids, 0.08 to 0.3 Hz, vanishing at both ends) and the
+rates carry a tremor of 0.5 % of the speed (1.5 to 3 Hz). The pace only stretches time, so
+each move still ends where it was aimed, smoothly; the person also steers the bucket back
+towards where the hand meant it to be (0.8 /s), which is what keeps it on its way when the
+machine lags. The dump eases into its angle (a first-order finish, 0.35 s). Every draw comes
+from one seeded generator at construction (numpy default_rng(seed)): a seed gives the same
+operator every time. Times are sim time [s] from the operator's start; nothing here reads a
+wall clock.
+
+Tuned for learning (the operator is the stand-in for a person, so it, not the planner, was
+tuned): the joint speeds stay under 80 % of the limits (swing 1.187, boom 0.70, stick 0.90,
+bucket 1.40 rad/s) and the swing's acceleration under the 0.3 rad/s^2 that control's teleop
+allows with a full bucket, so that a DMP learned from the demonstration replays it without
+being slowed down (the planner keeps joint speeds under 95 % of the limits). A DMP reproduces
+a demonstration like a blur over a share of its duration (the error grows with the
+accelerations), so the moves overlap and fill the demonstration and none of them is abrupt.
+The last move of a demonstration decides how the learned primitive ends (its last kernels see
+the demonstration's last fraction of a second and then rest), so the dump eases into its angle
+with a time constant near the primitive's own damping time tau / D (D = 2 sqrt(K) = 40 with the
+planner's K = 400; tau is about 12 s): the primitive then stops near its goal (on the shipped
+bags it overshoots by about 1 cm and 0.015 rad and settles within 1.9 tau) instead of running
+on past it, as it did after an abrupt stop (by up to 0.3 rad with the planner's earlier
+K = 100, D = 20).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Optional, Sequence
+
+import numpy as np
+
+# The simulator's default truck poses (truck frame origin under the bed's centre) [m].
+TRUCK_XY = {'left': (1.0, 6.0), 'right': (1.0, -6.0)}
+PHASES = ('wait', 'lift', 'lift_and_swing', 'settle', 'pause', 'dump', 'done')
+# Nominal speeds and times (each drawn within +-10 % or +-5 %).
+LIFT_SPEED = 0.55     # [m/s] peak of the lift
+TRAVEL_TIME = 7.5     # [s] of the swing (80 degrees: it peaks at about 0.4 rad/s)
+DUMP_RATE = 1.0       # [rad/s] of the bucket opening
+SETTLE = 0.25         # [s] hands off after the moves, before checking the bucket's place
+STEER = 0.8           # [1/s] how hard the person steers the bucket back to where it was meant
+TREMOR = 0.005        # [-] tremor of the rates, of the speed
+CORRECT_TOL = 0.03    # [m] a pivot further off than this from the aim gets a corrective move
+
+
+@dataclass
+class OperatorCommand:
+    """What the operator sends now."""
+
+    mode: str                 # 'task'
+    velocity: np.ndarray      # x, y, z [m/s], q [rad/s]
+    phase: str
+    done: bool
+
+
+def _hann_ramp(x: float) -> float:
+    """0 at x <= 0, 1 at x >= 1, a raised cosine between."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    return 0.5 - 0.5 * math.cos(math.pi * x)
+
+
+class Shape:
+    """A speed profile over progress u in [0, 1]: a raised-cosine rise over the share `rise`,
+    a cruise, a raised-cosine fall over the share `fall`; its mean over u is 1.
+
+    rise = fall = 0.5 is a bell close to the minimum-jerk profile of human reaching (Flash and
+    Hogan 1985); a short rise is a lever pushed briskly from rest.
+    """
+
+    def __init__(self, rise: float, fall: float):
+        if not (0.0 < rise <= 0.5 and 0.0 < fall <= 0.5):
+            raise ValueError(f'rise and fall must be in (0, 0.5], got {rise}, {fall}')
+        self.rise, self.fall = rise, fall
+        self.peak = 1.0 / (1.0 - 0.5 * rise - 0.5 * fall)  # the speed's peak over its mean
+
+    def rate(self, u: float) -> float:
+        """d position share / du at u."""
+        return self.peak * _hann_ramp(u / self.rise) * _hann_ramp((1.0 - u) / self.fall)
+
+
+BELL = Shape(0.5, 0.5)
+# The lift starts briskly from rest (a lever pushed, about 0.4 s to speed); the swing's travel
+# rises and falls slowly (the turret's inertia with a full bucket: about 0.25 rad/s^2 at most);
+# the bucket opens fairly briskly and stops softly.
+LIFT_SHAPE = Shape(0.15, 0.5)
+TRAVEL_SHAPE = Shape(0.5, 0.5)
+DUMP_RISE = 0.6       # [s] the bucket's opening speeds up over this
+DUMP_TC = 0.35        # [s] time constant of its first-order finish (about tau / D, see above)
+DUMP_TOL = 0.003      # [rad] close enough to the dump angle: the person lets go
+
+
+def _dip(t: float, start: float, width: float, depth: float) -> float:
+    """1 outside [start, start + width]; a smooth dip to 1 - depth inside."""
+    if not start <= t <= start + width:
+        return 1.0
+    return 1.0 - depth * math.sin(math.pi * (t - start) / width) ** 2
+
+
+class Move:
+    """One move of a displacement [m or rad] with a Shape, over `duration` [s] at even pace.
+
+    step(t, dt, pace) advances the progress u by pace dt / duration and returns the rate (a
+    vector like the displacement): displacement x shape.rate(u) x pace / duration, so that the
+    move ends at its displacement whatever the pace was. The hesitation (at progress `at`, a
+    dip of `depth` for `width` seconds) is part of the pace.
+    """
+
+    def __init__(self, displacement: Sequence[float], peak_speed: float, shape: Shape = BELL,
+                 hesitation: Optional[Sequence[float]] = None, shortest: float = 0.4):
+        self.displacement = np.asarray(displacement, dtype=float)
+        self.shape = shape
+        size = float(np.linalg.norm(self.displacement))
+        self.duration = max(shape.peak * size / peak_speed, shortest)
+        self.hesitation = tuple(hesitation) if hesitation is not None else (2.0, 0.1, 0.0)
+        self.hesitation_start = math.nan
+        self.u = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.u >= 1.0
+
+    def step(self, t: float, dt: float, pace: float) -> np.ndarray:
+        if self.done:
+            return np.zeros_like(self.displacement)
+        at, width, depth = self.hesitation
+        if math.isnan(self.hesitation_start) and self.u >= at:
+            self.hesitation_start = t
+        m = pace * _dip(t, self.hesitation_start, width, depth)
+        rate = self.shape.rate(self.u) * m / self.duration
+        self.u = min(self.u + m * dt / self.duration, 1.0)
+        return self.displacement * rate
+
+
+class Approach:
+    """A move that eases into its target: a raised-cosine rise over `rise` [s] to `speed`
+    [unit/s] (times the pace, with a hesitation at the share `at` of the way), then a
+    first-order finish with time constant `tc` [s] (the rate is remaining / tc once that is the
+    smaller), done within `tol` of the target.
+
+    The first-order finish is how a person eases a bucket to its angle; it also ends a
+    demonstration about the way a DMP ends (a critically damped spring whose velocity decays
+    with about tau / D at the end), so that the learned primitive stops at its goal instead of
+    running on past it.
+    """
+
+    def __init__(self, distance: float, speed: float, rise: float, tc: float, tol: float,
+                 hesitation: Optional[Sequence[float]] = None):
+        self.distance = float(distance)
+        self.speed, self.rise, self.tc, self.tol = float(speed), float(rise), float(tc), tol
+        self.hesitation = tuple(hesitation) if hesitation is not None else (2.0, 0.1, 0.0)
+        self.hesitation_start = math.nan
+        self.start = math.nan
+        self.done = False
+
+    def step(self, t: float, remaining: float, pace: float) -> float:
+        """The rate [unit/s] at time t [s] with `remaining` [unit] still to go (signed)."""
+        if self.done:
+            return 0.0
+        if math.isnan(self.start):
+            self.start = t
+        if abs(remaining) <= self.tol:
+            self.done = True
+            return 0.0
+        at, width, depth = self.hesitation
+        if math.isnan(self.hesitation_start) and \
+                1.0 - abs(remaining) / max(abs(self.distance), 1e-9) >= at:
+            self.hesitation_start = t
+        m = pace * _dip(t, self.hesitation_start, width, depth)
+        rate = min(self.speed * _hann_ramp((t - self.start) / self.rise) * m,
+                   abs(remaining) / self.tc)
+        return math.copysign(rate, remaining)
+
+
+class OperatorProfile:
+    """The scripted operator's decisions; call command(t, pose) once per measurement.
+
+    side: 'left' or 'right' (the truck at the simulator's default pose for that side, unless
+    truck_xy [m] is given); seed: the seed of every random choice. t [s] must increase.
+    """
+
+    def __init__(self, side: str = 'left', seed: int = 0,
+                 truck_xy: Optional[Sequence[float]] = None):
+        if side not in TRUCK_XY:
+            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+        self.side = side
+        self.seed = int(seed)
+        rng = np.random.default_rng(self.seed)
+        u = rng.uniform
+        bed = np.asarray(truck_xy if truck_xy is not None else TRUCK_XY[side], dtype=float)
+        radial = bed / np.linalg.norm(bed)
+        self.lateral = np.array([-radial[1], radial[0]])
+        # Where the pivot should stop, with a person's imprecision of up to 10 cm either way.
+        self.carry_xy = bed - radial * u(0.55, 0.75) + self.lateral * u(-0.1, 0.1)
+        self.carry_z = 4.55 + u(-0.03, 0.1)           # [m]
+        self.carry_q = u(2.93, 3.0)                    # [rad] the bucket rolled a little to lift
+        self.dump_q = u(0.75, 0.85)                    # [rad] (at 1.2 half the load stays in)
+        self.reaction = u(0.3, 0.5)                    # [s] at rest before the lift
+        self.swing_after = u(0.08, 0.15)               # [-] share of the lift before the swing
+        self.swing_delay = u(0.1, 0.25)                # [s] reaction to that
+        self.pause = u(0.2, 0.4)                       # [s] at rest before the dump
+        self.lift_speed = LIFT_SPEED * u(0.9, 1.1)
+        self.travel_time = TRAVEL_TIME * u(0.95, 1.05)  # [s] of the swing to the carry point
+        self.cut = u(0.4, 0.7)                         # [-] 0: an arc, 1: the straight line
+        self.dump_rate = DUMP_RATE * u(0.9, 1.1)
+        # The pace wavers slowly (the swing's inertia allows little more).
+        self.modulation = (u(0.05, 0.08), u(0.15, 0.3), u(0.0, 2 * math.pi),
+                           u(0.02, 0.04), u(0.4, 0.6), u(0.0, 2 * math.pi))
+        # Hesitations: (at progress, width [s], depth). None in the swing: with a full bucket
+        # the turret cannot slow down and speed up again that quickly (a person feels that).
+        self.hesitations = {'lift': (u(0.5, 0.7), u(0.5, 0.7), u(0.25, 0.4)),
+                            'travel': None,
+                            'dump': (u(0.3, 0.5), u(0.25, 0.4), u(0.3, 0.5))}
+        # Noise as sums of sinusoids with drawn frequencies and phases: smooth (a person's hand
+        # has inertia), so it can be differentiated into rates. Rows: the waver across the line,
+        # along it and in z (0.08 to 0.3 Hz), and the tremor of x, y, z and q (1.5 to 3 Hz).
+        self.waver = u(0.03, 0.06)                     # [m] amplitude of the path's waver
+        self.tremor = TREMOR                           # [-] of the speed
+        freqs = np.concatenate([u(0.08, 0.3, (3, 3)), u(1.5, 3.0, (4, 3))])
+        self.noise_terms = (freqs, u(0.0, 2 * math.pi, freqs.shape))
+        # State.
+        self.phase = 'wait'
+        self.phase_start = 0.0
+        self.intended: Optional[np.ndarray] = None  # where the person means the bucket to be
+        self.aim = np.zeros(4)               # where the person wants it in the end [m, rad]
+        self.lift: Optional[Move] = None
+        self.travel: Optional[Move] = None
+        self.travel_start = math.nan
+        self.path_start = np.zeros(2)
+        self.path_share = 0.0
+        self.dump: Optional[Approach] = None
+        self.correction: Optional[Move] = None
+        self.corrected = False
+        self.last_t: Optional[float] = None
+        self.last_offset = np.zeros(3)
+        self.done_time = math.nan
+
+    # --- helpers -----------------------------------------------------------------------------
+    def pace(self, t: float) -> float:
+        a1, f1, p1, a2, f2, p2 = self.modulation
+        return 1.0 + a1 * math.sin(2 * math.pi * f1 * t + p1) \
+            + a2 * math.sin(2 * math.pi * f2 * t + p2)
+
+    def _noise(self, t: float) -> np.ndarray:
+        """Seven smooth noise signals of about unit amplitude at time t [s]."""
+        freqs, phases = self.noise_terms
+        return np.sin(2 * math.pi * freqs * t + phases).sum(axis=1) / math.sqrt(1.5)
+
+    def _enter(self, phase: str, t: float) -> None:
+        self.phase = phase
+        self.phase_start = t
+
+    def _offset(self, t: float) -> np.ndarray:
+        """The travel's waver off its line [m] (x, y, z); zero before, after and at its ends."""
+        if self.travel is None or self.travel.done:
+            return np.zeros(3)
+        envelope = math.sin(math.pi * self.travel.u) ** 2
+        n = self._noise(t)
+        x, y = self.intended[:2]
+        radial = np.array([x, y]) / max(math.hypot(x, y), 1e-9)
+        tangential = np.array([-radial[1], radial[0]])
+        xy = self.waver * (radial * n[0] + 0.5 * tangential * n[1])
+        return envelope * np.array([xy[0], xy[1], 0.3 * self.waver * n[2]])
+
+    def _start_travel(self) -> None:
+        """The swing to the carry point: a path between the arc about the swing axis and the
+        straight line (a person cuts the corner by the share `cut`), in travel_time."""
+        self.path_start = self.intended[:2].copy()
+        self.path_share = 0.0
+        self.travel = Move([1.0], 1.0, TRAVEL_SHAPE, self.hesitations['travel'])
+        self.travel.duration = self.travel_time
+        self.aim[:2] = self.carry_xy
+
+    def _path_tangent(self, w: float) -> np.ndarray:
+        """d position / d (path share) [m] of the travel's path at the share w in [0, 1]."""
+        p0, p1 = self.path_start, self.carry_xy
+        r0, a0 = math.hypot(*p0), math.atan2(p0[1], p0[0])
+        r1, a1 = math.hypot(*p1), math.atan2(p1[1], p1[0])
+        da = math.remainder(a1 - a0, 2 * math.pi)
+        r, a = r0 + (r1 - r0) * w, a0 + da * w
+        arc = (r1 - r0) * np.array([math.cos(a), math.sin(a)]) \
+            + r * da * np.array([-math.sin(a), math.cos(a)])
+        return (1.0 - self.cut) * arc + self.cut * (p1 - p0)
+
+    # --- the decisions -----------------------------------------------------------------------
+    def command(self, t: float, pose: Sequence[float]) -> OperatorCommand:
+        """Rates to send at time t [s] (since the operator's start) for the pose (x, y, z, q)."""
+        pose = np.asarray(pose, dtype=float)
+        dt = 0.0 if self.last_t is None else max(t - self.last_t, 0.0)
+        self.last_t = t
+        if self.intended is None:
+            self.intended = pose.copy()
+            self.aim = pose.copy()
+        v = np.zeros(4)   # what the hand does, before looking at the bucket
+        pace = self.pace(t)
+        if self.phase == 'wait' and t >= self.reaction:
+            self._enter('lift', t)
+            # Lifting with q kept at 3.1 rad would take the bucket joint past its limit (the
+            # bucket curls as the boom rises): a person rolls it out a little on the way.
+            self.lift = Move([0.0, 0.0, self.carry_z - pose[2], self.carry_q - pose[3]],
+                             self.lift_speed, LIFT_SHAPE, self.hesitations['lift'])
+            self.aim[2:] = (self.carry_z, self.carry_q)
+        if self.phase in ('lift', 'lift_and_swing'):
+            v += self.lift.step(t, dt, pace)
+            if self.phase == 'lift' and self.lift.u >= self.swing_after:
+                self._enter('lift_and_swing', t)
+                self.travel_start = t + self.swing_delay
+            if self.phase == 'lift_and_swing' and t >= self.travel_start:
+                if self.travel is None:
+                    self._start_travel()
+                rate = self.travel.step(t, dt, pace)[0]   # d(path share)/dt [1/s]
+                v[:2] += rate * self._path_tangent(self.path_share + 0.5 * rate * dt)
+                self.path_share = min(self.path_share + rate * dt, 1.0)
+                if self.travel.done and self.lift.done:
+                    self._enter('settle', t)
+        if self.phase == 'settle':
+            if self.correction is not None:
+                v += self.correction.step(t, dt, 1.0)
+                if self.correction.done:
+                    self.correction = None
+                    self.phase_start = t
+            elif t - self.phase_start >= SETTLE:
+                miss = self.aim[:3] - pose[:3]
+                if not self.corrected and float(np.linalg.norm(miss)) > CORRECT_TOL:
+                    # A short corrective move, as people make (once).
+                    self.corrected = True
+                    self.intended[:3] = pose[:3]
+                    self.correction = Move(np.append(miss, 0.0), 0.3, BELL, shortest=0.8)
+                else:
+                    self._enter('pause', t)
+        if self.phase == 'pause' and t - self.phase_start >= self.pause:
+            self._enter('dump', t)
+            self.dump = Approach(self.dump_q - self.intended[3], self.dump_rate, DUMP_RISE,
+                                 DUMP_TC, DUMP_TOL, self.hesitations['dump'])
+            self.aim[3] = self.dump_q
+        if self.phase == 'dump':
+            v[3] += self.dump.step(t, self.dump_q - self.intended[3], pace)
+            if self.dump.done:
+                self._enter('done', t)
+                self.done_time = t
+        # The waver off the straight line (as a rate: the change of the offset).
+        offset = self._offset(t)
+        if dt > 0.0:
+            v[:3] += (offset - self.last_offset) / dt
+        self.last_offset = offset
+        self.intended += v * dt
+        if self.phase == 'done':
+            return OperatorCommand('task', np.zeros(4), 'done', True)
+        # Looking at the bucket: steer it back towards where the hand meant it to be (what the
+        # machine did not follow), and a little tremor.
+        v = v + STEER * (self.intended - pose)
+        n = self._noise(t)
+        speed = float(np.linalg.norm(v[:3]))
+        v[:3] += self.tremor * speed * n[3:6] * np.array([1.0, 1.0, 0.5])
+        v[3] += self.tremor * abs(v[3]) * n[6]
+        return OperatorCommand('task', v, self.phase, False)
+
+
+def simulate(profile: OperatorProfile, kin, q0: Sequence[float], teleop=None,
+             dt: float = 0.01, duration: float = 40.0, tail: float = 1.0):
+    """Run the operator against a teleop reference with perfect tracking (a kinematic check).
+
+    kin: ExcavatorKinematics; teleop: a teleop_reference.TeleopReference (default: one with the
+    default limits); the measured joints are the reference itself. Returns (t (N,) [s],
+    joints (N, 4) [rad], commands (N, 4), phases (N,) list) until tail [s] after done.
+    """
+    from .teleop_reference import TeleopReference
+    tele = teleop or TeleopReference(kin)
+    q = np.asarray(q0, dtype=float)
+    tele.start(q, np.zeros(4), 0.0)
+    times, joints, commands, phases = [], [], [], []
+    t = 0.0
+    while t <= duration:
+        cmd = profile.command(t, kin.fk(q))
+        tele.command(cmd.mode, cmd.velocity, t)
+        step = tele.step(t, q, dt if times else 0.0)
+        q = step.q
+        times.append(t)
+        joints.append(q.copy())
+        commands.append(cmd.velocity.copy())
+        phases.append(cmd.phase)
+        if cmd.done and t - profile.done_time >= tail:
+            break
+        t = round(t + dt, 9)
+    return np.asarray(times), np.asarray(joints), np.asarray(commands), phases

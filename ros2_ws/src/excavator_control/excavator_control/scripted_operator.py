@@ -1,0 +1,185 @@
+"""scripted_operator: a deterministic stand-in for a person, loading a truck through teleop.
+
+    scripted_operator --side left|right [--seed N] [--wait-marker] [--wait-subscribers N]
+                      [--settle S] [--hold S] [--timeout S]
+
+It drives the same interface a person at scripts/teleop.sh does: TeleopCommand messages on
+teleop/command (task-space rates), which the control node integrates into its reference. The
+decisions are operator_profile.OperatorProfile's (lift, swing over the bed, stop, dump), made on
+each joint state from the FK of the measured joints, and stamped with that joint state's sim
+time; nothing depends on the wall clock, so a seed gives the same operator every run.
+
+Start-up: it waits for joint states, for control to hold the arm (control/status) and for
+--wait-subscribers subscribers of teleop/command (control, and a recorder that is to record
+every command: record_demo subscribes to a topic within a second of its first publisher), and
+with --wait-marker for the recorder's 'start' on /demo/marker (scripts/record_demo.sh started
+after this), then keeps the arm at rest for --settle seconds of sim time before its first
+move. When the dump is done
+it sends zeros for --hold seconds of sim time and exits 0 (control's deadman then holds the
+arm). It exits 1 if control reports an emergency stop or a watchdog, or if it is not done
+within --timeout seconds of wall time; 2 on bad arguments.
+"""
+import argparse
+import sys
+import time
+from typing import Optional
+
+from excavator_description.kinematics import ExcavatorKinematics
+from excavator_interfaces.msg import ControlStatus, TeleopCommand
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from .operator_profile import OperatorProfile
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+NEWEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                    history=HistoryPolicy.KEEP_LAST)
+MARKER_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+READY_STATES = ('holding', 'done', 'rejected', 'teleop')
+
+
+class ScriptedOperator(Node):
+    """Sends the profile's TeleopCommands, one per joint state, until the dump is done."""
+
+    def __init__(self, side: str, seed: int, wait_marker: bool, settle: float, hold: float,
+                 subscribers: int = 1):
+        super().__init__('scripted_operator',
+                         parameter_overrides=[Parameter('use_sim_time', value=True)])
+        self.kin = ExcavatorKinematics()
+        self.profile = OperatorProfile(side, seed)
+        self.settle, self.hold = settle, hold
+        self.wait_marker = wait_marker
+        self.subscribers = subscribers
+        self.marker_seen = not wait_marker
+        self.control_state = ''
+        self.start: Optional[float] = None     # [s] sim time of the profile's t = 0
+        self.phase = ''
+        self.finished = False
+        self.failure = ''
+        self.pub = self.create_publisher(TeleopCommand, 'teleop/command', RELIABLE)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_state, NEWEST)
+        self.create_subscription(ControlStatus, 'control/status', self._on_status, LATCHED)
+        if wait_marker:
+            self.create_subscription(String, '/demo/marker', self._on_marker, MARKER_QOS)
+        self._index = None
+        p = self.profile
+        self.get_logger().info(
+            f'scripted operator, side {side}, seed {seed}: carry point ({p.carry_xy[0]:.2f}, '
+            f'{p.carry_xy[1]:.2f}, {p.carry_z:.2f}) m, dump to q {p.dump_q:.2f} rad; waiting '
+            'for joint states, control' + (" and the recorder's start marker"
+                                           if wait_marker else ''))
+
+    def _on_marker(self, msg: String) -> None:
+        if msg.data == 'start' and not self.marker_seen:
+            self.marker_seen = True
+            self.get_logger().info("the recorder's start marker is in")
+
+    def _on_status(self, msg: ControlStatus) -> None:
+        self.control_state = msg.state
+        if self.start is not None and msg.state in ('estop', 'watchdog') and not self.failure:
+            self.failure = f'control reports {msg.state}: {msg.message}'
+            self.get_logger().error(f'stopping: {self.failure}')
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        try:
+            self._step(msg)
+        except Exception as exc:  # noqa: BLE001 - say it and stop, do not drive blind
+            self.failure = f'operator step failed: {exc!r}'
+            self.get_logger().error(self.failure)
+
+    def _step(self, msg: JointState) -> None:
+        if self.finished or self.failure:
+            return
+        if self._index is None:
+            names = list(msg.name)
+            self._index = [names.index(j) for j in self.kin.joint_names]
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        q = np.array([msg.position[i] for i in self._index])
+        if self.start is None:
+            if self.marker_seen and self.control_state in READY_STATES and \
+                    self.pub.get_subscription_count() >= self.subscribers:
+                self.start = t + self.settle
+                self.get_logger().info(f'ready at t = {t:.2f} s; first move after '
+                                       f'{self.settle:g} s at rest')
+            return
+        if t < self.start:
+            return
+        cmd = self.profile.command(t - self.start, self.kin.fk(q))
+        if cmd.phase != self.phase:
+            self.phase = cmd.phase
+            pose = self.kin.fk(q)
+            self.get_logger().info(
+                f'{cmd.phase} at t = {t:.2f} s: pivot ({pose[0]:.2f}, {pose[1]:.2f}, '
+                f'{pose[2]:.2f}) m, q {pose[3]:.2f} rad')
+        out = TeleopCommand()
+        out.header.stamp = msg.header.stamp
+        out.header.frame_id = 'base_link'
+        out.mode = cmd.mode
+        out.velocity = np.asarray(cmd.velocity, dtype=float)
+        self.pub.publish(out)
+        if cmd.done and t - self.start - self.profile.done_time >= self.hold:
+            self.finished = True
+            self.get_logger().info(f'done at t = {t:.2f} s')
+
+
+def main(args=None) -> None:
+    argv = rclpy.utilities.remove_ros_args(sys.argv if args is None else args)[1:]
+    parser = argparse.ArgumentParser(
+        prog='scripted_operator', description='A deterministic stand-in for a person: loads '
+        'the truck through teleop/command (lift, swing, stop over the bed, dump).')
+    parser.add_argument('--side', choices=['left', 'right'], default='left',
+                        help="the truck's side (the simulator's default pose for that side)")
+    parser.add_argument('--seed', type=int, default=0, help='seed of every random choice')
+    parser.add_argument('--wait-marker', action='store_true',
+                        help="wait for the recorder's 'start' on /demo/marker before moving")
+    parser.add_argument('--wait-subscribers', type=int, default=1, metavar='N',
+                        help='wait for N subscribers of teleop/command (control is one)')
+    parser.add_argument('--settle', type=float, default=1.0,
+                        help='[s] of sim time at rest before the first move')
+    parser.add_argument('--hold', type=float, default=3.0,
+                        help='[s] of sim time of zero rates after the dump, before exiting')
+    parser.add_argument('--timeout', type=float, default=180.0,
+                        help='[s] of wall time before giving up')
+    opts = parser.parse_args(argv)
+    for name in ('settle', 'hold'):
+        if not 0.0 <= getattr(opts, name) <= 60.0:
+            parser.error(f'--{name} must be within [0, 60] s')
+    rclpy.init(args=args)
+    if not 0 <= opts.wait_subscribers <= 10:
+        parser.error('--wait-subscribers must be within [0, 10]')
+    node = ScriptedOperator(opts.side, opts.seed, opts.wait_marker, opts.settle, opts.hold,
+                            opts.wait_subscribers)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    code = 1
+    deadline = time.monotonic() + opts.timeout
+    try:
+        while not node.finished and not node.failure and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        if node.finished:
+            code = 0
+        elif not node.failure:
+            node.get_logger().error(f'not done after {opts.timeout:g} s of wall time (phase '
+                                    f'{node.phase or "not started"}, control '
+                                    f'{node.control_state or "not heard"})')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 130
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    sys.exit(code)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,128 @@
+#!/usr/bin/env bash
+# Make the shipped operator demonstrations bags/demo_load_left and bags/demo_load_right: for each
+# side, the real simulator (start_sim.sh --no-stereo --no-lasers; the truck at its default pose
+# for that side), control (start_control.sh), the real recorder (record_demo.sh, default topics,
+# --zstd) and the scripted operator, which drives through /teleop/command like a person at
+# teleop.sh: lift and swing over the bed, stop, open the bucket, stop. Everything is stopped
+# cleanly after each side. The operator is deterministic (seeded, sim time); the physics run is
+# not bit for bit (DDS timing, the payload's particles), so two runs differ by millimetres. The
+# simulator runs at real-time factor 1: about 30 s of wall time a side.
+#
+#   scripts/make_demo_bags.sh [--side left|right|both] [--seed-left N] [--seed-right N]
+#                             [--out DIR] [--force] [--keep-logs]
+#     --side        which bag(s) to make (default both)
+#     --seed-left   the operator's seed for the left load (default 1)
+#     --seed-right  the operator's seed for the right load (default 2)
+#     --out DIR     where the bags go (default <repo>/bags); DIR/demo_load_<side>
+#     --force       replace a bag that exists (otherwise refuse)
+#     --keep-logs   keep the processes' logs (their folder is printed) instead of deleting them
+# Uses ROS_DOMAIN_ID as set (scripts/env.sh's default otherwise): nothing else may run on it.
+set -euo pipefail
+HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+ROOT="$(cd "$HERE/.." && pwd)"
+sides=(left right); seed_left=1; seed_right=2; out="$ROOT/bags"; force=0; keep=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --side)
+      case "${2:-}" in left|right) sides=("$2") ;; both) sides=(left right) ;;
+        *) echo "make_demo_bags.sh: --side takes left, right or both" >&2; exit 2 ;; esac
+      shift ;;
+    --seed-left) seed_left="${2:?--seed-left needs a number}"; shift ;;
+    --seed-right) seed_right="${2:?--seed-right needs a number}"; shift ;;
+    --out) out="${2:?--out needs a directory}"; shift ;;
+    --force) force=1 ;;
+    --keep-logs) keep=1 ;;
+    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    *) echo "make_demo_bags.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
+  esac
+  shift
+done
+source "$HERE/env.sh"
+LIB="$ROOT/ros2_ws/install/excavator_control/lib/excavator_control"
+work="$(mktemp -d /tmp/make_demo_bags.XXXXXX)"
+PIDS=()
+
+log() { echo "[make_demo_bags] $*"; }
+
+start() {  # NAME CMD...: a child in a process group of its own, output into $work/NAME.log
+  local name="$1"; shift
+  setsid "$@" > "$work/$name.log" 2>&1 &
+  PIDS+=("$!")
+  eval "PID_$name=$!"
+}
+
+stop_pid() {  # PID [GRACE]: SIGTERM to its group, SIGKILL after GRACE s
+  local pid="$1" grace="${2:-15}" i
+  kill -0 "$pid" 2>/dev/null || return 0
+  kill -TERM -- "-$pid" 2>/dev/null || kill -TERM "$pid" 2>/dev/null || true
+  for ((i = 0; i < grace * 10; i++)); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+  if kill -0 "$pid" 2>/dev/null; then
+    log "process $pid did not stop in ${grace}s; killing it"
+    kill -KILL -- "-$pid" 2>/dev/null || kill -KILL "$pid" 2>/dev/null || true
+  fi
+  wait "$pid" 2>/dev/null || true
+}
+
+stop_all() {
+  local i
+  for ((i = ${#PIDS[@]} - 1; i >= 0; i--)); do stop_pid "${PIDS[$i]}"; done
+  PIDS=()
+}
+
+cleanup() {
+  stop_all
+  if [ "$keep" = 1 ]; then log "logs in $work"; else rm -rf "$work"; fi
+}
+trap cleanup EXIT
+trap 'exit 130' INT
+trap 'exit 143' TERM
+
+wait_log() {  # NAME WORDS TIMEOUT: wait until NAME's log has WORDS
+  local name="$1" words="$2" timeout="$3" i
+  for ((i = 0; i < timeout * 10; i++)); do
+    grep -q -- "$words" "$work/$name.log" 2>/dev/null && return 0
+    sleep 0.1
+  done
+  log "timed out after ${timeout}s waiting for '$words' from $name; its log:"
+  tail -n 30 "$work/$name.log" >&2 || true
+  return 1
+}
+
+make_one() {  # SIDE SEED
+  local side="$1" seed="$2" dest="$out/demo_load_$1" sim_args=(--no-stereo --no-lasers) rc=0
+  if [ -e "$dest" ] && [ "$force" != 1 ]; then
+    log "$dest exists; give --force to replace it"; return 1
+  fi
+  [ "$side" = right ] && sim_args+=(-p "truck_pose:=[1.0, -6.0, 0.0]")
+  log "$side: simulator, control, scripted operator (seed $seed), recorder on domain $ROS_DOMAIN_ID"
+  start sim "$HERE/start_sim.sh" "${sim_args[@]}"
+  start control "$HERE/start_control.sh"
+  wait_log control 'trajectory follower:' 90 || return 1
+  # The recorder first (its 'start' marker and the arm at rest open the bag), then the operator,
+  # which waits for control to hold the arm and for the recorder to subscribe to its commands
+  # (2 subscribers), and keeps the arm at rest for 1 s before it moves.
+  start recorder "$HERE/record_demo.sh" "$work/demo_load_$side" --zstd
+  wait_log recorder 'recording /joint_states' 60 || return 1
+  wait_log recorder 'recording /effort_controller/commands' 60 || return 1
+  start operator "$LIB/scripted_operator" --side "$side" --seed "$seed" --wait-subscribers 2
+  wait "$PID_operator" || rc=$?
+  if [ "$rc" != 0 ]; then
+    log "the scripted operator failed ($rc); its log:"; tail -n 20 "$work/operator.log" >&2
+    return 1
+  fi
+  sleep 0.5  # the last zero commands and the arm at rest go into the bag
+  stop_pid "$PID_recorder" 20
+  stop_all
+  grep -v '^\[' "$work/recorder.log" | sed 's/^/  /' || true
+  rm -rf "$dest"
+  mkdir -p "$out"
+  mv "$work/demo_load_$side" "$dest"
+  log "$side: $dest ($(du -sh "$dest" | cut -f1))"
+  sed -n 's/^\(\[INFO\] \[[0-9.]*\] \[scripted_operator\]: \)//p' "$work/operator.log" \
+    | sed 's/^/  operator: /'
+}
+
+for side in "${sides[@]}"; do
+  seed="$seed_left"; [ "$side" = right ] && seed="$seed_right"
+  make_one "$side" "$seed" || { log "$side failed"; exit 1; }
+done
