@@ -1,16 +1,68 @@
 #!/usr/bin/env bash
-# The main job. Until the autonomous load (planner, control, perception) lands, it sets up, starts
-# the simulator headless (physics, lasers, stereo) and prints what it publishes over 5 s of sim
-# time; then it ends every process it started.
-#   scripts/run_demo.sh [--duration S]
+# The main job: one autonomous truck load in simulation, from the shipped demonstrations.
+# It sets up (first run only takes long), starts the graph as separate processes (simulator,
+# perception, planner, control, and a recorder of every topic), learns the primitives from
+# bags/ if the library lacks them, runs the load, prints a summary and writes its outputs; then
+# it ends every process it started. Exit status 0 only if the load succeeded.
+#
+#   scripts/run_demo.sh [--out DIR] [--truck X Y YAW] [--primitive NAME] [--library DIR]
+#                       [--demo-left BAG] [--demo-right BAG] [--no-record] [--no-video]
+#     --out DIR        outputs (default runs/demo_<date>): summary.txt/json, paths.png, run.gif,
+#                      bag/ (MCAP of every topic), logs/ (each process's log)
+#     --truck X Y YAW  the truck's pose in base_link [m, m, rad] (default 1.0 6.0 0.0)
+#     --primitive N    use this library entry instead of choosing by the truck's side
+#     --library DIR    the DMP library (default <repo>/library)
+#     --demo-left/right BAG  demonstrations to learn from when the library lacks them
 set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
-duration=5
-[ "${1:-}" = "--duration" ] && duration="$2"
-bash "$HERE/setup.sh"
+ROOT="$(cd "$HERE/.." && pwd)"
+out="$ROOT/runs/demo_$(date +%Y%m%d_%H%M%S)"; truck=(1.0 6.0 0.0); library="$ROOT/library"
+record=1; demo_args=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --out) out="$(realpath -m "$2")"; shift ;;
+    --truck) truck=("$2" "$3" "$4"); shift 3 ;;
+    --primitive) demo_args+=(--primitive "$2"); shift ;;
+    --library) library="$(realpath -m "$2")"; shift ;;
+    --demo-left) demo_args+=(--demo-left "$(realpath -m "$2")"); shift ;;
+    --demo-right) demo_args+=(--demo-right "$(realpath -m "$2")"); shift ;;
+    --no-record) record=0 ;;
+    --no-video) demo_args+=(--no-video) ;;
+    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    *) echo "run_demo.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
+  esac
+  shift
+done
+echo "[demo] setup"
+bash "$HERE/setup.sh" | sed 's/^/  /'
 source "$HERE/env.sh"
-"$HERE/start_sim.sh" > "${TMPDIR:-/tmp}/excavator_sim_$$.log" 2>&1 &
-sim=$!
-trap 'kill -TERM $sim 2>/dev/null; wait $sim 2>/dev/null' EXIT INT TERM
-echo "[demo] simulator started (log: ${TMPDIR:-/tmp}/excavator_sim_$$.log); listening ${duration} s of sim time"
-"$HERE/../ros2_ws/install/excavator_sim/lib/excavator_sim/topic_monitor" --duration "$duration"
+source "$HERE/lib/procs.sh"
+mkdir -p "$out"
+export PROCS_LOG_DIR="$out/logs"
+BIN="$ROOT/ros2_ws/install"
+trap 'procs_stop; exit 130' INT
+trap 'procs_stop; exit 143' TERM
+echo "[demo] starting the graph (logs in $PROCS_LOG_DIR)"
+procs_start sim "$HERE/start_sim.sh" -p "truck_pose:=[${truck[0]}, ${truck[1]}, ${truck[2]}]"
+procs_start perception "$HERE/start_perception.sh"
+procs_start planner "$HERE/start_planner.sh" --library "$library"
+procs_start control "$HERE/start_control.sh"
+if ! "$BIN/excavator_bringup/lib/excavator_bringup/wait_ready" --timeout 120 \
+    --topic /clock --topic /joint_states --topic /scan/upper --topic /scan/lower \
+    --topic /stereo/left/image_raw --topic /control/status \
+    --service /dmp_planner/plan_load --service /mujoco_sim/reset; then
+  echo "[demo] the graph did not come up; see $PROCS_LOG_DIR" >&2
+  procs_stop; exit 1
+fi
+echo "[demo] graph ready"
+if [ "$record" = 1 ]; then
+  procs_start recorder "$HERE/record_demo.sh" "$out/bag" --all --zstd
+fi
+rc=0
+"$BIN/excavator_bringup/lib/excavator_bringup/demo" --out "$out" ${demo_args[@]+"${demo_args[@]}"} \
+  || rc=$?
+echo "[demo] stopping the graph"
+procs_stop
+[ "$record" = 1 ] && tail -n 3 "$PROCS_LOG_DIR/recorder.log" 2>/dev/null | sed 's/^/  /'
+echo "[demo] outputs: $out"
+exit "$rc"

@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# N autonomous loads against random trucks (default 20), from a seed that it prints, with a
+# table (evaluation.md, evaluation.json) and a plot (evaluation.png). Runs without a person.
+#   scripts/evaluate.sh [N] [--seed S] [--out DIR] [--library DIR]
+set -euo pipefail
+HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+ROOT="$(cd "$HERE/.." && pwd)"
+n=20; seed=(); out="$ROOT/runs/eval_$(date +%Y%m%d_%H%M%S)"; library="$ROOT/library"
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --seed) seed=(--seed "$2"); shift ;;
+    --out) out="$(realpath -m "$2")"; shift ;;
+    --library) library="$(realpath -m "$2")"; shift ;;
+    -h|--help) sed -n '2,4p' "$0"; exit 0 ;;
+    [0-9]*) n="$1" ;;
+    *) echo "evaluate.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
+  esac
+  shift
+done
+source "$HERE/env.sh"
+source "$HERE/lib/procs.sh"
+mkdir -p "$out"
+export PROCS_LOG_DIR="$out/logs"
+BIN="$ROOT/ros2_ws/install"
+trap 'procs_stop; exit 130' INT
+trap 'procs_stop; exit 143' TERM
+procs_start sim "$HERE/start_sim.sh"
+procs_start perception "$HERE/start_perception.sh"
+procs_start planner "$HERE/start_planner.sh" --library "$library"
+procs_start control "$HERE/start_control.sh"
+"$BIN/excavator_bringup/lib/excavator_bringup/wait_ready" --timeout 120 --topic /clock \
+  --topic /control/status --service /dmp_planner/plan_load --service /mujoco_sim/reset \
+  || { echo "[evaluate] the graph did not come up; see $PROCS_LOG_DIR" >&2; procs_stop; exit 1; }
+rc=0
+"$BIN/excavator_bringup/lib/excavator_bringup/evaluate" --n "$n" --out "$out" \
+  ${seed[@]+"${seed[@]}"} || rc=$?
+procs_stop
+echo "[evaluate] outputs: $out"
+exit "$rc"
