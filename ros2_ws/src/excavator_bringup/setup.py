@@ -23,6 +23,7 @@ setup(
         'console_scripts': [
             'wait_ready = excavator_bringup.ready:main',
             'demo = excavator_bringup.demo:main',
+            'evaluate = excavator_bringup.evaluate:main',
         ],
     },
 )

@@ -12,6 +12,11 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>excavator_interfaces</exec_depend>
   <exec_depend>excavator_description</exec_depend>
+  <exec_depend>excavator_sim</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <!-- From pip (requirements.txt): opencv-python-headless (SGBM), open3d (RANSAC, ICP). -->
+  <exec_depend>python3-opencv</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

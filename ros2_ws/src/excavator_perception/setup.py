@@ -21,6 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'estimator_node = excavator_perception.estimator_node:main',
         ],
     },
 )

@@ -1,0 +1,143 @@
+"""N autonomous loads against random trucks, with a table and a plot.
+
+    evaluate [--n 20] [--seed S] --out DIR
+
+The graph must be running (scripts/evaluate.sh starts it). For each load the simulator is reset
+(full bucket, arm at its start pose) and the truck is put at a random pose within reach on either
+side: its centre 4.5 to 7.0 m to the side of the machine (|y|), -1.0 to 2.5 m along it (x), yaw
+within +-20 deg of parallel to the machine. Then one load runs as in the main job.
+"""
+import argparse
+import json
+import math
+from pathlib import Path
+import sys
+import threading
+import time
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from .demo import default_bag
+from .load_run import LoadRunner, RunConfig
+from .metrics import pose_error, summarize, Thresholds
+
+
+def random_truck(rng: np.random.Generator):
+    side = rng.choice([-1.0, 1.0])
+    return (float(rng.uniform(-1.0, 2.5)), float(side * rng.uniform(4.5, 7.0)),
+            float(math.radians(rng.uniform(-20.0, 20.0))))
+
+
+def progress(i: int, n: int, ok: int, width: int = 30) -> str:
+    done = int(width * i / n)
+    return f'[{"#" * done}{"." * (width - done)}] {i}/{n} loads, {ok} succeeded'
+
+
+def write_report(out: Path, rows, seed: int, wall: float) -> str:
+    ok = [r for r in rows if r['success']]
+    lines = [f'# Evaluation: {len(rows)} loads, seed {seed}', '',
+             f'Success: {len(ok)}/{len(rows)} ({100.0 * len(ok) / max(1, len(rows)):.0f} %). '
+             f'Wall time {wall / 60:.1f} min.', '',
+             '| # | truck x, y [m], yaw [deg] | side | ok | failed step | delivered | spilled | '
+             'cycle [s] | tracking RMS [cm] | clearance [m] | final err [cm] | truck est. err '
+             '[cm] |', '|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|']
+    for i, r in enumerate(rows):
+        t = r['truck_true']
+        lines.append(
+            f'| {i} | {t[0]:.2f}, {t[1]:.2f}, {math.degrees(t[2]):.1f} | {r["side"]} | '
+            f'{"yes" if r["success"] else "no"} | {r["failed_step"] or "-"} | '
+            f'{100 * r["delivered"]:.0f} % | {100 * r["spilled"]:.0f} % | '
+            f'{r["cycle_time"]:.2f} | {100 * r["tracking_rms"]:.1f} | '
+            f'{r["least_clearance"]:.3f} | {100 * r["final_error"]:.1f} | '
+            f'{100 * r["truck_error"]:.1f} |')
+    lines += ['', '| figure | median | 5 % | 95 % | min | max | n |',
+              '|---|---:|---:|---:|---:|---:|---:|']
+    for key, scale, unit in (('delivered', 100, '%'), ('spilled', 100, '%'),
+                             ('cycle_time', 1, 's'), ('tracking_rms', 100, 'cm'),
+                             ('least_clearance', 1, 'm'), ('final_error', 100, 'cm'),
+                             ('truck_error', 100, 'cm')):
+        s = summarize([r[key] for r in rows])
+        lines.append(f'| {key} [{unit}] | {s["median"] * scale:.2f} | {s["p5"] * scale:.2f} | '
+                     f'{s["p95"] * scale:.2f} | {s["min"] * scale:.2f} | '
+                     f'{s["max"] * scale:.2f} | {s["n"]} |')
+    failures = [(i, r) for i, r in enumerate(rows) if not r['success']]
+    if failures:
+        lines += ['', '## Failures', '']
+        lines += [f'- load {i}: {r["failed_step"]}: {"; ".join(r["reasons"])}'
+                  for i, r in failures]
+    text = '\n'.join(lines) + '\n'
+    (out / 'evaluation.md').write_text(text)
+    (out / 'evaluation.json').write_text(json.dumps({'seed': seed, 'loads': rows}, indent=1))
+    return text
+
+
+def plot_report(out: Path, rows) -> Path:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4))
+    for ax, (key, scale, label) in zip(axes, (('delivered', 100, 'delivered [%]'),
+                                              ('cycle_time', 1, 'cycle time [s]'),
+                                              ('tracking_rms', 100, 'tracking RMS [cm]'),
+                                              ('least_clearance', 1, 'least clearance [m]'))):
+        v = [r[key] * scale for r in rows if math.isfinite(r[key])]
+        ax.hist(v, bins=10, color='tab:blue', alpha=0.8)
+        ax.set(xlabel=label, ylabel='loads')
+        ax.grid(alpha=0.3)
+    fig.suptitle(f'{sum(r["success"] for r in rows)}/{len(rows)} loads succeeded')
+    fig.tight_layout()
+    path = out / 'evaluation.png'
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--n', type=int, default=20, help='number of loads')
+    ap.add_argument('--seed', type=int, default=None, help='default: from the clock, printed')
+    ap.add_argument('--out', required=True, help='output folder')
+    ns = ap.parse_args(argv)
+    seed = ns.seed if ns.seed is not None else int(time.time()) % 100000
+    print(f'[evaluate] {ns.n} loads, seed {seed}', flush=True)
+    rng = np.random.default_rng(seed)
+    out = Path(ns.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rclpy.init()
+    node = rclpy.create_node('load_evaluation', parameter_overrides=[
+        rclpy.parameter.Parameter('use_sim_time', rclpy.parameter.Parameter.Type.BOOL, True)])
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    spin = threading.Thread(target=ex.spin, daemon=True)
+    spin.start()
+    rows = []
+    wall0 = time.monotonic()
+    quiet = []
+    try:
+        runner = LoadRunner(node, RunConfig(record_states=False), Thresholds(),
+                            log=quiet.append)
+        runner.ensure_library({'left': default_bag('left'), 'right': default_bag('right')})
+        for i in range(ns.n):
+            truck = random_truck(rng)
+            runner.reset(truck)
+            m = runner.run()
+            row = m.to_dict()
+            row['truck_true'] = list(truck)
+            row['truck_error'] = pose_error(truck, m.truck_estimate)['position']
+            rows.append(row)
+            print(progress(i + 1, ns.n, sum(r['success'] for r in rows)), flush=True)
+    finally:
+        ex.shutdown()
+        spin.join(2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    text = write_report(out, rows, seed, time.monotonic() - wall0)
+    plot_report(out, rows)
+    print(text)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,39 @@
+# Parameters of the truck_pose_estimator node. Units in brackets; see the node's descriptors
+# (excavator_perception/estimator_node.py) for every parameter and its range.
+truck_pose_estimator:
+  ros__parameters:
+    use_sim_time: true
+    base_frame: base_link
+    use_lasers: true
+    use_stereo: true
+    scan_topics: [scan/upper, scan/lower]
+    rate: 20.0               # [Hz] of sim time, laser estimates (the scans come at 40 Hz)
+    max_latency: 0.1         # [s] wall: scans that waited longer are dropped
+    scan_timeout: 0.5        # [s] sim: then stereo estimates are published on their own
+    stereo_rate: 5.0         # [Hz] of sim time, at most
+    stereo_skip_out_of_view: true  # while the lasers put the truck outside the cameras' view
+    stereo_max_age: 1.0      # [s] sim: older stereo estimates are not fused
+    prior_max_age: 2.0       # [s] sim: older estimates no longer seed the fit
+    left_camera: stereo_left     # cameras of excavator_description's model
+    right_camera: stereo_right
+    publish_points: true
+    points_voxel: 0.05       # [m]
+    self_filter_margin: 0.15 # [m]
+    ground_height: 0.3       # [m]
+    max_range: 20.0          # [m]
+    num_disparities: 96      # [px] nearest stereo depth fx*B/96 = 1.7 m
+    block_size: 5            # [px]
+    max_depth: 16.0          # [m]
+    stereo_threads: 1
+    laser_min_fitness: 0.85  # share of the cluster's points within 5 cm of the model
+    laser_max_rmse: 0.03     # [m]
+    stereo_min_fitness: 0.8  # share within 15 cm
+    stereo_max_rmse: 0.09    # [m]
+    max_position_std: 0.25   # [m] a less certain fit is not reported
+    max_yaw_std: 0.06        # [rad]
+    q_dump: 0.8              # [rad] bucket pitch at the dump goal (0.8: all of the load leaves)
+    clearance: 0.5           # [m] bucket's lowest point over the walls' top
+    min_clearance: 0.25      # [m]
+    max_raise: 1.0           # [m]
+    max_shift: 1.0           # [m]
+    stats_period: 10.0       # [s] wall, rate/latency log line

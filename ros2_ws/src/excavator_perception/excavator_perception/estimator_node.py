@@ -1,0 +1,676 @@
+"""The `truck_pose_estimator` node: the dump truck's pose and the dump goal from the sensors.
+
+Subscribes (relative names, sensor-data QoS): scan/upper and scan/lower (the `scan_topics`
+parameter), stereo/{left,right}/image_raw and camera_info, joint_states. Never reads
+sim/truck_pose (ground truth, for evaluation only).
+Publishes:
+  stereo/points     sensor_msgs/PointCloud2 (base_link, voxel-filtered, x y z rgb)
+  truck/pose        geometry_msgs/PoseWithCovarianceStamped, RELIABLE + TRANSIENT_LOCAL depth 1
+  truck/load_goal   excavator_interfaces/LoadGoal, RELIABLE + TRANSIENT_LOCAL depth 1
+  ~/lasers/pose, ~/stereo/pose   each sensor's own estimate (same type; for evaluation)
+
+Threads. The executor only stores messages. A laser thread takes the newest set of scans (one
+per scan topic with the same stamp), at most `rate` times a second of sim time, fits the truck
+and publishes at once, stamped with the scans' stamp. A stereo thread, at a lower OS priority,
+takes the newest image pair only (older ones are dropped), makes the cloud, fits, and keeps its
+estimate for the laser thread to fuse while it is fresh (`stereo_max_age`). When no laser
+estimate has been published for `scan_timeout` of sim time (lasers off, silent or not seeing the
+truck), the stereo thread publishes its own. OpenCV's and open3d's heavy calls release Python's
+GIL, so the stereo work does not hold up the lasers.
+
+When no truck is seen, or the fit fails a check, nothing is published (the latched messages
+keep their old stamps: a reader sees them age) and the reason is logged, throttled.
+"""
+import math
+import os
+import threading
+import time
+from typing import Dict, List, Optional, Tuple
+
+from builtin_interfaces.msg import Time
+from excavator_interfaces.msg import LoadGoal
+from excavator_sim.params import declare, length_check, Param
+from geometry_msgs.msg import PoseWithCovarianceStamped
+import numpy as np
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile
+from rclpy.qos import ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan, PointCloud2, PointField
+
+from .goal import GoalConfig, GoalPlanner
+from .laser import Beams, check_ranges, check_scan, scan_beams
+from .machine import JointHistory, joints_from_state, MachineModel
+from .stereo import camera_from_info, cloud_fields, image_to_gray, MatcherConfig
+from .stereo import footprint_in_view, stereo_cloud, StereoMatcher
+from .truck import Estimate, fuse, laser_config, stereo_config, TruckFitter
+from .truck_model import TruckModel
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     history=HistoryPolicy.KEEP_LAST)
+SENSOR = qos_profile_sensor_data
+# Roll and pitch are not estimated: the truck stands on the flat site. Their variance [rad^2]
+# in the 6x6 covariance says how far from flat it may be.
+TILT_VAR = math.radians(1.0) ** 2
+
+
+def stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def to_stamp(t: float) -> Time:
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class Stats:
+    """Counts and wall latencies [s] of one kind of output, for the periodic log line."""
+
+    def __init__(self):
+        self.latencies: List[float] = []
+        self.count = 0
+        self.rejected = 0
+        self.dropped = 0
+        self.skipped = 0
+
+    def line(self, name: str, period: float) -> str:
+        lat = np.array(self.latencies) * 1e3
+        text = (f'{name}: {self.count} estimates ({self.count / period:.1f} /s), '
+                f'{self.rejected} fits rejected, {self.dropped} inputs dropped')
+        if self.skipped:
+            text += f', {self.skipped} skipped (truck out of view)'
+        if lat.size:
+            text += (f', latency p50 {np.percentile(lat, 50):.0f} ms, p95 '
+                     f'{np.percentile(lat, 95):.0f} ms, max {lat.max():.0f} ms')
+        return text
+
+    def reset(self) -> None:
+        self.__init__()
+
+
+class EstimatorNode(Node):
+    """A thin layer over the perception cores."""
+
+    def __init__(self, **kwargs):
+        super().__init__('truck_pose_estimator', parameter_overrides=[
+            Parameter('use_sim_time', Parameter.Type.BOOL, True)], **kwargs)
+        p = declare(self, [
+            Param('base_frame', 'base_link', "frame of the outputs (the machine's base)"),
+            Param('use_lasers', True, 'use the planar lasers', read_only=True),
+            Param('use_stereo', True, 'use the stereo camera', read_only=True),
+            Param('scan_topics', ['scan/upper', 'scan/lower'], 'laser scan topics; each '
+                  "scan's frame_id names its site in the description model", read_only=True),
+            Param('rate', 20.0, 'highest rate of laser estimates, in sim time', 'Hz', 0.5,
+                  100.0),
+            Param('max_latency', 0.1, 'scans that waited longer than this (wall time) before '
+                  'the laser thread got to them are dropped', 's', 0.01, 5.0),
+            Param('scan_sync', 0.02, 'wall time to wait for the other scans of a stamp', 's',
+                  0.0, 0.5),
+            Param('scan_timeout', 0.5, 'sim time without a laser estimate after which stereo '
+                  'estimates are published on their own', 's', 0.05, 10.0),
+            Param('stereo_rate', 5.0, 'highest rate of stereo processing, in sim time', 'Hz',
+                  0.1, 30.0),
+            Param('stereo_skip_out_of_view', True, 'skip stereo pairs while a fresh laser '
+                  "estimate puts the whole truck outside the cameras' view"),
+            Param('stereo_max_age', 1.0, 'a stereo estimate older than this (sim time) is not '
+                  'fused with a laser estimate', 's', 0.0, 10.0),
+            Param('prior_max_age', 2.0, 'a previous estimate older than this (sim time) no '
+                  'longer seeds a fit; the fit then searches from scratch', 's', 0.0, 60.0),
+            Param('left_camera', 'stereo_left', 'left camera of the description model',
+                  read_only=True),
+            Param('right_camera', 'stereo_right', 'right camera of the description model',
+                  read_only=True),
+            Param('publish_points', True, 'publish stereo/points'),
+            Param('points_voxel', 0.05, 'voxel size of the stereo cloud', 'm', 0.01, 1.0),
+            Param('self_filter_margin', 0.15, "points this close to the machine's own geoms "
+                  'are the machine', 'm', 0.0, 1.0),
+            Param('image_mask_margin', 0.1, "growth of the arm's outline when it is masked "
+                  'out of the images', 'm', 0.0, 1.0),
+            Param('ground_height', 0.3, 'points at or below this height are ground', 'm', 0.0,
+                  1.0),
+            Param('max_range', 20.0, 'points farther from the swing axis are ignored', 'm',
+                  2.0, 60.0),
+            Param('num_disparities', 96, 'SGBM disparity range (multiple of 16)', 'px', 16,
+                  256, check=lambda v: None if v % 16 == 0 else 'must be a multiple of 16'),
+            Param('block_size', 5, 'SGBM window (odd)', 'px', 1, 21,
+                  check=lambda v: None if v % 2 == 1 else 'must be odd'),
+            Param('min_contrast', 0.5, 'mean |dI/dx| in a 7x7 window below which a pixel is '
+                  'textureless', 'grey levels/px', 0.0, 50.0),
+            Param('max_depth', 16.0, 'stereo points farther from the camera are ignored', 'm',
+                  2.0, 100.0),
+            Param('stereo_threads', 1, 'OpenCV threads (0: its default)', '', 0, 16,
+                  read_only=True),
+            Param('laser_min_fitness', 0.85, "share of a cluster's laser points that must fit",
+                  '', 0.0, 1.0),
+            Param('laser_max_rmse', 0.03, 'largest inlier RMS of a laser fit', 'm', 0.001,
+                  1.0),
+            Param('stereo_min_fitness', 0.8, "share of a cluster's stereo points that must "
+                  'fit', '', 0.0, 1.0),
+            Param('stereo_max_rmse', 0.09, 'largest inlier RMS of a stereo fit', 'm', 0.001,
+                  1.0),
+            Param('max_position_std', 0.25, 'a fit whose position std is larger is not '
+                  'reported', 'm', 0.001, 10.0),
+            Param('max_yaw_std', 0.06, 'a fit whose yaw std is larger is not reported', 'rad',
+                  1e-4, 1.0),
+            Param('q_dump', 0.8, 'bucket pitch at the dump goal (0.8: all of the load has '
+                  'left the bucket)', 'rad', 0.0, math.pi),
+            Param('clearance', 0.5, "the bucket's lowest point over the bed walls' top",
+                  'm', 0.0, 3.0),
+            Param('min_clearance', 0.25, 'least clearance tried when the goal is out of reach',
+                  'm', 0.0, 3.0),
+            Param('max_raise', 1.0, 'most extra clearance tried when out of reach', 'm', 0.0,
+                  3.0),
+            Param('max_shift', 1.0, "most the dump point may move off the bed's centre", 'm',
+                  0.0, 3.0),
+            Param('stats_period', 10.0, 'wall time between the rate/latency log lines (0: '
+                  'never)', 's', 0.0, 3600.0),
+            Param('thread_niceness', 5, "how much lower the stereo thread's OS priority is",
+                  '', 0, 19, read_only=True),
+            Param('joint_timeout', 0.1, 'a sensor stamp this much newer than the newest joint '
+                  'state still uses it', 's', 0.0, 1.0),
+            Param('fuse_gate', 16.3, 'Mahalanobis^2 above which lasers and stereo disagree',
+                  '', 1.0, 1000.0),
+            Param('truck_model_spacing', [0.01, 0.04], 'model sample spacing: laser outline, '
+                  'stereo surface', 'm', check=length_check(2)),
+        ])
+        self.p = p
+        self.base_frame = p['base_frame']
+        self.rate = p['rate']
+        self.stereo_rate = p['stereo_rate']
+        self.add_post_set_parameters_callback(self._on_params)
+        if not (p['use_lasers'] or p['use_stereo']):
+            raise ValueError('use_lasers and use_stereo are both false: nothing to estimate '
+                             'from')
+        if not p['scan_topics'] and p['use_lasers']:
+            raise ValueError('scan_topics is empty; name at least one scan topic or set '
+                             'use_lasers:=false')
+        fit_common = dict(ground_height=p['ground_height'], max_range=p['max_range'],
+                          max_position_std=p['max_position_std'], max_yaw_std=p['max_yaw_std'])
+        self.laser_cfg = laser_config(min_fitness=p['laser_min_fitness'],
+                                      max_rmse=p['laser_max_rmse'],
+                                      **fit_common)
+        self.stereo_cfg = stereo_config(min_fitness=p['stereo_min_fitness'],
+                                        max_rmse=p['stereo_max_rmse'], **fit_common)
+        spacing = p['truck_model_spacing']
+        self.laser_cfg.icp_stages = tuple(
+            (d, v, max(s, spacing[0])) for d, v, s in self.laser_cfg.icp_stages)
+        self.stereo_cfg.icp_stages = tuple(
+            (d, v, max(s, spacing[1])) for d, v, s in self.stereo_cfg.icp_stages)
+        # One model instance per thread: MuJoCo data and pinocchio buffers are not shared.
+        self.laser_machine = MachineModel()
+        self.stereo_machine = MachineModel()
+        self.laser_fitter = TruckFitter(TruckModel(), self.laser_cfg, 'lasers')
+        self.stereo_fitter = TruckFitter(TruckModel(), self.stereo_cfg, 'stereo')
+        self.goal_planner = GoalPlanner(GoalConfig(
+            q_dump=p['q_dump'], clearance=p['clearance'], min_clearance=p['min_clearance'],
+            max_raise=p['max_raise'], max_shift=p['max_shift']), truck=self.laser_fitter.model)
+        self.wall_top = self.laser_fitter.model.wall_top
+        for cam in (p['left_camera'], p['right_camera']):
+            self.laser_machine.optical_pose(cam)  # raises with the reason if it is missing
+        self.matcher = StereoMatcher(MatcherConfig(
+            num_disparities=p['num_disparities'], block_size=p['block_size'],
+            min_contrast=p['min_contrast'], max_depth=p['max_depth'],
+            threads=p['stereo_threads']))
+
+        self.lock = threading.Lock()           # the inputs below
+        self.pub_lock = threading.Lock()       # fusion, goal, publication
+        self.joints = JointHistory(max_extrapolation=p['joint_timeout'])
+        self._scans: Dict[float, Dict[str, Tuple[LaserScan, float]]] = {}
+        self._images: Dict[str, Tuple[Image, float]] = {}
+        self._infos: Dict[str, CameraInfo] = {}
+        self._scan_cv = threading.Condition(self.lock)
+        self._image_cv = threading.Condition(self.lock)
+        self._stop = False
+        self._warned: Dict[str, float] = {}
+        self.laser_prior: Optional[Estimate] = None
+        self.stereo_prior: Optional[Estimate] = None
+        self.stereo_est: Optional[Estimate] = None
+        self.last_published: Optional[Estimate] = None
+        self.last_laser_publish = -math.inf    # sim time of the last laser-driven estimate
+        self.last_laser_t = -math.inf
+        self.last_stereo_t = -math.inf
+        self.stats = {'lasers': Stats(), 'stereo': Stats()}
+        self._stats_t = time.monotonic()
+
+        self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, 'truck/pose', LATCHED)
+        self.goal_pub = self.create_publisher(LoadGoal, 'truck/load_goal', LATCHED)
+        self.sensor_pubs = {
+            'lasers': self.create_publisher(PoseWithCovarianceStamped, '~/lasers/pose',
+                                            LATCHED),
+            'stereo': self.create_publisher(PoseWithCovarianceStamped, '~/stereo/pose',
+                                            LATCHED)}
+        self.points_pub = self.create_publisher(PointCloud2, 'stereo/points', SENSOR)
+        self.create_subscription(JointState, 'joint_states', self._on_joints, SENSOR)
+        self.scan_topics = list(p['scan_topics']) if p['use_lasers'] else []
+        for topic in self.scan_topics:
+            self.create_subscription(LaserScan, topic,
+                                     lambda msg, t=topic: self._on_scan(t, msg), SENSOR)
+        image_qos = QoSProfile(depth=2, reliability=ReliabilityPolicy.BEST_EFFORT,
+                               history=HistoryPolicy.KEEP_LAST)
+        if p['use_stereo']:
+            for side in ('left', 'right'):
+                self.create_subscription(Image, f'stereo/{side}/image_raw',
+                                         lambda msg, s=side: self._on_image(s, msg), image_qos)
+                self.create_subscription(CameraInfo, f'stereo/{side}/camera_info',
+                                         lambda msg, s=side: self._on_info(s, msg), SENSOR)
+        self._threads = []
+        if self.scan_topics:
+            self._threads.append(threading.Thread(target=self._laser_loop, name='lasers',
+                                                  daemon=True))
+        if p['use_stereo']:
+            self._threads.append(threading.Thread(target=self._stereo_loop, name='stereo',
+                                                  daemon=True))
+        for th in self._threads:
+            th.start()
+        if p['stats_period'] > 0.0:
+            self.create_timer(p['stats_period'], self._log_stats,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        sources = []
+        if self.scan_topics:
+            sources.append(f'{", ".join(self.scan_topics)} at up to {self.rate:g} Hz')
+        if p['use_stereo']:
+            sources.append(f'stereo at up to {self.stereo_rate:g} Hz')
+        self.get_logger().info(f'estimating the truck from {" and ".join(sources)} (sim time); '
+                               f'outputs in {self.base_frame}')
+
+    # --- parameters -----------------------------------------------------------------------------
+    def _on_params(self, changes) -> None:
+        for change in changes:
+            if change.name == 'rate':
+                self.rate = float(change.value)
+            elif change.name == 'stereo_rate':
+                self.stereo_rate = float(change.value)
+            elif change.name in self.p:
+                self.p[change.name] = change.value
+
+    # --- warnings ---------------------------------------------------------------------------
+    def warn(self, key: str, text: str, period: float = 5.0) -> None:
+        """Warn at most once per `period` [s] of wall time for each kind of problem."""
+        now = time.monotonic()
+        if now - self._warned.get(key, -math.inf) >= period:
+            self._warned[key] = now
+            self.get_logger().warning(text)
+
+    def note(self, key: str, text: str, period: float = 5.0) -> None:
+        now = time.monotonic()
+        if now - self._warned.get(key, -math.inf) >= period:
+            self._warned[key] = now
+            self.get_logger().info(text)
+
+    def _log_stats(self) -> None:
+        now = time.monotonic()
+        period = max(now - self._stats_t, 1e-6)
+        self._stats_t = now
+        used = (['lasers'] if self.scan_topics else []) + \
+            (['stereo'] if self.p['use_stereo'] else [])
+        self.get_logger().info('; '.join(self.stats[k].line(k, period) for k in used))
+        for s in self.stats.values():
+            s.reset()
+
+    # --- callbacks: store only ------------------------------------------------------------------
+    def _on_joints(self, msg: JointState) -> None:
+        try:
+            q = joints_from_state(msg.name, msg.position)
+            if q is None or not np.all(np.isfinite(q)):
+                self.warn('joints', 'joint_states without finite positions of swing_joint, '
+                          'boom_joint, stick_joint and bucket_joint; ignored (names: '
+                          f'{list(msg.name)})')
+                return
+            with self.lock:
+                self.joints.add(stamp_s(msg.header.stamp), q)
+        except Exception as exc:  # noqa: BLE001 - never let a callback raise
+            self.warn('joints-exc', f'joint_states message ignored: {exc}')
+
+    def _on_scan(self, topic: str, msg: LaserScan) -> None:
+        try:
+            t = stamp_s(msg.header.stamp)
+            with self._scan_cv:
+                self._scans.setdefault(t, {})[topic] = (msg, time.monotonic())
+                while len(self._scans) > 8:
+                    del self._scans[min(self._scans)]
+                self._scan_cv.notify()
+        except Exception as exc:  # noqa: BLE001
+            self.warn('scan-exc', f'{topic} message ignored: {exc}')
+
+    def _on_image(self, side: str, msg: Image) -> None:
+        try:
+            with self._image_cv:
+                self._images[side] = (msg, time.monotonic())
+                self._image_cv.notify()
+        except Exception as exc:  # noqa: BLE001
+            self.warn('image-exc', f'stereo/{side}/image_raw message ignored: {exc}')
+
+    def _on_info(self, side: str, msg: CameraInfo) -> None:
+        try:
+            with self.lock:
+                self._infos[side] = msg
+        except Exception as exc:  # noqa: BLE001
+            self.warn('info-exc', f'stereo/{side}/camera_info message ignored: {exc}')
+
+    # --- the laser thread -------------------------------------------------------------------
+    def _next_scans(self) -> Optional[Tuple[float, Dict[str, Tuple[LaserScan, float]]]]:
+        """Wait for the newest complete set of scans; None when stopping."""
+        with self._scan_cv:
+            while not self._stop:
+                now = time.monotonic()
+                ready = None
+                for t in sorted(self._scans, reverse=True):
+                    group = self._scans[t]
+                    first = min(a for _, a in group.values())
+                    if len(group) == len(self.scan_topics) or \
+                            now - first >= self.p['scan_sync']:
+                        ready = t
+                        break
+                if ready is not None:
+                    group = self._scans.pop(ready)
+                    dropped = [t for t in self._scans if t < ready]
+                    for t in dropped:
+                        del self._scans[t]
+                    self.stats['lasers'].dropped += len(dropped)
+                    return ready, group
+                self._scan_cv.wait(0.01 if self._scans else 0.2)
+        return None
+
+    def _laser_loop(self) -> None:
+        while True:
+            item = self._next_scans()
+            if item is None:
+                return
+            t, group = item
+            try:
+                self._laser_step(t, group)
+            except Exception as exc:  # noqa: BLE001 - keep estimating; say what went wrong
+                if not rclpy.ok():
+                    return
+                self.warn('laser-exc', f'laser estimate failed: {type(exc).__name__}: {exc}')
+
+    def _laser_step(self, t: float, group: Dict[str, Tuple[LaserScan, float]]) -> None:
+        if t < self.last_laser_t:  # time jumped back: a reset or a replayed bag
+            self._forget(t)
+        if t - self.last_laser_t < 1.0 / self.rate - 1e-6:
+            return
+        arrival = min(a for _, a in group.values())
+        waited = time.monotonic() - arrival
+        if waited > self.p['max_latency']:
+            self.stats['lasers'].dropped += 1
+            self.warn('late', f'scans at t = {t:.3f} s waited {waited * 1e3:.0f} ms (more than '
+                      f'max_latency {self.p["max_latency"] * 1e3:.0f} ms) and were dropped; '
+                      'the machine is too busy for this rate: lower the rate parameter')
+            return
+        self.last_laser_t = t
+        scans = [(topic, msg, ranges) for topic, msg, ranges in
+                 (self._checked(topic, msg) for topic, (msg, _) in sorted(group.items()))
+                 if ranges is not None]
+        if not scans:
+            return
+        with self.lock:
+            q = self.joints.at(t)
+            newest = self.joints.latest()
+        if q is None:
+            self.warn('no-joints', f"no joint state at the scans' stamp {t:.3f} s (newest: "
+                      f'{"none" if newest is None else f"{newest[0]:.3f} s"}); is joint_states '
+                      'published with the same clock?')
+            return
+        m = self.laser_machine
+        m.set_joints(q)
+        beams: List[Beams] = []
+        eyes = []
+        for topic, msg, ranges in scans:
+            b = self._beams(msg, ranges, m, t)
+            beams.append(b)
+            eyes.append((b.origin, b.height))
+        points = np.concatenate([b.points for b in beams])
+        # The lasers' own last estimate, else a fresh stereo one: it seeds the fit and settles
+        # what the lasers alone cannot (which end of a truck seen end-on has the cab).
+        prior = self._prior(self.laser_prior, t) or self._prior(self.stereo_est, t)
+        est, why = self.laser_fitter.fit(points, eyes, beams, prior, t)
+        if est is None:
+            self.stats['lasers'].rejected += 1
+            self.note('laser-none', f'lasers: no truck estimate at t = {t:.2f} s: {why}')
+            return
+        self.laser_prior = est
+        self._publish_sensor(est)
+        with self.pub_lock:
+            stereo = self.stereo_est
+            if stereo is not None and not (0.0 <= t - stereo.stamp <= self.p['stereo_max_age']):
+                stereo = None
+            fused, how = fuse(est, stereo, self.p['fuse_gate'])
+            if 'disagree' in how:
+                self.warn('disagree', f'truck estimates: {how}')
+            fused.stamp = t
+            self._publish(fused)
+            self.last_laser_publish = t
+        self.stats['lasers'].count += 1
+        self.stats['lasers'].latencies.append(time.monotonic() - arrival)
+
+    def _checked(self, topic: str, msg: LaserScan) -> Tuple[str, LaserScan, Optional[np.ndarray]]:
+        """(topic, msg, ranges), ranges None (and a throttled warning) if the scan is unusable."""
+        why = check_scan(len(msg.ranges), msg.angle_min, msg.angle_max, msg.angle_increment,
+                         msg.range_min, msg.range_max)
+        ranges = np.asarray(msg.ranges, dtype=float)
+        if why is None:
+            why = check_ranges(ranges)
+        if why is None and not self.laser_machine.has_site(msg.header.frame_id):
+            why = (f'its frame_id {msg.header.frame_id!r} is not a site of the description model '
+                   f"{self.laser_machine.path.name} (expected e.g. 'laser_upper')")
+        if why is not None:
+            self.warn(f'scan-{topic}-{why[:20]}', f'{topic}: scan ignored: {why}')
+            return topic, msg, None
+        return topic, msg, ranges
+
+    def _beams(self, msg: LaserScan, ranges: np.ndarray, m: MachineModel, t: float) -> Beams:
+        site = msg.header.frame_id
+        origin, rot = m.site_pose(site)
+        b = scan_beams(ranges, msg.angle_min, msg.angle_increment, msg.range_min,
+                       msg.range_max, origin, rot, t, site)
+        on_machine = m.self_mask(b.points, self.p['self_filter_margin'])
+        if on_machine.any():  # beams that hit the machine say nothing about the truck
+            keep = np.ones(len(b.ranges), dtype=bool)
+            keep[np.nonzero(b.echo)[0][on_machine]] = False
+            b = Beams(b.stamp, b.frame_id, b.origin, b.dirs[keep], b.ranges[keep],
+                      b.echo[keep])
+        return b
+
+    def _prior(self, prior: Optional[Estimate], t: float) -> Optional[Estimate]:
+        if prior is not None and 0.0 <= t - prior.stamp <= self.p['prior_max_age']:
+            return prior
+        return None
+
+    def _forget(self, t: float) -> None:
+        self.get_logger().info(f'sim time jumped back to {t:.3f} s; forgetting the previous '
+                               'estimates')
+        self.laser_prior = self.stereo_prior = self.stereo_est = None
+        self.last_laser_t = self.last_stereo_t = -math.inf
+        self.last_laser_publish = -math.inf
+        # The joint history restarts by itself when the joint states' stamps jump back.
+
+    # --- the stereo thread ------------------------------------------------------------------
+    def _next_pair(self):
+        with self._image_cv:
+            while not self._stop:
+                left = self._images.get('left')
+                right = self._images.get('right')
+                if left and right:
+                    tl, tr = stamp_s(left[0].header.stamp), stamp_s(right[0].header.stamp)
+                    if tl == tr:
+                        del self._images['left'], self._images['right']
+                        infos = (self._infos.get('left'), self._infos.get('right'))
+                        return tl, left, right, infos
+                    # One side is newer: drop the older one, wait for its partner.
+                    del self._images['left' if tl < tr else 'right']
+                    self.stats['stereo'].dropped += 1
+                self._image_cv.wait(0.2)
+        return None
+
+    def _stereo_loop(self) -> None:
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(),
+                           os.getpriority(os.PRIO_PROCESS, 0) + self.p['thread_niceness'])
+        except (AttributeError, OSError):
+            pass  # not Linux, or not allowed: run at the same priority
+        while True:
+            item = self._next_pair()
+            if item is None:
+                return
+            try:
+                self._stereo_step(*item)
+            except Exception as exc:  # noqa: BLE001
+                if not rclpy.ok():
+                    return
+                self.warn('stereo-exc', f'stereo estimate failed: {type(exc).__name__}: {exc}')
+
+    def _stereo_step(self, t, left, right, infos) -> None:
+        if t < self.last_stereo_t:
+            self.stereo_prior = self.stereo_est = None
+            self.last_stereo_t = -math.inf
+        if t - self.last_stereo_t < 1.0 / self.stereo_rate - 1e-6:
+            return
+        (lmsg, arrival), (rmsg, _) = left, right
+        images = []
+        for side, msg in (('left', lmsg), ('right', rmsg)):
+            gray, rgb, why = image_to_gray(msg.encoding, msg.width, msg.height, msg.step,
+                                           msg.data)
+            if gray is None:
+                self.warn(f'image-{side}-{why[:16]}', f'stereo/{side}/image_raw ignored: {why}')
+                return
+            images.append((gray, rgb))
+        if infos[0] is None or infos[1] is None:
+            self.warn('no-info', 'stereo images without camera_info on both sides yet; '
+                      'waiting for stereo/{left,right}/camera_info')
+            return
+        cam, why = camera_from_info(*infos)
+        if cam is None:
+            self.warn(f'info-{why[:16]}', f'stereo camera_info unusable: {why}')
+            return
+        for side, msg in (('left', lmsg), ('right', rmsg)):
+            if (msg.width, msg.height) != (cam.width, cam.height):
+                self.warn(f'size-{side}', f'stereo/{side}/image_raw is {msg.width}x'
+                          f'{msg.height} but camera_info says {cam.width}x{cam.height}; '
+                          'pair ignored')
+                return
+        self.last_stereo_t = t
+        with self.lock:
+            q = self.joints.at(t)
+        if q is None:
+            self.warn('no-joints-stereo', f"no joint state at the images' stamp {t:.3f} s")
+            return
+        m = self.stereo_machine
+        m.set_joints(q)
+        pl, rl = m.optical_pose(self.p['left_camera'])
+        pr, rr = m.optical_pose(self.p['right_camera'])
+        known = self._prior(self.laser_prior, t)
+        if self.p['stereo_skip_out_of_view'] and known is not None and \
+                0.0 <= t - known.stamp <= 0.5:
+            model = self.stereo_fitter.model
+            if not footprint_in_view(known.x, known.y, known.yaw, model.footprint, model.top,
+                                     cam, pl, rl):
+                self.stats['stereo'].skipped += 1
+                return
+        model_b = float(np.linalg.norm(pl - pr))
+        if abs(model_b - cam.baseline) > 0.01:
+            self.warn('baseline', f'camera_info baseline {cam.baseline:.3f} m differs from the '
+                      f"description model's {model_b:.3f} m; using camera_info's")
+        cloud, colours, view = stereo_cloud(
+            self.matcher, cam, images[0][0], images[1][0], images[0][1], (pl, rl), (pr, rr), m,
+            self.p['image_mask_margin'], self.p['points_voxel'])
+        if self.p['publish_points']:
+            self._publish_points(t, cloud, colours)
+        cloud = cloud[~m.self_mask(cloud, self.p['self_filter_margin'])]
+        prior = self._prior(self.stereo_prior, t) or self._prior(self.last_published, t)
+        est, why = self.stereo_fitter.fit(cloud, [(pl, pl[2])], [view], prior, t)
+        if est is None:
+            self.stats['stereo'].rejected += 1
+            self.note('stereo-none', f'stereo: no truck estimate at t = {t:.2f} s: {why}')
+            return
+        self.stereo_prior = est
+        self._publish_sensor(est)
+        with self.pub_lock:
+            self.stereo_est = est
+            if t - self.last_laser_publish > self.p['scan_timeout']:
+                self._publish(est)
+        self.stats['stereo'].count += 1
+        self.stats['stereo'].latencies.append(time.monotonic() - arrival)
+
+    # --- outputs ----------------------------------------------------------------------------
+    def _pose_msg(self, est: Estimate) -> PoseWithCovarianceStamped:
+        msg = PoseWithCovarianceStamped()
+        msg.header.stamp = to_stamp(est.stamp)
+        msg.header.frame_id = self.base_frame
+        pose = msg.pose.pose
+        pose.position.x, pose.position.y, pose.position.z = est.x, est.y, est.z
+        pose.orientation.w = math.cos(est.yaw / 2.0)
+        pose.orientation.z = math.sin(est.yaw / 2.0)
+        cov = np.zeros((6, 6))
+        idx = [0, 1, 5]
+        cov[np.ix_(idx, idx)] = est.cov
+        cov[2, 2] = est.z_var
+        cov[3, 3] = cov[4, 4] = TILT_VAR
+        msg.pose.covariance = cov.reshape(-1).tolist()
+        return msg
+
+    def _publish_sensor(self, est: Estimate) -> None:
+        self.sensor_pubs[est.source].publish(self._pose_msg(est))
+
+    def _publish(self, est: Estimate) -> None:
+        """Publish the pose, and the load goal if one is reachable (pub_lock held)."""
+        msg = self._pose_msg(est)
+        self.pose_pub.publish(msg)
+        self.last_published = est
+        wall_top = est.z + self.wall_top
+        goal, why = self.goal_planner.plan(est.x, est.y, est.yaw, wall_top)
+        if goal is None:
+            self.warn('reach', f'truck at ({est.x:.2f}, {est.y:.2f}) m: pose published, no '
+                      f'load goal: {why}')
+            return
+        out = LoadGoal()
+        out.header = msg.header
+        out.goal = [float(v) for v in goal.goal]
+        out.side = goal.side
+        out.truck_pose = msg.pose.pose
+        out.bed_height = float(wall_top)
+        self.goal_pub.publish(out)
+
+    def _publish_points(self, t: float, points: np.ndarray, rgb: np.ndarray) -> None:
+        msg = PointCloud2()
+        msg.header.stamp = to_stamp(t)
+        msg.header.frame_id = self.base_frame
+        msg.height, msg.width = 1, len(points)
+        msg.fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+                      for i, n in enumerate(('x', 'y', 'z', 'rgb'))]
+        msg.is_bigendian = False
+        msg.point_step = 16
+        msg.row_step = 16 * len(points)
+        msg.is_dense = True
+        msg.data = cloud_fields(points, np.clip(rgb, 0, 255).astype(np.uint8))
+        self.points_pub.publish(msg)
+
+    def stop(self) -> None:
+        with self.lock:
+            self._stop = True
+            self._scan_cv.notify_all()
+            self._image_cv.notify_all()
+        for th in self._threads:
+            th.join(timeout=5.0)
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = EstimatorNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
