@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 5290000000
+    nanoseconds: 6290000000
   files:
   - duration:
-      nanoseconds: 5290000000
-    message_count: 530
+      nanoseconds: 6290000000
+    message_count: 630
     path: synthetic_load_right.mcap
     starting_time:
       nanoseconds_since_epoch: 12000000000
-  message_count: 530
+  message_count: 630
   relative_file_paths:
   - synthetic_load_right.mcap
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 12000000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 530
+  - message_count: 630
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []

@@ -17,7 +17,7 @@ import numpy as np
 from .demo import LOADING_GOAL, loading_motion, LOADING_START
 
 
-def demo_joints(duration: float = 4.0, idle_before: float = 0.5, idle_after: float = 0.8,
+def demo_joints(duration: float = 5.0, idle_before: float = 0.5, idle_after: float = 0.8,
                 rate_hz: float = 100.0, noise_rad: float = 2e-4, seed: int = 0,
                 start: Sequence[float] = LOADING_START, goal: Sequence[float] = LOADING_GOAL,
                 kinematics: Optional[ExcavatorKinematics] = None):
