@@ -342,6 +342,9 @@ def test_live_stereo_sees_a_truck_in_front_and_publishes_points(live):
     cloud = listener.get('/stereo/points')[-1]
     assert cloud.header.frame_id == 'base_link' and cloud.width > 500
     assert [f.name for f in cloud.fields] == ['x', 'y', 'z', 'rgb']
+    # The fused estimate may come a cycle after the stereo one.
+    listener.wait_for(lambda: _since(listener, '/truck/pose', t0 + 0.5), 30.0,
+                      'a fused estimate of the moved truck')
     fused = _since(listener, '/truck/pose', t0 + 0.5)[-1]
     x, y, _ = _xyyaw(fused)
     assert math.hypot(x - 7.0, y - 3.0) < 0.03
