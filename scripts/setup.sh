@@ -39,7 +39,9 @@ if [ "$want" != "$have" ]; then
   # Point them at this interpreter's and numpy's, so that rosidl's Python generator builds.
   pyinc="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
   npinc="$("$VENV/bin/python" -c 'import numpy; print(numpy.get_include())')"
-  grep -rlE '/opt/python/cp311-cp311' "$VENV/share" --include='*.cmake' 2>/dev/null | while read -r f; do
+  # (none left to patch on a second install: grep's status 1 is not a failure)
+  { grep -rlE '/opt/python/cp311-cp311' "$VENV/share" --include='*.cmake' 2>/dev/null || true; } \
+    | while read -r f; do
     sed -i -E "s#/opt/python/cp311-cp311/lib/python3\.11/site-packages/numpy/_core/include#${npinc}#g; \
 s#/opt/python/cp311-cp311/include/python3\.11#${pyinc}#g" "$f"
   done
