@@ -1,19 +1,21 @@
 #!/usr/bin/env bash
-# Make the shipped operator demonstrations bags/demo_load_left and bags/demo_load_right: for each
-# side, the real simulator (start_sim.sh --no-stereo --no-lasers; the truck at its default pose
-# for that side), control (start_control.sh), the real recorder (record_demo.sh, default topics,
-# --zstd) and the scripted operator, which drives through /teleop/command like a person at
-# teleop.sh: lift and swing over the bed, stop, open the bucket, stop. Everything is stopped
+# Make the shipped operator demonstrations bags/demo_load_<side> and bags/demo_return_<side>: for
+# each side, the real simulator (start_sim.sh --no-stereo --no-lasers; the truck at its default
+# pose for that side), control (start_control.sh), the real recorder (record_demo.sh, default
+# topics, --zstd) and the scripted operator, which drives through /teleop/command like a person
+# at teleop.sh. The load: lift and swing over the bed, opening the bucket as the swing slows
+# down. Then, the arm held over the bed and a new recording, the return: swing back to the dig
+# pose, closing the bucket and lowering it once clear of the truck. Everything is stopped
 # cleanly after each side. The operator is deterministic (seeded, sim time); the physics run is
 # not bit for bit (DDS timing, the payload's particles), so two runs differ by millimetres. The
-# simulator runs at real-time factor 1: about 30 s of wall time a side.
+# simulator runs at real-time factor 1: about 40 s of wall time a side.
 #
 #   scripts/make_demo_bags.sh [--side left|right|both] [--seed-left N] [--seed-right N]
 #                             [--out DIR] [--force] [--keep-logs]
 #     --side        which bag(s) to make (default both)
 #     --seed-left   the operator's seed for the left load (default 1)
 #     --seed-right  the operator's seed for the right load (default 2)
-#     --out DIR     where the bags go (default <repo>/bags); DIR/demo_load_<side>
+#     --out DIR     where the bags go (default <repo>/bags); DIR/demo_{load,return}_<side>
 #     --force       replace a bag that exists (otherwise refuse)
 #     --keep-logs   keep the processes' logs (their folder is printed) instead of deleting them
 # Uses ROS_DOMAIN_ID as set (scripts/env.sh's default otherwise): nothing else may run on it.
@@ -88,23 +90,16 @@ wait_log() {  # NAME WORDS TIMEOUT: wait until NAME's log has WORDS
   return 1
 }
 
-make_one() {  # SIDE SEED
-  local side="$1" seed="$2" dest="$out/demo_load_$1" sim_args=(--no-stereo --no-lasers) rc=0
-  if [ -e "$dest" ] && [ "$force" != 1 ]; then
-    log "$dest exists; give --force to replace it"; return 1
-  fi
-  [ "$side" = right ] && sim_args+=(-p "truck_pose:=[1.0, -6.0, 0.0]")
-  log "$side: simulator, control, scripted operator (seed $seed), recorder on domain $ROS_DOMAIN_ID"
-  start sim "$HERE/start_sim.sh" "${sim_args[@]}"
-  start control "$HERE/start_control.sh"
-  wait_log control 'trajectory follower:' 90 || return 1
+record_one() {  # SIDE SEED TASK DEST: a recorder and the scripted operator for one demonstration
+  local side="$1" seed="$2" task="$3" dest="$4" rc=0 name="$(basename "$4")"
   # The recorder first (its 'start' marker and the arm at rest open the bag), then the operator,
   # which waits for control to hold the arm and for the recorder to subscribe to its commands
   # (2 subscribers), and keeps the arm at rest for 1 s before it moves.
-  start recorder "$HERE/record_demo.sh" "$work/demo_load_$side" --zstd
+  start recorder "$HERE/record_demo.sh" "$work/$name" --zstd
   wait_log recorder 'recording /joint_states' 60 || return 1
   wait_log recorder 'recording /effort_controller/commands' 60 || return 1
-  start operator "$LIB/scripted_operator" --side "$side" --seed "$seed" --wait-subscribers 2
+  start operator "$LIB/scripted_operator" --side "$side" --task "$task" --seed "$seed" \
+    --wait-subscribers 2
   wait "$PID_operator" || rc=$?
   if [ "$rc" != 0 ]; then
     log "the scripted operator failed ($rc); its log:"; tail -n 20 "$work/operator.log" >&2
@@ -112,14 +107,32 @@ make_one() {  # SIDE SEED
   fi
   sleep 0.5  # the last zero commands and the arm at rest go into the bag
   stop_pid "$PID_recorder" 20
-  stop_all
   grep -v '^\[' "$work/recorder.log" | sed 's/^/  /' || true
   rm -rf "$dest"
   mkdir -p "$out"
-  mv "$work/demo_load_$side" "$dest"
-  log "$side: $dest ($(du -sh "$dest" | cut -f1))"
+  mv "$work/$name" "$dest"
+  log "$side $task: $dest ($(du -sh "$dest" | cut -f1))"
   sed -n 's/^\(\[INFO\] \[[0-9.]*\] \[scripted_operator\]: \)//p' "$work/operator.log" \
     | sed 's/^/  operator: /'
+  mv "$work/operator.log" "$work/operator_$task.log"
+  mv "$work/recorder.log" "$work/recorder_$task.log"
+}
+
+make_one() {  # SIDE SEED: the load, then (the arm held over the bed) the return
+  local side="$1" seed="$2" sim_args=(--no-stereo --no-lasers) d
+  for d in "$out/demo_load_$side" "$out/demo_return_$side"; do
+    if [ -e "$d" ] && [ "$force" != 1 ]; then
+      log "$d exists; give --force to replace it"; return 1
+    fi
+  done
+  [ "$side" = right ] && sim_args+=(-p "truck_pose:=[1.0, -6.0, 0.0]")
+  log "$side: simulator, control, scripted operator (seed $seed), recorder on domain $ROS_DOMAIN_ID"
+  start sim "$HERE/start_sim.sh" "${sim_args[@]}"
+  start control "$HERE/start_control.sh"
+  wait_log control 'trajectory follower:' 90 || return 1
+  record_one "$side" "$seed" load "$out/demo_load_$side" || return 1
+  record_one "$side" "$seed" return "$out/demo_return_$side" || return 1
+  stop_all
 }
 
 for side in "${sides[@]}"; do

@@ -6,13 +6,17 @@
 # it ends every process it started. Exit status 0 only if the load succeeded.
 #
 #   scripts/run_demo.sh [--out DIR] [--truck X Y YAW] [--primitive NAME] [--library DIR]
-#                       [--demo-left BAG] [--demo-right BAG] [--no-record] [--no-video]
+#                       [--demo-left BAG] [--demo-right BAG] [--return-left BAG]
+#                       [--return-right BAG] [--no-record] [--no-video]
 #     --out DIR        outputs (default runs/demo_<date>): summary.txt/json, paths.png, run.gif,
 #                      bag/ (MCAP of every topic), logs/ (each process's log)
 #     --truck X Y YAW  the truck's pose in base_link [m, m, rad] (default 1.0 6.0 0.0)
 #     --primitive N    use this library entry instead of choosing by the truck's side
 #     --library DIR    the DMP library (default <repo>/library)
-#     --demo-left/right BAG  demonstrations to learn from when the library lacks them
+#     --demo-left/right BAG    load demonstrations to learn from when the library lacks them
+#                              (default bags/demo_load_<side>)
+#     --return-left/right BAG  return demonstrations (default bags/demo_return_<side>; when
+#                              missing, the load demonstration is learned played backwards)
 set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 ROOT="$(cd "$HERE/.." && pwd)"
@@ -26,13 +30,18 @@ while [ $# -gt 0 ]; do
     --library) library="$(realpath -m "$2")"; shift ;;
     --demo-left) demo_args+=(--demo-left "$(realpath -m "$2")"); shift ;;
     --demo-right) demo_args+=(--demo-right "$(realpath -m "$2")"); shift ;;
+    --return-left) demo_args+=(--return-left "$(realpath -m "$2")"); shift ;;
+    --return-right) demo_args+=(--return-right "$(realpath -m "$2")"); shift ;;
     --no-record) record=0 ;;
     --no-video) demo_args+=(--no-video) ;;
-    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
     *) echo "run_demo.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift
 done
+if [ "$record" = 1 ] && [ -e "$out/bag" ]; then
+  echo "run_demo.sh: $out/bag exists (a bag is never overwritten): give a new --out" >&2; exit 2
+fi
 echo "[demo] setup"
 bash "$HERE/setup.sh" | sed 's/^/  /'
 source "$HERE/env.sh"

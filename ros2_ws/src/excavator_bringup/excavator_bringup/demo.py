@@ -22,12 +22,15 @@ from .metrics import pose_error, Thresholds
 from .outputs import plot_paths, write_gif
 
 
-def default_bag(side: str) -> Path:
+def default_bag(side: str, task: str = 'load') -> Path:
+    """The shipped demonstration of a task ('load' or 'return') on a side."""
     root = Path(os.environ.get('EXCAVATOR_ROOT', Path(__file__).resolve().parents[4]))
-    for name in (f'demo_load_{side}', f'synthetic_load_{side}'):
+    names = (f'demo_load_{side}', f'synthetic_load_{side}') if task == 'load' else \
+        (f'demo_return_{side}',)
+    for name in names:
         if (root / 'bags' / name / 'metadata.yaml').is_file():
             return root / 'bags' / name
-    return root / 'bags' / f'demo_load_{side}'
+    return root / 'bags' / names[0]
 
 
 def summary_text(m, wall: float) -> str:
@@ -67,6 +70,9 @@ def main(argv=None) -> int:
     ap.add_argument('--primitive', default='', help='library entry; default: by the truck side')
     ap.add_argument('--demo-left', type=Path, default=default_bag('left'))
     ap.add_argument('--demo-right', type=Path, default=default_bag('right'))
+    ap.add_argument('--return-left', type=Path, default=default_bag('left', 'return'),
+                    help='return demonstration (missing: the load one played backwards)')
+    ap.add_argument('--return-right', type=Path, default=default_bag('right', 'return'))
     ap.add_argument('--no-video', action='store_true', help='skip the GIF')
     ns = ap.parse_args(argv)
     out = Path(ns.out)
@@ -82,7 +88,8 @@ def main(argv=None) -> int:
     try:
         runner = LoadRunner(node, RunConfig(record_states=not ns.no_video), th,
                             log=lambda s: print(s, flush=True))
-        runner.ensure_library({'left': ns.demo_left, 'right': ns.demo_right})
+        runner.ensure_library({'left': ns.demo_left, 'right': ns.demo_right},
+                              {'left': ns.return_left, 'right': ns.return_right})
         metrics = runner.run(ns.primitive)
         executed, plans = runner.executed_path(), runner.planned_paths()
         with runner.obs.lock:

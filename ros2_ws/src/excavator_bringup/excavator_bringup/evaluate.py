@@ -118,7 +118,8 @@ def main(argv=None) -> int:
     try:
         runner = LoadRunner(node, RunConfig(record_states=False), Thresholds(),
                             log=quiet.append)
-        runner.ensure_library({'left': default_bag('left'), 'right': default_bag('right')})
+        runner.ensure_library({s: default_bag(s) for s in ('left', 'right')},
+                              {s: default_bag(s, 'return') for s in ('left', 'right')})
         for i in range(ns.n):
             truck = random_truck(rng)
             runner.reset(truck)

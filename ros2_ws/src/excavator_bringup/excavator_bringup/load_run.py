@@ -19,6 +19,8 @@ from excavator_interfaces.msg import (Clearance, ControlStatus, LoadGoal, Payloa
 from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad, SetTruckPose
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 import numpy as np
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -45,10 +47,18 @@ class RunConfig:
     goal_timeout: float = 20.0        # wait for a fresh load goal
     goal_fresh: float = 1.0           # a goal counts as fresh within this of now
     motion_timeout: float = 40.0      # a motion must be done within this
-    dump_wait: float = 1.0            # after the load motion, for the payload to fall
+    dump_wait: float = 2.0            # after the load motion: at most this long for the bucket
+    # to empty (the return starts as soon as /sim/payload counts none in it)
+    return_time_scale: float = 0.8    # the return's duration over its demonstration's: the bucket
+    # is empty, so the turret can swing faster (the planner slows it where the limits need it)
+    return_pitch: float = 2.2         # [rad] q at the end of the return: the bucket opened for
+    # the next cut (the pivot goes back to where the load started; the load starts curled)
     settle_wait: float = 0.5          # after the return, before counting
     service_timeout: float = 30.0     # [s wall] for each service call
     record_states: bool = True        # keep /mujoco_sim/state for the video
+    full_payload_kg: float = 1600.0   # [kg] control's feed-forward payload for the load; 0 after
+    # the dump (joint_controller's payload_kg), so that the return is planned and fed forward
+    # with an empty bucket
 
 
 class Observer:
@@ -166,6 +176,16 @@ class LoadRunner:
                                f'{self.config.service_timeout:.0f} s')
         return result
 
+    def set_payload(self, kg: float) -> None:
+        """Tell control's feed-forward what is in the bucket [kg] (joint_controller payload_kg)."""
+        req = SetParameters.Request(parameters=[Parameter(
+            name='payload_kg', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                    double_value=float(kg)))])
+        res = self.call(SetParameters, '/joint_controller/set_parameters', req)
+        if not res.results or not res.results[0].successful:
+            why = res.results[0].reason if res.results else 'no answer'
+            raise RuntimeError(f'control refused payload_kg {kg}: {why}')
+
     def sim_now(self) -> float:
         with self.obs.lock:
             return self.obs.now
@@ -184,17 +204,30 @@ class LoadRunner:
         return False
 
     # --- the library ------------------------------------------------------------------------
-    def ensure_library(self, demos: Dict[str, Path]) -> List[str]:
-        """Learn load_<side> and return_<side> from the demonstration bags when missing."""
+    def ensure_library(self, loads: Dict[str, Path],
+                       returns: Optional[Dict[str, Optional[Path]]] = None) -> List[str]:
+        """Learn load_<side> and return_<side> from the demonstration bags when missing.
+
+        loads: side -> the load demonstration; returns: side -> the return demonstration, or
+        None (or a bag that is not there) to learn the return from the load played backwards.
+        """
         have = set(self.call(ListPrimitives, '/dmp_planner/list_primitives',
                              ListPrimitives.Request()).names)
+        returns = returns or {}
         learned = []
-        for side, bag in demos.items():
-            for name, reverse in ((f'load_{side}', False), (f'return_{side}', True)):
+        for side, bag in loads.items():
+            back = returns.get(side)
+            if back is not None and not (Path(back) / 'metadata.yaml').is_file():
+                self.log(f'[library] no return demonstration at {back}: return_{side} will be '
+                         f'the load demonstration played backwards')
+                back = None
+            sources = ((f'load_{side}', bag, False),
+                       (f'return_{side}', back if back is not None else bag, back is None))
+            for name, path, reverse in sources:
                 if name in have:
                     continue
                 res = self.call(LearnFromBag, '/dmp_planner/learn_from_bag', LearnFromBag.Request(
-                    bag_path=str(bag), name=name, topic='', reverse=reverse))
+                    bag_path=str(path), name=name, topic='', reverse=reverse))
                 if not res.success:
                     raise RuntimeError(f'cannot learn {name}: {res.message}')
                 self.log(f'[library] {res.message}')
@@ -272,7 +305,12 @@ class LoadRunner:
         self.log(f'[perception] truck on the {goal.side}; dump goal '
                  f'{np.round(goal.goal, 3).tolist()}')
         joints_now = self._current_joints()
-        home = self.kin.fk(joints_now) if joints_now is not None else None
+        if joints_now is None:
+            m.failed_step = 'control'
+            m.reasons.append('no /joint_states within 10 s: is the simulator running?')
+            return self._finish(m)
+        home = self.kin.fk(joints_now)
+        self.set_payload(cfg.full_payload_kg)
         obs.start()
         t_start = self.sim_now()
         req = PlanLoad.Request(primitive=primitive, execute=True)
@@ -282,12 +320,27 @@ class LoadRunner:
         m.primitive = load.primitive
         m.load_time = self.sim_now() - t_start
         m.final_error = self._pivot_error(np.asarray(load.goal))
-        self.log(f'[dump] waiting {cfg.dump_wait:.1f} s for the load to leave the bucket')
         t_dump = self.sim_now()
-        self.wait_sim(lambda: self.sim_now() - t_dump >= cfg.dump_wait, cfg.dump_wait + 5.0)
+
+        def emptied() -> bool:
+            with obs.lock:
+                p = obs.payload
+            return p is not None and stamp_s(p.header.stamp) >= t_dump and p.in_bucket == 0
+        if self.wait_sim(emptied, cfg.dump_wait):
+            self.log(f'[dump] the bucket is empty {self.sim_now() - t_dump:.2f} s after the '
+                     'load motion')
+        else:
+            with obs.lock:
+                left = obs.payload.in_bucket if obs.payload is not None else -1
+            self.log(f'[dump] {left} particles still in the bucket after {cfg.dump_wait:.1f} s;'
+                     ' returning anyway')
+        self.set_payload(0.0)
         side = load.primitive.rsplit('_', 1)[-1] if '_' in load.primitive else m.side
+        back_goal = np.asarray(home, dtype=float)
+        back_goal[3] = cfg.return_pitch
         back = PlanLoad.Request(primitive=f'return_{side}', use_goal=True,
-                                goal=np.asarray(home, dtype=float), execute=True)
+                                goal=back_goal, execute=True,
+                                time_scale=cfg.return_time_scale, bucket_empty=True)
         ret = self._execute('return', back, m)
         if ret is not None:
             m.cycle_time = self.sim_now() - t_start
@@ -346,6 +399,8 @@ class LoadRunner:
             errs, pitch, n_all = [], [], 0
             for traj in trajs:
                 start = self._execution_start(traj, statuses)
+                if start is None:
+                    continue   # refused by control: nothing of it ran
                 n = len(traj.time_from_start)
                 t = np.asarray(traj.time_from_start)
                 pos = np.asarray(traj.positions).reshape(n, 4)
@@ -366,13 +421,15 @@ class LoadRunner:
         return m
 
     @staticmethod
-    def _execution_start(traj: TaskTrajectory, statuses: List[ControlStatus]) -> float:
-        """Sim time when control started the trajectory, from its first 'executing' status."""
+    def _execution_start(traj: TaskTrajectory,
+                         statuses: List[ControlStatus]) -> Optional[float]:
+        """Sim time when control started the trajectory, from its first 'executing' status;
+        None if control never executed it."""
         duration = traj.time_from_start[-1] if len(traj.time_from_start) else 0.0
         for st in statuses:
             if st.trajectory_stamp == traj.header.stamp and st.state == 'executing':
                 return stamp_s(st.header.stamp) - st.progress * duration
-        return stamp_s(traj.header.stamp)
+        return None
 
     def executed_path(self) -> np.ndarray:
         with self.obs.lock:

@@ -6,22 +6,26 @@ bucket is (the FK of the measured joints), in the order an operator works:
 
 1. wait: a reaction time at rest after the start (0.3 to 0.5 s);
 2. lift: raise the pivot from the dig pose (about (7.0, 0, 2.95) m, q 3.1 rad, bucket full) to
-   the carry height (4.52 to 4.65 m), rolling the bucket out a little (q to 2.93 to 3.0 rad:
+   the carry height (4.6 to 4.7 m), rolling the bucket out a little (q to 2.78 to 2.85 rad:
    with q kept at 3.1 the bucket joint would reach its limit as the boom rises; the load stays
    in);
-3. lift and swing: after about a tenth of the lift, the swing to the carry point above the bed
+3. lift and swing: after 5 to 10 % of the lift, the swing to the carry point above the bed
    begins while the lift goes on: the bed's centre pulled in towards the machine by 0.55 to
    0.75 m, so that the bucket's cavity (out from the pivot at the dump pitch) ends over the
    centre, and up to 10 cm off to either side. The path lies between the arc about the swing
    axis and the straight line (the person cuts the corner by 40 to 70 %). The lift is done in
-   about 4 s, long before the bucket is over the bed (the swing's last quarter, after 5 s): the
-   bucket, which hangs up to 1.5 m below the pivot, clears the walls' tops (2.5 m) and the cab;
-4. settle: both moves done, hands off for 0.25 s; a bucket more than 3 cm off where the person
-   meant it gets one short corrective move (people make these);
-5. pause: 0.2 to 0.4 s at rest, as a person checks the bucket's place;
-6. dump: open the bucket, the pivot held, to q 0.75 to 0.85 rad (in this simulator about half
-   the load stays in at 1.2 rad, and all of it leaves below 0.85 rad within 2 s);
-7. done: zero rates; the caller goes on sending zeros for a moment and stops.
+   about 2 s, before the bucket is near the bed: the bucket, which hangs up to 1.8 m below the
+   pivot, clears the walls' tops (2.5 m) and the cab;
+4. swing and dump: from 45 to 55 % of the swing (the turret slowing down towards the bed, the
+   lift done) the person opens the bucket, to q 0.75 to 0.85 rad, while the swing goes on: the
+   load starts to leave the bucket (below about q 2.0 rad) with the pivot over the bed, within
+   about 1.4 m of the carry point along the swing, which runs along the bed's length (in this
+   simulator about half the load stays in at 1.2 rad, and all of it leaves below 0.85 rad);
+5. dump: the swing done, the bucket goes on opening to its angle, the pivot held;
+6. done: zero rates; the caller goes on sending zeros for a moment and stops.
+
+The whole motion takes about 5.5 s (a quick operator: the Caterpillar Performance Handbook gives
+10 to 17 s for a whole cycle, digging included).
 
 How a person moves (the human part). Each move has a speed profile with smooth raised-cosine
 rises and falls (the swing's is a bell close to the minimum-jerk profile of human reaching,
@@ -32,25 +36,24 @@ its path by a few cm (sums of slow sinusoids, 0.08 to 0.3 Hz, vanishing at both 
 rates carry a tremor of 0.5 % of the speed (1.5 to 3 Hz). The pace only stretches time, so
 each move still ends where it was aimed, smoothly; the person also steers the bucket back
 towards where the hand meant it to be (0.8 /s), which is what keeps it on its way when the
-machine lags. The dump eases into its angle (a first-order finish, 0.35 s). Every draw comes
+machine lags. The dump eases into its angle (a first-order finish, 0.15 s). Every draw comes
 from one seeded generator at construction (numpy default_rng(seed)): a seed gives the same
 operator every time. Times are sim time [s] from the operator's start; nothing here reads a
 wall clock.
 
 Tuned for learning (the operator is the stand-in for a person, so it, not the planner, was
-tuned): the joint speeds stay under 80 % of the limits (swing 1.187, boom 0.70, stick 0.90,
-bucket 1.40 rad/s) and the swing's acceleration under the 0.3 rad/s^2 that control's teleop
-allows with a full bucket, so that a DMP learned from the demonstration replays it without
-being slowed down (the planner keeps joint speeds under 95 % of the limits). A DMP reproduces
+tuned): the joint speeds stay under 90 % of the limits (swing 1.187, boom 0.70, stick 0.90,
+bucket 1.40 rad/s) and the swing's acceleration under the 0.4 rad/s^2 that control's teleop
+allows (80 kN m on a full bucket's turret at the carry radius allows 0.57), so that a DMP
+learned from the demonstration replays it without being slowed down (the planner keeps joint
+speeds under 95 % of the limits and the rigid-body efforts under 90 %). A DMP reproduces
 a demonstration like a blur over a share of its duration (the error grows with the
 accelerations), so the moves overlap and fill the demonstration and none of them is abrupt.
 The last move of a demonstration decides how the learned primitive ends (its last kernels see
 the demonstration's last fraction of a second and then rest), so the dump eases into its angle
 with a time constant near the primitive's own damping time tau / D (D = 2 sqrt(K) = 40 with the
-planner's K = 400; tau is about 12 s): the primitive then stops near its goal (on the shipped
-bags it overshoots by about 1 cm and 0.015 rad and settles within 1.9 tau) instead of running
-on past it, as it did after an abrupt stop (by up to 0.3 rad with the planner's earlier
-K = 100, D = 20).
+planner's K = 400; tau is about 5.5 s): the primitive then stops near its goal instead of
+running on past it, as it did after an abrupt stop.
 """
 from __future__ import annotations
 
@@ -62,15 +65,18 @@ import numpy as np
 
 # The simulator's default truck poses (truck frame origin under the bed's centre) [m].
 TRUCK_XY = {'left': (1.0, 6.0), 'right': (1.0, -6.0)}
-PHASES = ('wait', 'lift', 'lift_and_swing', 'settle', 'pause', 'dump', 'done')
+PHASES = ('wait', 'lift', 'lift_and_swing', 'swing_and_dump', 'dump', 'done')
+RETURN_PHASES = ('wait', 'swing_back', 'swing_and_lower', 'done')
+TASKS = ('load', 'return')
+# Where the return goes: the dig pose the simulator starts in [m], with the bucket opened for
+# the next cut (the load starts there at q 3.1 rad, curled round a full bucket).
+DIG_XYZ = (7.0, 0.0, 2.95)
 # Nominal speeds and times (each drawn within +-10 % or +-5 %).
-LIFT_SPEED = 0.55     # [m/s] peak of the lift
-TRAVEL_TIME = 7.5     # [s] of the swing (80 degrees: it peaks at about 0.4 rad/s)
-DUMP_RATE = 1.0       # [rad/s] of the bucket opening
-SETTLE = 0.25         # [s] hands off after the moves, before checking the bucket's place
+LIFT_SPEED = 1.0      # [m/s] peak of the lift
+TRAVEL_TIME = 4.4     # [s] of the swing (80 degrees: it peaks at about 0.65 rad/s)
+DUMP_RATE = 1.05      # [rad/s] of the bucket opening
 STEER = 0.8           # [1/s] how hard the person steers the bucket back to where it was meant
 TREMOR = 0.005        # [-] tremor of the rates, of the speed
-CORRECT_TOL = 0.03    # [m] a pivot further off than this from the aim gets a corrective move
 
 
 @dataclass
@@ -117,8 +123,8 @@ BELL = Shape(0.5, 0.5)
 # the bucket opens fairly briskly and stops softly.
 LIFT_SHAPE = Shape(0.15, 0.5)
 TRAVEL_SHAPE = Shape(0.5, 0.5)
-DUMP_RISE = 0.6       # [s] the bucket's opening speeds up over this
-DUMP_TC = 0.35        # [s] time constant of its first-order finish (about tau / D, see above)
+DUMP_RISE = 0.4       # [s] the bucket's opening speeds up over this
+DUMP_TC = 0.15        # [s] time constant of its first-order finish (about tau / D, see above)
 DUMP_TOL = 0.003      # [rad] close enough to the dump angle: the person lets go
 
 
@@ -212,10 +218,13 @@ class OperatorProfile:
     """
 
     def __init__(self, side: str = 'left', seed: int = 0,
-                 truck_xy: Optional[Sequence[float]] = None):
+                 truck_xy: Optional[Sequence[float]] = None, task: str = 'load'):
         if side not in TRUCK_XY:
             raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+        if task not in TASKS:
+            raise ValueError(f"task must be 'load' or 'return', got {task!r}")
         self.side = side
+        self.task = task
         self.seed = int(seed)
         rng = np.random.default_rng(self.seed)
         u = rng.uniform
@@ -224,16 +233,16 @@ class OperatorProfile:
         self.lateral = np.array([-radial[1], radial[0]])
         # Where the pivot should stop, with a person's imprecision of up to 10 cm either way.
         self.carry_xy = bed - radial * u(0.55, 0.75) + self.lateral * u(-0.1, 0.1)
-        self.carry_z = 4.55 + u(-0.03, 0.1)           # [m]
-        self.carry_q = u(2.93, 3.0)                    # [rad] the bucket rolled a little to lift
+        self.carry_z = 4.65 + u(-0.05, 0.05)           # [m]
+        self.carry_q = u(2.78, 2.85)                   # [rad] the bucket rolled a little to lift
         self.dump_q = u(0.75, 0.85)                    # [rad] (at 1.2 half the load stays in)
         self.reaction = u(0.3, 0.5)                    # [s] at rest before the lift
-        self.swing_after = u(0.08, 0.15)               # [-] share of the lift before the swing
-        self.swing_delay = u(0.1, 0.25)                # [s] reaction to that
-        self.pause = u(0.2, 0.4)                       # [s] at rest before the dump
+        self.swing_after = u(0.05, 0.1)                # [-] share of the lift before the swing
+        self.swing_delay = u(0.05, 0.15)               # [s] reaction to that
+        self.dump_at = u(0.4, 0.5)                     # [-] share of the swing: open the bucket
         self.lift_speed = LIFT_SPEED * u(0.9, 1.1)
         self.travel_time = TRAVEL_TIME * u(0.95, 1.05)  # [s] of the swing to the carry point
-        self.cut = u(0.4, 0.7)                         # [-] 0: an arc, 1: the straight line
+        self.cut = u(0.1, 0.3)                         # [-] 0: an arc, 1: the straight line
         self.dump_rate = DUMP_RATE * u(0.9, 1.1)
         # The pace wavers slowly (the swing's inertia allows little more).
         self.modulation = (u(0.05, 0.08), u(0.15, 0.3), u(0.0, 2 * math.pi),
@@ -250,6 +259,16 @@ class OperatorProfile:
         self.tremor = TREMOR                           # [-] of the speed
         freqs = np.concatenate([u(0.08, 0.3, (3, 3)), u(1.5, 3.0, (4, 3))])
         self.noise_terms = (freqs, u(0.0, 2 * math.pi, freqs.shape))
+        # The return (task 'return'): back to the dig pose, within a person's 5 cm.
+        self.dig_xy = np.array(DIG_XYZ[:2]) + u(-0.05, 0.05, 2)
+        self.dig_z = DIG_XYZ[2] + u(-0.03, 0.03)       # [m]
+        self.dig_q = u(2.1, 2.3)                       # [rad] the bucket opened for the next cut
+        self.close_time = u(2.6, 3.0)                  # [s] the bucket closes over this
+        self.lower_at = u(0.4, 0.5)                    # [-] share of the swing: start lowering
+        self.lower_speed = 1.3 * LIFT_SPEED * u(0.9, 1.1)
+        self.path_end = self.carry_xy if task == 'load' else self.dig_xy
+        self.close: Optional[Move] = None
+        self.lower: Optional[Move] = None
         # State.
         self.phase = 'wait'
         self.phase_start = 0.0
@@ -261,8 +280,6 @@ class OperatorProfile:
         self.path_start = np.zeros(2)
         self.path_share = 0.0
         self.dump: Optional[Approach] = None
-        self.correction: Optional[Move] = None
-        self.corrected = False
         self.last_t: Optional[float] = None
         self.last_offset = np.zeros(3)
         self.done_time = math.nan
@@ -301,11 +318,11 @@ class OperatorProfile:
         self.path_share = 0.0
         self.travel = Move([1.0], 1.0, TRAVEL_SHAPE, self.hesitations['travel'])
         self.travel.duration = self.travel_time
-        self.aim[:2] = self.carry_xy
+        self.aim[:2] = self.path_end
 
     def _path_tangent(self, w: float) -> np.ndarray:
         """d position / d (path share) [m] of the travel's path at the share w in [0, 1]."""
-        p0, p1 = self.path_start, self.carry_xy
+        p0, p1 = self.path_start, self.path_end
         r0, a0 = math.hypot(*p0), math.atan2(p0[1], p0[0])
         r1, a1 = math.hypot(*p1), math.atan2(p1[1], p1[0])
         da = math.remainder(a1 - a0, 2 * math.pi)
@@ -315,6 +332,35 @@ class OperatorProfile:
         return (1.0 - self.cut) * arc + self.cut * (p1 - p0)
 
     # --- the decisions -----------------------------------------------------------------------
+    def _return(self, t: float, dt: float, pace: float, pose: np.ndarray) -> np.ndarray:
+        """The return's hand rates: swing back to the dig pose, closing the bucket to dig_q
+        from the start, lowering to dig_z from the share lower_at of the swing (the bucket
+        stays over the walls' height until it is clear of the truck)."""
+        v = np.zeros(4)
+        if self.phase == 'wait' and t >= self.reaction:
+            self._enter('swing_back', t)
+            self.travel_start = t
+            self._start_travel()
+            self.close = Move([0.0, 0.0, 0.0, self.dig_q - pose[3]], 1.0, BELL)
+            self.close.duration = self.close_time
+            self.aim[3] = self.dig_q
+        if self.phase in ('swing_back', 'swing_and_lower'):
+            rate = self.travel.step(t, dt, pace)[0]
+            v[:2] += rate * self._path_tangent(self.path_share + 0.5 * rate * dt)
+            self.path_share = min(self.path_share + rate * dt, 1.0)
+            v += self.close.step(t, dt, pace)
+            if self.phase == 'swing_back' and self.travel.u >= self.lower_at:
+                self._enter('swing_and_lower', t)
+                self.lower = Move([0.0, 0.0, self.dig_z - pose[2], 0.0], self.lower_speed,
+                                  BELL)
+                self.aim[2] = self.dig_z
+            if self.lower is not None:
+                v += self.lower.step(t, dt, pace)
+                if self.travel.done and self.close.done and self.lower.done:
+                    self._enter('done', t)
+                    self.done_time = t
+        return v
+
     def command(self, t: float, pose: Sequence[float]) -> OperatorCommand:
         """Rates to send at time t [s] (since the operator's start) for the pose (x, y, z, q)."""
         pose = np.asarray(pose, dtype=float)
@@ -325,49 +371,38 @@ class OperatorProfile:
             self.aim = pose.copy()
         v = np.zeros(4)   # what the hand does, before looking at the bucket
         pace = self.pace(t)
-        if self.phase == 'wait' and t >= self.reaction:
+        if self.task == 'return':
+            v = self._return(t, dt, pace, pose)
+        elif self.phase == 'wait' and t >= self.reaction:
             self._enter('lift', t)
             # Lifting with q kept at 3.1 rad would take the bucket joint past its limit (the
             # bucket curls as the boom rises): a person rolls it out a little on the way.
             self.lift = Move([0.0, 0.0, self.carry_z - pose[2], self.carry_q - pose[3]],
                              self.lift_speed, LIFT_SHAPE, self.hesitations['lift'])
             self.aim[2:] = (self.carry_z, self.carry_q)
-        if self.phase in ('lift', 'lift_and_swing'):
+        if self.phase in ('lift', 'lift_and_swing', 'swing_and_dump', 'dump'):
             v += self.lift.step(t, dt, pace)
             if self.phase == 'lift' and self.lift.u >= self.swing_after:
                 self._enter('lift_and_swing', t)
                 self.travel_start = t + self.swing_delay
-            if self.phase == 'lift_and_swing' and t >= self.travel_start:
+            if self.phase != 'lift' and t >= self.travel_start:
                 if self.travel is None:
                     self._start_travel()
                 rate = self.travel.step(t, dt, pace)[0]   # d(path share)/dt [1/s]
                 v[:2] += rate * self._path_tangent(self.path_share + 0.5 * rate * dt)
                 self.path_share = min(self.path_share + rate * dt, 1.0)
-                if self.travel.done and self.lift.done:
-                    self._enter('settle', t)
-        if self.phase == 'settle':
-            if self.correction is not None:
-                v += self.correction.step(t, dt, 1.0)
-                if self.correction.done:
-                    self.correction = None
-                    self.phase_start = t
-            elif t - self.phase_start >= SETTLE:
-                miss = self.aim[:3] - pose[:3]
-                if not self.corrected and float(np.linalg.norm(miss)) > CORRECT_TOL:
-                    # A short corrective move, as people make (once).
-                    self.corrected = True
-                    self.intended[:3] = pose[:3]
-                    self.correction = Move(np.append(miss, 0.0), 0.3, BELL, shortest=0.8)
-                else:
-                    self._enter('pause', t)
-        if self.phase == 'pause' and t - self.phase_start >= self.pause:
-            self._enter('dump', t)
+        if self.phase == 'lift_and_swing' and self.lift.done and self.travel is not None \
+                and self.travel.u >= self.dump_at:
+            # The swing slows down over the bed: the person opens the bucket as it does.
+            self._enter('swing_and_dump', t)
             self.dump = Approach(self.dump_q - self.intended[3], self.dump_rate, DUMP_RISE,
                                  DUMP_TC, DUMP_TOL, self.hesitations['dump'])
             self.aim[3] = self.dump_q
-        if self.phase == 'dump':
+        if self.phase in ('swing_and_dump', 'dump'):
             v[3] += self.dump.step(t, self.dump_q - self.intended[3], pace)
-            if self.dump.done:
+            if self.phase == 'swing_and_dump' and self.travel.done:
+                self._enter('dump', t)
+            if self.phase == 'dump' and self.dump.done:
                 self._enter('done', t)
                 self.done_time = t
         # The waver off the straight line (as a rate: the change of the offset).

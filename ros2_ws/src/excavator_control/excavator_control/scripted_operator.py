@@ -1,12 +1,13 @@
 """scripted_operator: a deterministic stand-in for a person, loading a truck through teleop.
 
-    scripted_operator --side left|right [--seed N] [--wait-marker] [--wait-subscribers N]
-                      [--settle S] [--hold S] [--timeout S]
+    scripted_operator --side left|right [--task load|return] [--seed N] [--wait-marker]
+                      [--wait-subscribers N] [--settle S] [--hold S] [--timeout S]
 
 It drives the same interface a person at scripts/teleop.sh does: TeleopCommand messages on
 teleop/command (task-space rates), which the control node integrates into its reference. The
-decisions are operator_profile.OperatorProfile's (lift, swing over the bed, stop, dump), made on
-each joint state from the FK of the measured joints, and stamped with that joint state's sim
+decisions are operator_profile.OperatorProfile's (--task load: lift, swing over the bed and
+dump; --task return: from where the load ended, swing back to the dig pose, closing the bucket
+and lowering it once clear of the truck), made on each joint state from the FK of the measured joints, and stamped with that joint state's sim
 time; nothing depends on the wall clock, so a seed gives the same operator every run.
 
 Start-up: it waits for joint states, for control to hold the arm (control/status) and for
@@ -52,11 +53,11 @@ class ScriptedOperator(Node):
     """Sends the profile's TeleopCommands, one per joint state, until the dump is done."""
 
     def __init__(self, side: str, seed: int, wait_marker: bool, settle: float, hold: float,
-                 subscribers: int = 1):
+                 subscribers: int = 1, task: str = 'load'):
         super().__init__('scripted_operator',
                          parameter_overrides=[Parameter('use_sim_time', value=True)])
         self.kin = ExcavatorKinematics()
-        self.profile = OperatorProfile(side, seed)
+        self.profile = OperatorProfile(side, seed, task=task)
         self.settle, self.hold = settle, hold
         self.wait_marker = wait_marker
         self.subscribers = subscribers
@@ -73,11 +74,13 @@ class ScriptedOperator(Node):
             self.create_subscription(String, '/demo/marker', self._on_marker, MARKER_QOS)
         self._index = None
         p = self.profile
+        plan = (f'carry point ({p.carry_xy[0]:.2f}, {p.carry_xy[1]:.2f}, {p.carry_z:.2f}) m, '
+                f'dump to q {p.dump_q:.2f} rad') if task == 'load' else (
+            f'back to the dig pose ({p.dig_xy[0]:.2f}, {p.dig_xy[1]:.2f}, {p.dig_z:.2f}) m, '
+            f'q {p.dig_q:.2f} rad')
         self.get_logger().info(
-            f'scripted operator, side {side}, seed {seed}: carry point ({p.carry_xy[0]:.2f}, '
-            f'{p.carry_xy[1]:.2f}, {p.carry_z:.2f}) m, dump to q {p.dump_q:.2f} rad; waiting '
-            'for joint states, control' + (" and the recorder's start marker"
-                                           if wait_marker else ''))
+            f'scripted operator, {task}, side {side}, seed {seed}: {plan}; waiting for joint '
+            'states, control' + (" and the recorder's start marker" if wait_marker else ''))
 
     def _on_marker(self, msg: String) -> None:
         if msg.data == 'start' and not self.marker_seen:
@@ -139,6 +142,9 @@ def main(args=None) -> None:
         'the truck through teleop/command (lift, swing, stop over the bed, dump).')
     parser.add_argument('--side', choices=['left', 'right'], default='left',
                         help="the truck's side (the simulator's default pose for that side)")
+    parser.add_argument('--task', choices=['load', 'return'], default='load',
+                        help='load: from the dig pose to the dump over the bed; return: from '
+                        'where the load ended back to the dig pose')
     parser.add_argument('--seed', type=int, default=0, help='seed of every random choice')
     parser.add_argument('--wait-marker', action='store_true',
                         help="wait for the recorder's 'start' on /demo/marker before moving")
@@ -158,7 +164,7 @@ def main(args=None) -> None:
     if not 0 <= opts.wait_subscribers <= 10:
         parser.error('--wait-subscribers must be within [0, 10]')
     node = ScriptedOperator(opts.side, opts.seed, opts.wait_marker, opts.settle, opts.hold,
-                            opts.wait_subscribers)
+                            opts.wait_subscribers, opts.task)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     code = 1

@@ -52,10 +52,16 @@ def plan_main(argv=None) -> int:
     ap.add_argument('--goal', nargs=4, type=float, metavar=('X', 'Y', 'Z', 'Q'),
                     help='goal [m, m, m, rad] in base_link; default: /truck/load_goal')
     ap.add_argument('--execute', action='store_true', help='hand the plan to control')
+    ap.add_argument('--time-scale', type=float, default=0.0, metavar='S',
+                    help="duration over the demonstration's (0: its pace; 0.8: 25 %% faster); "
+                    'still slowed down where the limits need it')
+    ap.add_argument('--empty', action='store_true',
+                    help='check the efforts with an empty bucket (a return after the dump)')
     ap.add_argument('--json', help='write the answer, the trajectory included, to this file')
     ap.add_argument('--timeout', type=float, default=30.0, help='[s] wall time')
     ns = ap.parse_args(argv)
-    req = PlanLoad.Request(primitive=ns.primitive, execute=ns.execute)
+    req = PlanLoad.Request(primitive=ns.primitive, execute=ns.execute,
+                           time_scale=ns.time_scale, bucket_empty=ns.empty)
     if ns.start:
         req.use_start, req.start = True, np.array(ns.start)
     if ns.goal:

@@ -868,6 +868,46 @@ class DMP:
                     _overshoot(pos_a, t, x0, goal, tau), x0, goal, tau)
 
 
+def finish(plan: Plan, duration: float) -> Plan:
+    """The plan with a quintic blend from its last sample to its goal at rest appended.
+
+    A DMP approaches its goal exponentially: its last kernels and the -K (g - x0) s term decay
+    with the phase (time constant tau / alpha), so the last centimetre of a large move takes
+    about as long as the move itself (a 6 m, 5.5 s load reaches 1 cm from its goal at 5.3 s
+    and 1 mm only at 10 s). Planned until it is near its goal (a loose pos_tol and vel_tol),
+    then finished with this blend, a plan ends at the goal at rest, at once. The blend starts
+    with the plan's last position, velocity and acceleration and ends at g with zero velocity
+    and acceleration (a quintic per dimension: continuous acceleration, no jerk spikes), over
+    duration [s] (rounded up to whole dt steps). reached is True, overshoot is recomputed.
+    """
+    duration = _finite_positive('duration', duration, ' s')
+    if len(plan.t) < 2:
+        raise ValueError('a plan needs at least 2 samples to be finished')
+    dt = float(plan.t[1] - plan.t[0])
+    steps = max(1, int(math.ceil(duration / dt - 1e-9)))
+    T = steps * dt
+    p0, v0, a0, g = plan.pos[-1], plan.vel[-1], plan.acc[-1], plan.g
+    # x(u) = sum c_k u^k over u = t / T in [0, 1], with x, x', x'' given at both ends.
+    c0, c1, c2 = p0, v0 * T, 0.5 * a0 * T * T
+    # Solve the end conditions for c3, c4, c5 (position g, velocity 0, acceleration 0).
+    e_p = g - (c0 + c1 + c2)
+    e_v = -(c1 + 2.0 * c2)
+    e_a = -(2.0 * c2)
+    c3 = 10.0 * e_p - 4.0 * e_v + 0.5 * e_a
+    c4 = -15.0 * e_p + 7.0 * e_v - e_a
+    c5 = 6.0 * e_p - 3.0 * e_v + 0.5 * e_a
+    u = (np.arange(1, steps + 1) * dt / T)[:, None]
+    pos = c0 + c1 * u + c2 * u ** 2 + c3 * u ** 3 + c4 * u ** 4 + c5 * u ** 5
+    vel = (c1 + 2 * c2 * u + 3 * c3 * u ** 2 + 4 * c4 * u ** 3 + 5 * c5 * u ** 4) / T
+    acc = (2 * c2 + 6 * c3 * u + 12 * c4 * u ** 2 + 20 * c5 * u ** 3) / (T * T)
+    t = np.concatenate([plan.t, plan.t[-1] + np.arange(1, steps + 1) * dt])
+    pos_all = np.vstack([plan.pos, pos])
+    return Plan(t=t, pos=pos_all, vel=np.vstack([plan.vel, vel]),
+                acc=np.vstack([plan.acc, acc]), reached=True,
+                overshoot=_overshoot(pos_all, t, plan.x0, g, plan.tau),
+                x0=plan.x0, g=g, tau=plan.tau)
+
+
 def learn(demos: Sequence[Union[Demo, Tuple[np.ndarray, np.ndarray]]],
           dims: Sequence[str] = DEFAULT_DIMS, config: Optional[DMPConfig] = None,
           preprocess_kwargs: Optional[dict] = None) -> DMP:

@@ -17,7 +17,7 @@ from excavator_description.kinematics import ExcavatorKinematics
 import numpy as np
 
 from .demo_bag import DemoBagError, read_demo
-from .dmp import DMP, DMPConfig, Plan
+from .dmp import DMP, DMPConfig, finish, Plan
 from .library import load_library, save_primitive, validate_name
 
 DIMS = ('x', 'y', 'z', 'q')
@@ -29,9 +29,14 @@ class PlannerConfig:
     """Parameters of planning. Units: s, m, rad."""
 
     dt: float = 0.01                 # [s] plan sample spacing
-    pos_tol: float = 1e-3            # [m] the pivot ends within this of the goal, at rest
-    q_tol: float = 2e-3              # [rad] q within this of the goal, at rest
-    vel_tol: float = 5e-3            # [m/s], [rad/s] "at rest"
+    # The DMP runs until the pivot is within pos_tol of the goal, q within q_tol and every
+    # rate below vel_tol; then a quintic blend of finish_time brings it to the goal at rest
+    # (dmp.finish). The DMP's own last centimetre would take as long as the whole move. With
+    # finish_time 0 the DMP alone runs until within the tolerances, and stops there.
+    pos_tol: float = 0.02            # [m]
+    q_tol: float = 0.02              # [rad]
+    vel_tol: float = 0.05            # [m/s], [rad/s]
+    finish_time: float = 0.4         # [s]
     max_duration_factor: float = 3.0  # plans are cut at this times tau (never reached)
     goal_max_age: float = 2.0        # [s] of sim time: an older load goal is refused
     tau_scale: float = 1.0           # plan duration relative to the demonstration's
@@ -163,9 +168,20 @@ class Planner:
     # --- planning ---------------------------------------------------------------------------
     def plan(self, primitive: str = '', start: Optional[Sequence[float]] = None,
              goal: Optional[Sequence[float]] = None, joints: Optional[Sequence[float]] = None,
-             load_goal: Optional[LoadGoalState] = None, now: float = 0.0) -> PlanResult:
-        """Plan a load. start/goal None: from the joints (FK) / to the load goal."""
+             load_goal: Optional[LoadGoalState] = None, now: float = 0.0,
+             time_scale: float = 0.0, payload_kg: Optional[float] = None) -> PlanResult:
+        """Plan a load. start/goal None: from the joints (FK) / to the load goal.
+
+        time_scale: the plan's duration over the demonstration's (0: 1, the demonstration's
+        pace), times the config's tau_scale; the plan is slowed down from there if the limits
+        need it. payload_kg: [kg] in the bucket for the effort check (None: the config's).
+        """
         cfg = self.config
+        if not (time_scale == 0.0 or 0.2 <= time_scale <= 5.0):
+            return PlanResult(False, f'time_scale must be 0 (the demonstration\'s pace) or '
+                              f'within [0.2, 5], got {time_scale}.')
+        if payload_kg is not None and not (math.isfinite(payload_kg) and payload_kg >= 0.0):
+            return PlanResult(False, f'payload_kg must be finite and >= 0, got {payload_kg}.')
         with self.lock:
             library = dict(self.primitives)
         if not library:
@@ -224,14 +240,18 @@ class Planner:
         if not reach.success:
             return PlanResult(False, f'the goal {np.round(g, 3).tolist()} cannot be reached: '
                               f'{reach.reason}', primitive, g)
-        return self._plan_within_limits(dmp, primitive, x0, g, seed)
+        payload = cfg.payload_kg if payload_kg is None else payload_kg
+        return self._plan_within_limits(dmp, primitive, x0, g, seed,
+                                        time_scale or 1.0, payload)
 
     def _plan_within_limits(self, dmp: DMP, primitive: str, x0: np.ndarray, g: np.ndarray,
-                            seed: Optional[np.ndarray]) -> PlanResult:
+                            seed: Optional[np.ndarray], time_scale: float = 1.0,
+                            payload_kg: float = 0.0) -> PlanResult:
         cfg = self.config
         # pos_tol bounds the Euclidean x, y, z error: each axis gets pos_tol / sqrt(3).
         tol = np.array([cfg.pos_tol / math.sqrt(3.0)] * 3 + [cfg.q_tol])
-        tau = dmp.tau * cfg.tau_scale
+        asked = dmp.tau * cfg.tau_scale * time_scale
+        tau = asked
         ratio = 0.0
         for _ in range(6):
             try:
@@ -243,6 +263,8 @@ class Planner:
                 return PlanResult(False, f'{primitive} did not reach the goal within '
                                   f'{cfg.max_duration_factor * tau:.1f} s; final error '
                                   f'{np.round(plan.final_error, 4).tolist()}', primitive, g)
+            if cfg.finish_time > 0.0:
+                plan = finish(plan, cfg.finish_time)
             ik = self.kin.ik_trajectory(plan.pos, plan.vel,
                                         seed if seed is not None else self.kin.nominal)
             if not ik.success:
@@ -251,13 +273,13 @@ class Planner:
                                   f'at t = {t_bad:.2f} s (point {ik.bad_index}): {ik.reason}',
                                   primitive, g, plan)
             ratio = float(np.max(np.abs(ik.qd) / self.kin.velocity_limit))
-            effort = self._effort_ratio(plan.t, ik.q, ik.qd)
+            effort = self._effort_ratio(plan.t, ik.q, ik.qd, payload_kg)
             if ratio <= cfg.speed_margin and effort > cfg.effort_margin:
                 # Inertial efforts scale with 1/tau^2 (gravity does not): stretch tau.
                 tau *= math.sqrt(effort / cfg.effort_margin) * 1.03
                 continue
             if ratio <= cfg.speed_margin:
-                slowed = tau / (dmp.tau * cfg.tau_scale)
+                slowed = tau / asked
                 note = f', slowed down {slowed:.2f}x for the joint speed and effort limits' \
                     if slowed > 1.0 + 1e-9 else ''
                 return PlanResult(True, f'planned {primitive}: {len(plan.t)} points over '
@@ -269,13 +291,15 @@ class Planner:
                           f'{ratio:.2f}x, effort {effort:.2f}x of the limits) even slowed down; '
                           'check the demonstration.', primitive, g, plan, ratio)
 
-    def _effort_ratio(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray) -> float:
-        """Highest |tau| / effort limit of the rigid-body efforts the plan needs (RNEA)."""
+    def _effort_ratio(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                      payload_kg: float) -> float:
+        """Highest |tau| / effort limit of the rigid-body efforts the plan needs (RNEA), with
+        payload_kg [kg] in the bucket."""
         cfg = self.config
         qdd = np.gradient(qd, t, axis=0)
         worst = 0.0
         for i in range(0, len(t), max(1, cfg.effort_stride)):
-            tau = self.kin.inverse_dynamics(q[i], qd[i], qdd[i], payload_kg=cfg.payload_kg,
+            tau = self.kin.inverse_dynamics(q[i], qd[i], qdd[i], payload_kg=payload_kg,
                                             include_damping=True)
             worst = max(worst, float(np.max(np.abs(tau) / self.kin.effort_limit)))
         return worst

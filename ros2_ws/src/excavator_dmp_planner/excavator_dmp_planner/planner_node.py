@@ -61,10 +61,15 @@ class PlannerNode(Node):
             Param('library_dir', default_library_dir(), 'directory of the DMP library, one '
                   'JSON file per primitive', read_only=True),
             Param('dt', 0.01, 'plan sample spacing', 's', 0.001, 0.1),
-            Param('pos_tol', 0.001, 'x, y, z must end within this of the goal, at rest', 'm',
-                  1e-5, 0.1),
-            Param('q_tol', 0.002, 'q must end within this of the goal, at rest', 'rad', 1e-5,
-                  0.1),
+            Param('pos_tol', 0.02, 'the DMP hands over to the finishing blend with x, y, z '
+                  'within this of the goal', 'm', 1e-5, 0.2),
+            Param('q_tol', 0.02, 'the DMP hands over with q within this of the goal', 'rad',
+                  1e-5, 0.2),
+            Param('vel_tol', 0.05, 'the DMP hands over with every rate below this', 'm/s, '
+                  'rad/s', 1e-5, 1.0),
+            Param('finish_time', 0.4, 'duration of the quintic blend that ends a plan at its '
+                  'goal, at rest (0: none; the DMP alone runs until within the tolerances)',
+                  's', 0.0, 5.0),
             Param('goal_max_age', 2.0, 'a perceived load goal older than this is refused', 's',
                   0.01, 3600.0),
             Param('tau_scale', 1.0, 'plan duration relative to the demonstration', '', 0.2,
@@ -83,7 +88,8 @@ class PlannerNode(Node):
         self.frame_id = p['frame_id']
         self.accept_timeout = p['accept_timeout']
         self.planner = Planner(p['library_dir'], PlannerConfig(
-            dt=p['dt'], pos_tol=p['pos_tol'], q_tol=p['q_tol'], goal_max_age=p['goal_max_age'],
+            dt=p['dt'], pos_tol=p['pos_tol'], q_tol=p['q_tol'], vel_tol=p['vel_tol'],
+            finish_time=p['finish_time'], goal_max_age=p['goal_max_age'],
             tau_scale=p['tau_scale'], speed_margin=p['speed_margin'], n_basis=p['n_basis'],
             K=p['K'], alpha=p['alpha']))
         self.add_post_set_parameters_callback(self._on_params)
@@ -175,7 +181,8 @@ class PlannerNode(Node):
             primitive=request.primitive,
             start=list(request.start) if request.use_start else None,
             goal=list(request.goal) if request.use_goal else None,
-            joints=joints, load_goal=goal, now=now)
+            joints=joints, load_goal=goal, now=now, time_scale=float(request.time_scale),
+            payload_kg=0.0 if request.bucket_empty else None)
         response.success, response.message = result.success, result.message
         response.primitive = result.primitive
         response.goal = np.asarray(result.goal, dtype=float)

@@ -32,8 +32,9 @@ truck_pose_estimator:
     max_position_std: 0.25   # [m] a less certain fit is not reported
     max_yaw_std: 0.06        # [rad]
     q_dump: 0.8              # [rad] bucket pitch at the dump goal (0.8: all of the load leaves)
-    clearance: 0.5           # [m] bucket's lowest point over the walls' top
-    min_clearance: 0.25      # [m]
+    q_carry: 2.95            # [rad] pitch it comes in with: the clearance holds from it to q_dump
+    clearance: 0.3           # [m] bucket's lowest point over the walls' top (every pitch)
+    min_clearance: 0.2       # [m]
     max_raise: 1.0           # [m]
     max_shift: 1.0           # [m]
     stats_period: 10.0       # [s] wall, rate/latency log line

@@ -158,9 +158,11 @@ class EstimatorNode(Node):
                   1e-4, 1.0),
             Param('q_dump', 0.8, 'bucket pitch at the dump goal (0.8: all of the load has '
                   'left the bucket)', 'rad', 0.0, math.pi),
-            Param('clearance', 0.5, "the bucket's lowest point over the bed walls' top",
+            Param('q_carry', 2.95, 'bucket pitch it comes over the truck with: the clearance '
+                  'holds at every pitch from this to q_dump', 'rad', 0.0, math.pi),
+            Param('clearance', 0.3, "the bucket's lowest point over the bed walls' top",
                   'm', 0.0, 3.0),
-            Param('min_clearance', 0.25, 'least clearance tried when the goal is out of reach',
+            Param('min_clearance', 0.2, 'least clearance tried when the goal is out of reach',
                   'm', 0.0, 3.0),
             Param('max_raise', 1.0, 'most extra clearance tried when out of reach', 'm', 0.0,
                   3.0),
@@ -206,7 +208,8 @@ class EstimatorNode(Node):
         self.laser_fitter = TruckFitter(TruckModel(), self.laser_cfg, 'lasers')
         self.stereo_fitter = TruckFitter(TruckModel(), self.stereo_cfg, 'stereo')
         self.goal_planner = GoalPlanner(GoalConfig(
-            q_dump=p['q_dump'], clearance=p['clearance'], min_clearance=p['min_clearance'],
+            q_dump=p['q_dump'], q_carry=p['q_carry'], clearance=p['clearance'],
+            min_clearance=p['min_clearance'],
             max_raise=p['max_raise'], max_shift=p['max_shift']), truck=self.laser_fitter.model)
         self.wall_top = self.laser_fitter.model.wall_top
         for cam in (p['left_camera'], p['right_camera']):

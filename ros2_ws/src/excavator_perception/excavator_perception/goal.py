@@ -3,7 +3,8 @@
 The goal is the task-space point of GRAPH.md: the bucket pivot x, y, z [m] in base_link and the
 bucket's pitch q [rad]. At the goal the bucket has its dumping pitch `q_dump`, the centre of its
 cavity is over the bed's centre, its lowest point is `clearance` above the top of the bed's
-walls, and its mouth (the opening the load leaves by) is over the inside of the bed,
+walls at every pitch from `q_carry` (the bucket comes in curled) to `q_dump` (it opens over the
+bed, and hangs deepest on the way), and its mouth (the opening the load leaves by) is over the inside of the bed,
 `bed_margin` in from the walls; the rest of the bucket may reach out over a wall, above it.
 The bucket's shape comes from the description model (its geoms in the bucket frame), the bed's
 from the scene model, and the reach from the kinematics core (ExcavatorKinematics.ik, the same
@@ -33,8 +34,10 @@ class GoalConfig:
 
     q_dump: float = 0.8               # [rad] bucket pitch at the goal (carry ~pi; at 0.8 all of
     # the load has left the bucket)
-    clearance: float = 0.5            # [m] bucket's lowest point over the walls' top
-    min_clearance: float = 0.25       # [m] least clearance tried when out of reach
+    q_carry: float = 2.95             # [rad] pitch the bucket comes over the truck with; it opens
+    # from there to q_dump over the bed, so the clearance holds for every pitch in between
+    clearance: float = 0.3            # [m] bucket's lowest point over the walls' top
+    min_clearance: float = 0.2        # [m] least clearance tried when out of reach
     max_raise: float = 1.0            # [m] most extra clearance tried when out of reach
     max_shift: float = 1.0            # [m] most the cavity centre may move off the bed centre
     step: float = 0.25                # [m] search step of shifts and clearances
@@ -118,6 +121,13 @@ class GoalPlanner:
         cav = math.cos(q) * self.cavity[0] + math.sin(q) * self.cavity[2]
         return self._pitched(self.mouth, q), hang, float(cav)
 
+    def hang_between(self, q0: float, q1: float, samples: int = 33) -> float:
+        """The most the bucket hangs below its pivot [m] at any pitch between q0 and q1 [rad]
+        (opening from the carry pitch to the dump pitch it hangs deepest near 2.1 rad: 1.8 m,
+        against 1.1 m at 0.8 rad)."""
+        lo, hi = sorted((q0, q1))
+        return max(self.bucket_at(q)[1] for q in np.linspace(lo, hi, samples))
+
     def plan(self, x: float, y: float, yaw: float, wall_top: float,
              q_seed: Optional[Sequence[float]] = None) -> Tuple[Optional[DumpGoal], str]:
         """The dump goal over a truck at x, y [m], yaw [rad] whose walls' top is at wall_top [m].
@@ -132,7 +142,8 @@ class GoalPlanner:
         if dist < 1e-6:
             return None, 'the truck is on the swing axis'
         u = centre / dist
-        off, hang, cav = self.bucket_at(cfg.q_dump)
+        off, _, cav = self.bucket_at(cfg.q_dump)
+        hang = self.hang_between(cfg.q_dump, cfg.q_carry)
         shifts = [0.0]
         k = 1
         while k * cfg.step <= cfg.max_shift + 1e-9:

@@ -37,9 +37,17 @@ def test_the_goal_is_over_the_bed_clear_and_reachable(planner, machine, truck):
     assert goal.goal[3] == pytest.approx(GoalConfig().q_dump)
     np.testing.assert_allclose(ExcavatorKinematics().fk(goal.joints), goal.goal, atol=1e-6)
     corners, mouth, cavity = _bucket_world(machine, goal.joints)
-    # The bucket's lowest point is the clearance over the walls' top.
-    assert corners[:, 2].min() == pytest.approx(2.5 + goal.clearance, abs=1e-6)
-    assert goal.clearance >= 0.25
+    # The bucket's lowest point is the clearance over the walls' top at the pitch where it
+    # hangs deepest, opening (the bucket joint alone: the pivot stays) from q_carry to q_dump.
+    cfg = GoalConfig()
+    lowest = []
+    for q in np.linspace(cfg.q_dump, cfg.q_carry, 60):
+        joints = np.array(goal.joints, dtype=float)
+        joints[3] += q - cfg.q_dump
+        lowest.append(_bucket_world(machine, joints)[0][:, 2].min())
+    assert min(lowest) == pytest.approx(2.5 + goal.clearance, abs=5e-3)
+    assert corners[:, 2].min() > 2.5 + goal.clearance + 0.5   # at q_dump alone: far higher
+    assert goal.clearance >= 0.2
     # The mouth is over the inside of the bed (0.1 m in); the cavity over the bed's centre.
     c, s = math.cos(yaw), math.sin(yaw)
     d = mouth[:, :2] - [x, y]
@@ -50,7 +58,7 @@ def test_the_goal_is_over_the_bed_clear_and_reachable(planner, machine, truck):
 
 def test_the_preferred_goal_keeps_the_full_clearance_and_the_centre(planner):
     goal, _ = planner.plan(1.0, 6.0, 0.0, 2.5)
-    assert goal.clearance == pytest.approx(0.5) and goal.shift == 0.0
+    assert goal.clearance == pytest.approx(0.3) and goal.shift == 0.0
 
 
 def test_a_higher_bed_raises_the_goal(planner):
@@ -70,6 +78,6 @@ def test_a_truck_out_of_reach_gets_no_goal(planner):
 def test_a_close_truck_moves_the_dump_point_within_the_bed(planner):
     goal, why = planner.plan(1.0, 4.2, 0.0, 2.5)
     assert goal is not None, why
-    assert goal.shift != 0.0 or goal.clearance < 0.5
+    assert goal.shift != 0.0 or goal.clearance < 0.3
     goal, why = planner.plan(0.0, 3.0, 0.0, 2.5)  # too close for any goal
     assert goal is None and 'no reachable dump goal' in why
