@@ -6,7 +6,7 @@ bucket is (the FK of the measured joints), in the order an operator works:
 
 1. wait: a reaction time at rest after the start (0.3 to 0.5 s);
 2. lift: raise the pivot from the dig pose (about (7.0, 0, 2.95) m, q 3.1 rad, bucket full) to
-   the carry height (4.6 to 4.7 m), rolling the bucket out a little (q to 2.78 to 2.85 rad:
+   the carry height (4.6 to 4.7 m), rolling the bucket out a little (q to 2.65 to 2.75 rad:
    with q kept at 3.1 the bucket joint would reach its limit as the boom rises; the load stays
    in);
 3. lift and swing: after 5 to 10 % of the lift, the swing to the carry point above the bed
@@ -72,9 +72,9 @@ TASKS = ('load', 'return')
 # the next cut (the load starts there at q 3.1 rad, curled round a full bucket).
 DIG_XYZ = (7.0, 0.0, 2.95)
 # Nominal speeds and times (each drawn within +-10 % or +-5 %).
-LIFT_SPEED = 1.0      # [m/s] peak of the lift
-TRAVEL_TIME = 4.4     # [s] of the swing (80 degrees: it peaks at about 0.65 rad/s)
-DUMP_RATE = 1.05      # [rad/s] of the bucket opening
+LIFT_SPEED = 1.4      # [m/s] peak of the lift
+TRAVEL_TIME = 4.0     # [s] of the swing (80 degrees: it peaks at about 0.7 rad/s)
+DUMP_RATE = 1.1       # [rad/s] of the bucket opening
 STEER = 0.8           # [1/s] how hard the person steers the bucket back to where it was meant
 TREMOR = 0.005        # [-] tremor of the rates, of the speed
 
@@ -117,12 +117,52 @@ class Shape:
         return self.peak * _hann_ramp(u / self.rise) * _hann_ramp((1.0 - u) / self.fall)
 
 
+class SwingShape:
+    """The speed profile of a swing with the lever held over: the turret accelerates at about
+    the swing motor's relief torque, then brakes the same way (a person feels how hard the
+    turret pulls and holds the lever there), with smooth changes of the acceleration over the
+    share `jerk` of the move at its start, at the switch and at its end.
+
+    accel_share: the share of the move spent accelerating (a1 / a2 = (1 - share) / share for
+    the accelerations a1, then a2: a full bucket accelerates slowly at full reach and brakes
+    harder pulled in; an empty one the other way round). rate(u) and peak as Shape's. Its peak
+    acceleration is about 4.5 displacement / duration^2 against the bell's 2 pi, so for the
+    same acceleration a swing takes about 15 % less time.
+    """
+
+    def __init__(self, accel_share: float, jerk: float = 0.08, samples: int = 4001):
+        if not (0.2 <= accel_share <= 0.8 and 0.0 < jerk < 0.2):
+            raise ValueError(f'accel_share must be in [0.2, 0.8] and jerk in (0, 0.2), got '
+                             f'{accel_share}, {jerk}')
+        u = np.linspace(0.0, 1.0, samples)
+        ramp = np.vectorize(_hann_ramp)
+        acc = np.where(u < accel_share,
+                       ramp(u / jerk) * ramp((accel_share - u) / jerk),
+                       -ramp((u - accel_share) / jerk) * ramp((1.0 - u) / jerk))
+        du = u[1] - u[0]
+        pos_area = acc[acc > 0].sum()
+        acc[acc < 0] *= pos_area / -acc[acc < 0].sum()   # at rest again at the end
+        vel = np.concatenate([[0.0], np.cumsum(0.5 * (acc[1:] + acc[:-1])) * du])
+        vel = np.maximum(vel, 0.0)
+        vel /= np.trapezoid(vel, u)                        # its mean over u is 1
+        self.u, self.vel = u, vel
+        self.peak = float(vel.max())
+        self.peak_accel = float(np.abs(np.gradient(vel, u)).max())   # x displacement / T^2
+
+    def rate(self, u: float) -> float:
+        """d position share / du at u."""
+        return float(np.interp(u, self.u, self.vel))
+
+
 BELL = Shape(0.5, 0.5)
-# The lift starts briskly from rest (a lever pushed, about 0.4 s to speed); the swing's travel
-# rises and falls slowly (the turret's inertia with a full bucket: about 0.25 rad/s^2 at most);
-# the bucket opens fairly briskly and stops softly.
+# The load's swing accelerates a full bucket at full reach (80 kN m give its turret about
+# 0.42 rad/s^2) and brakes it pulled in (0.63): 60 % of it accelerating. The return's
+# accelerates an empty bucket pulled in (0.87) and brakes it at full reach (0.62): 42 %.
+LOAD_SWING = SwingShape(0.6)
+RETURN_SWING = SwingShape(0.42)
+# The lift starts briskly from rest (a lever pushed, about 0.4 s to speed); the swing is the
+# lever held over (SwingShape); the bucket opens fairly briskly and stops softly.
 LIFT_SHAPE = Shape(0.15, 0.5)
-TRAVEL_SHAPE = Shape(0.5, 0.5)
 DUMP_RISE = 0.4       # [s] the bucket's opening speeds up over this
 DUMP_TC = 0.15        # [s] time constant of its first-order finish (about tau / D, see above)
 DUMP_TOL = 0.003      # [rad] close enough to the dump angle: the person lets go
@@ -234,12 +274,12 @@ class OperatorProfile:
         # Where the pivot should stop, with a person's imprecision of up to 10 cm either way.
         self.carry_xy = bed - radial * u(0.55, 0.75) + self.lateral * u(-0.1, 0.1)
         self.carry_z = 4.65 + u(-0.05, 0.05)           # [m]
-        self.carry_q = u(2.78, 2.85)                   # [rad] the bucket rolled a little to lift
+        self.carry_q = u(2.65, 2.75)                   # [rad] the bucket rolled a little to lift
         self.dump_q = u(0.75, 0.85)                    # [rad] (at 1.2 half the load stays in)
         self.reaction = u(0.3, 0.5)                    # [s] at rest before the lift
         self.swing_after = u(0.05, 0.1)                # [-] share of the lift before the swing
         self.swing_delay = u(0.05, 0.15)               # [s] reaction to that
-        self.dump_at = u(0.4, 0.5)                     # [-] share of the swing: open the bucket
+        self.dump_at = u(0.3, 0.4)                     # [-] share of the swing: open the bucket
         self.lift_speed = LIFT_SPEED * u(0.9, 1.1)
         self.travel_time = TRAVEL_TIME * u(0.95, 1.05)  # [s] of the swing to the carry point
         self.cut = u(0.1, 0.3)                         # [-] 0: an arc, 1: the straight line
@@ -316,7 +356,8 @@ class OperatorProfile:
         straight line (a person cuts the corner by the share `cut`), in travel_time."""
         self.path_start = self.intended[:2].copy()
         self.path_share = 0.0
-        self.travel = Move([1.0], 1.0, TRAVEL_SHAPE, self.hesitations['travel'])
+        shape = LOAD_SWING if self.task == 'load' else RETURN_SWING
+        self.travel = Move([1.0], 1.0, shape, self.hesitations['travel'])
         self.travel.duration = self.travel_time
         self.aim[:2] = self.path_end
 

@@ -670,16 +670,21 @@ class DMP:
              dt: float = 0.01, pos_tol: ArrayLike = 1e-3, vel_tol: ArrayLike = 5e-3,
              max_duration: Optional[float] = None,
              obstacles: Optional[Sequence[SphereObstacle]] = None,
-             coupling: Optional[ObstacleCoupling] = None) -> Plan:
+             coupling: Optional[ObstacleCoupling] = None,
+             earliest: float = 1.0) -> Plan:
         """Plan from x0 to g, sampled every dt, until converged or max_duration.
 
-        Like sniekum/dmp's GetDMPPlan, the plan runs at least until tau and then until
-        every dimension is within pos_tol of g and |velocity| <= vel_tol (scalars or
-        per-dimension arrays, units and units/s).  It is cut at max_duration (default
-        3 tau) with reached=False if that never happens.  The last sample is the
+        Like sniekum/dmp's GetDMPPlan, the plan runs at least until earliest x tau (1: tau)
+        and then until every dimension is within pos_tol of g and |velocity| <= vel_tol
+        (scalars or per-dimension arrays, units and units/s).  It is cut at max_duration
+        (default 3 tau) with reached=False if that never happens.  The last sample is the
         integrated state, never snapped to g.  With obstacles the step interface is used
-        (slower); without, the whole plan is vectorised.
+        (slower); without, the whole plan is vectorised.  earliest < 1 suits a plan that
+        finish() completes: a demonstration's trimmed tail (the machine settling) is still
+        part of tau.
         """
+        if not (math.isfinite(earliest) and 0.0 < earliest <= 1.0):
+            raise ValueError(f'earliest must be within (0, 1], got {earliest}.')
         x0 = _vector('x0', x0, self.dims)
         g = _vector('g', g, self.dims)
         tau, dt, max_duration = self._timing(tau, dt, max_duration)
@@ -688,8 +693,9 @@ class DMP:
         obstacles = _validate_obstacles(obstacles, self.n_dims)
         if obstacles:
             return self._rollout(x0, lambda _t: g, tau, dt, pos_tol, vel_tol,
-                                 max_duration, obstacles, coupling or ObstacleCoupling())
-        return self._plan_vectorised(x0, g, tau, dt, pos_tol, vel_tol, max_duration)
+                                 max_duration, obstacles, coupling or ObstacleCoupling(),
+                                 earliest=earliest)
+        return self._plan_vectorised(x0, g, tau, dt, pos_tol, vel_tol, max_duration, earliest)
 
     def _timing(self, tau: Optional[float], dt: float,
                 max_duration: Optional[float]) -> Tuple[float, float, float]:
@@ -709,11 +715,11 @@ class DMP:
 
     def _plan_vectorised(self, x0: np.ndarray, g: np.ndarray, tau: float, dt: float,
                          pos_tol: np.ndarray, vel_tol: np.ndarray,
-                         max_duration: float) -> Plan:
+                         max_duration: float, earliest: float = 1.0) -> Plan:
         """Closed-form plan, computed block by block until convergence."""
         integrator = self._integrator(tau, dt)
         n_max = int(math.floor(max_duration / dt + 1e-9)) + 1
-        k_min = min(n_max - 1, int(math.ceil(tau / dt - 1e-9)))
+        k_min = min(n_max - 1, int(math.ceil(earliest * tau / dt - 1e-9)))
         # Most plans settle soon after tau; later blocks are computed only when needed.
         stop = min(n_max, k_min + int(math.ceil(0.25 * tau / dt)) + 1)
         extra = max(2, int(math.ceil(0.5 * tau / dt)))
@@ -842,10 +848,11 @@ class DMP:
 
     def _rollout(self, x0: np.ndarray, goal_fn: Callable[[float], ArrayLike], tau: float,
                  dt: float, pos_tol: np.ndarray, vel_tol: np.ndarray, max_duration: float,
-                 obstacles: List[SphereObstacle], coupling: ObstacleCoupling) -> Plan:
+                 obstacles: List[SphereObstacle], coupling: ObstacleCoupling,
+                 earliest: float = 1.0) -> Plan:
         """Python-loop rollout shared by plan(obstacles=...) and rollout()."""
         n_max = int(math.floor(max_duration / dt + 1e-9)) + 1
-        k_min = int(math.ceil(tau / dt - 1e-9))
+        k_min = int(math.ceil(earliest * tau / dt - 1e-9))
         state = self.start(x0)
         goal = _vector('goal_fn(0)', goal_fn(0.0), self.dims)
         state.acc = self._acceleration(state.x, state.v, 1.0, goal, x0, tau,

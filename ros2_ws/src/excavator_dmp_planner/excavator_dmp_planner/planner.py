@@ -37,6 +37,8 @@ class PlannerConfig:
     q_tol: float = 0.02              # [rad]
     vel_tol: float = 0.05            # [m/s], [rad/s]
     finish_time: float = 0.4         # [s]
+    earliest: float = 0.7            # the hand-over comes at earliest x tau or later (a
+    # demonstration's trimmed tail, the machine settling, is still part of its tau)
     max_duration_factor: float = 3.0  # plans are cut at this times tau (never reached)
     goal_max_age: float = 2.0        # [s] of sim time: an older load goal is refused
     tau_scale: float = 1.0           # plan duration relative to the demonstration's
@@ -256,7 +258,8 @@ class Planner:
         for _ in range(6):
             try:
                 plan = dmp.plan(x0, g, tau=tau, dt=cfg.dt, pos_tol=tol, vel_tol=cfg.vel_tol,
-                                max_duration=cfg.max_duration_factor * tau)
+                                max_duration=cfg.max_duration_factor * tau,
+                                earliest=cfg.earliest if cfg.finish_time > 0.0 else 1.0)
             except ValueError as exc:
                 return PlanResult(False, f'planning {primitive} failed: {exc}', primitive, g)
             if not plan.reached:

@@ -31,7 +31,7 @@ truck_pose_estimator:
     stereo_max_rmse: 0.09    # [m]
     max_position_std: 0.25   # [m] a less certain fit is not reported
     max_yaw_std: 0.06        # [rad]
-    q_dump: 0.8              # [rad] bucket pitch at the dump goal (0.8: all of the load leaves)
+    q_dump: 0.6              # [rad] bucket pitch at the dump goal (the load falls out at once)
     q_carry: 2.95            # [rad] pitch it comes in with: the clearance holds from it to q_dump
     clearance: 0.3           # [m] bucket's lowest point over the walls' top (every pitch)
     min_clearance: 0.2       # [m]

@@ -156,8 +156,8 @@ class EstimatorNode(Node):
                   'reported', 'm', 0.001, 10.0),
             Param('max_yaw_std', 0.06, 'a fit whose yaw std is larger is not reported', 'rad',
                   1e-4, 1.0),
-            Param('q_dump', 0.8, 'bucket pitch at the dump goal (0.8: all of the load has '
-                  'left the bucket)', 'rad', 0.0, math.pi),
+            Param('q_dump', 0.6, 'bucket pitch at the dump goal (steep enough that the load '
+                  'falls out at once)', 'rad', 0.0, math.pi),
             Param('q_carry', 2.95, 'bucket pitch it comes over the truck with: the clearance '
                   'holds at every pitch from this to q_dump', 'rad', 0.0, math.pi),
             Param('clearance', 0.3, "the bucket's lowest point over the bed walls' top",

@@ -32,8 +32,8 @@ from .truck_model import TruckModel
 class GoalConfig:
     """Where to dump. Units: m, rad."""
 
-    q_dump: float = 0.8               # [rad] bucket pitch at the goal (carry ~pi; at 0.8 all of
-    # the load has left the bucket)
+    q_dump: float = 0.6               # [rad] bucket pitch at the goal (carry ~pi; at 0.8 the last
+    # of the load slides out for 1.8 s, at 0.6 it falls out)
     q_carry: float = 2.95             # [rad] pitch the bucket comes over the truck with; it opens
     # from there to q_dump over the bed, so the clearance holds for every pitch in between
     clearance: float = 0.3            # [m] bucket's lowest point over the walls' top

@@ -76,8 +76,8 @@ def test_a_truck_out_of_reach_gets_no_goal(planner):
 
 
 def test_a_close_truck_moves_the_dump_point_within_the_bed(planner):
-    goal, why = planner.plan(1.0, 4.2, 0.0, 2.5)
+    goal, why = planner.plan(1.0, 4.8, 0.0, 2.5)
     assert goal is not None, why
-    assert goal.shift != 0.0 or goal.clearance < 0.3
+    assert goal.shift > 0.0     # out from the bed's centre, so that the boom reaches it
     goal, why = planner.plan(0.0, 3.0, 0.0, 2.5)  # too close for any goal
     assert goal is None and 'no reachable dump goal' in why
