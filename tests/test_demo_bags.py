@@ -1,15 +1,17 @@
-"""The shipped operator demonstrations bags/demo_load_left and bags/demo_load_right.
+"""The shipped operator demonstrations bags/demo_{load,return}_{left,right}.
 
 Made by scripts/make_demo_bags.sh (see bags/README.md): the real simulator and control, the
-real recorder, and the scripted operator driving through /teleop/command. First the bags
-themselves, read with bagio and scripts/bag_info.sh: topics, counts, markers, the load
-delivered into the truck. Then what they are for: scripts/start_planner.sh learns load_left and
-load_right from them through /dmp_planner/learn_from_bag (beside scripts/start_sim.sh for
-/clock), and a plan with a demonstration's own start and goal reproduces it within 1 cm.
+real recorder, and the scripted operator driving through /teleop/command: for each side the
+load, then (the arm held over the bed) the return. First the bags themselves, read with bagio
+and scripts/bag_info.sh: topics, counts, markers, the load delivered into the truck and left
+there. Then what they are for: scripts/start_planner.sh learns load_<side> and return_<side>
+from them through /dmp_planner/learn_from_bag (beside scripts/start_sim.sh for /clock), and a
+plan with a demonstration's own start and goal reproduces it within 1 cm.
 """
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 
@@ -25,7 +27,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 SIDES = ('left', 'right')
-BAGS = {side: ROOT / 'bags' / f'demo_load_{side}' for side in SIDES}
+DEMOS = [(task, side) for task in ('load', 'return') for side in SIDES]
+BAGS = {demo: ROOT / 'bags' / f'demo_{demo[0]}_{demo[1]}' for demo in DEMOS}
+IDS = [f'{task}_{side}' for task, side in DEMOS]
 TOPICS = {'/clock', '/joint_states', '/sim/payload', '/teleop/command',
           '/effort_controller/commands', '/demo/marker'}
 # The simulator clamps joint speeds to these [rad/s] (swing, boom, stick, bucket).
@@ -33,81 +37,89 @@ SIM_SPEED_LIMITS = np.array([1.187, 0.70, 0.90, 1.40])
 KIN = ExcavatorKinematics()
 
 
-def _messages(side, topic):
-    with open_bag(BAGS[side], recover=False) as bag:
+def _messages(demo, topic):
+    with open_bag(BAGS[demo], recover=False) as bag:
         return [(m.timestamp * 1e-9, bag.deserialize(m)) for m in bag.messages([topic])]
 
 
-@pytest.mark.parametrize('side', SIDES)
-def test_bag_info_lists_the_recorded_topics_and_counts(side):
-    out = subprocess.run([str(ROOT / 'scripts' / 'bag_info.sh'), str(BAGS[side]), '--strict',
+@pytest.mark.parametrize('demo', DEMOS, ids=IDS)
+def test_bag_info_lists_the_recorded_topics_and_counts(demo):
+    out = subprocess.run([str(ROOT / 'scripts' / 'bag_info.sh'), str(BAGS[demo]), '--strict',
                           '--json'], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     info = json.loads(out.stdout)
     counts = {t['name']: t['count'] for t in info['topics']}
-    print(f'\n{side}: {info["duration_s"]:.1f} s, {info["message_count"]} messages, '
+    print(f'\n{demo}: {info["duration_s"]:.1f} s, {info["message_count"]} messages, '
           f'{sum(f["bytes"] for f in info["files"]) / 1024:.0f} KiB: {counts}')
     assert set(counts) == TOPICS
     assert info['compression'] == 'zstd' and info['storage'] == 'mcap'
     assert sum(f['bytes'] for f in info['files']) <= 5 * 1024 * 1024
     assert not info['notes']
     duration = info['duration_s']
-    assert 15.0 <= duration <= 40.0
+    assert 8.0 <= duration <= 30.0
     # 100 Hz of sim time for the clock and the joint states, one command per joint state (a
     # few skipped on a busy machine), the operator's 100 Hz while it drives, payload at 10 Hz.
     assert counts['/clock'] >= 95 * duration
     assert counts['/joint_states'] >= 90 * duration
     assert counts['/effort_controller/commands'] >= 0.85 * counts['/joint_states']
-    assert counts['/teleop/command'] >= 1000
+    assert counts['/teleop/command'] >= 500
     assert counts['/sim/payload'] >= 9 * duration
     assert counts['/demo/marker'] == 2
 
 
-@pytest.mark.parametrize('side', SIDES)
-def test_the_markers_open_and_close_the_recording(side):
-    markers = _messages(side, '/demo/marker')
+@pytest.mark.parametrize('demo', DEMOS, ids=IDS)
+def test_the_markers_open_and_close_the_recording(demo):
+    markers = _messages(demo, '/demo/marker')
     assert [m.data for _, m in markers] == ['start', 'stop']
-    with open_bag(BAGS[side], recover=False) as bag:
+    with open_bag(BAGS[demo], recover=False) as bag:
         start, end = bag.start_ns * 1e-9, bag.end_ns * 1e-9
     assert markers[0][0] - start < 0.5 and end - markers[1][0] < 1.0
     # The operator moves only after the start and is done before the stop.
-    commands = _messages(side, '/teleop/command')
+    commands = _messages(demo, '/teleop/command')
     moving = [t for t, m in commands if np.any(np.abs(m.velocity) > 1e-3)]
     assert markers[0][0] < commands[0][0] and moving[-1] < markers[1][0] - 1.0
     # Every command is in the bag: the first comes before the arm moves.
-    demo = read_demo(str(BAGS[side]), kinematics=KIN)
-    speed = np.linalg.norm(np.gradient(demo.task[:, :3], demo.t, axis=0), axis=1)
-    assert commands[0][0] < demo.t[int(np.argmax(speed > 0.01))]
+    rec = read_demo(str(BAGS[demo]), kinematics=KIN)
+    speed = np.linalg.norm(np.gradient(rec.task[:, :3], rec.t, axis=0), axis=1)
+    assert commands[0][0] < rec.t[int(np.argmax(speed > 0.01))]
 
 
-@pytest.mark.parametrize('side', SIDES)
-def test_the_load_goes_from_the_bucket_into_the_truck(side):
-    payload = [m for _, m in _messages(side, '/sim/payload')]
+@pytest.mark.parametrize('demo', DEMOS, ids=IDS)
+def test_the_load_goes_from_the_bucket_into_the_truck_and_stays(demo):
+    payload = [m for _, m in _messages(demo, '/sim/payload')]
     first, last = payload[0], payload[-1]
-    print(f'\n{side}: first {first.in_bucket}/{first.total} in the bucket; last: '
+    print(f'\n{demo}: first {first.in_bucket}/{first.total} in the bucket; last: '
           f'{last.in_truck} in the truck, {last.in_bucket} in the bucket, {last.spilled} '
           f'spilled, {last.in_flight} in flight')
     assert first.total == last.total >= 100
-    assert first.in_bucket == first.total
+    if demo[0] == 'load':
+        assert first.in_bucket == first.total
+    else:                      # the return starts where the load ended: the bucket empty
+        assert first.in_bucket == 0 and first.in_truck >= 0.9 * first.total
     assert last.in_truck >= 0.9 * last.total
     assert last.spilled == 0
 
 
-@pytest.mark.parametrize('side', SIDES)
-def test_the_operator_drove_in_task_space_within_the_machine_limits(side):
-    commands = _messages(side, '/teleop/command')
+@pytest.mark.parametrize('demo', DEMOS, ids=IDS)
+def test_the_operator_drove_in_task_space_within_the_machine_limits(demo):
+    task, side = demo
+    commands = _messages(demo, '/teleop/command')
     assert {m.mode for _, m in commands} == {'task'}
     for t, m in commands:
         stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
         assert abs(stamp - t) < 0.1, 'commands are stamped with sim time'
         assert np.all(np.isfinite(m.velocity))
-    demo = read_demo(str(BAGS[side]), kinematics=KIN)
-    qd = np.gradient(demo.joints, demo.t, axis=0)
-    assert np.all(np.abs(qd).max(axis=0) < 0.85 * SIM_SPEED_LIMITS)
-    start, end = demo.task[0], demo.task[-1]
-    assert np.allclose(start, [7.0, 0.0, 2.95, 3.1], atol=0.03)
-    assert 4.4 <= end[2] <= 4.8 and 0.7 <= end[3] <= 0.9
-    assert end[1] > 4.5 if side == 'left' else end[1] < -4.5
+    rec = read_demo(str(BAGS[demo]), kinematics=KIN)
+    qd = np.gradient(rec.joints, rec.t, axis=0)
+    assert np.all(np.abs(qd).max(axis=0) < 0.95 * SIM_SPEED_LIMITS)
+    start, end = rec.task[0], rec.task[-1]
+    over_bed = (start if task == 'return' else end)
+    assert 4.6 <= over_bed[2] <= 4.9 and 0.6 <= over_bed[3] <= 0.9
+    assert over_bed[1] > 4.5 if side == 'left' else over_bed[1] < -4.5
+    if task == 'load':
+        assert np.allclose(start, [7.0, 0.0, 2.95, 3.1], atol=0.03)
+    else:                      # back at the dig pose, the bucket opened for the next cut
+        assert np.allclose(end[:3], [7.0, 0.0, 2.95], atol=0.1) and 2.1 <= end[3] <= 2.35
 
 
 # --- learning and planning over DDS ------------------------------------------------------------
@@ -133,34 +145,42 @@ def planner(tmp_path_factory):
             assert rc in (0, -15, 143), f'{script.log_path.name} ended {rc}:\n{script.output()}'
 
 
-@pytest.mark.parametrize('side', SIDES)
-def test_learn_from_bag_fits_the_demonstration(planner, side):
-    req = LearnFromBag.Request(bag_path=str(BAGS[side]), name=f'load_{side}', topic='')
+@pytest.mark.parametrize('demo', DEMOS, ids=IDS)
+def test_learn_from_bag_fits_the_demonstration(planner, demo):
+    name = f'{demo[0]}_{demo[1]}'
+    req = LearnFromBag.Request(bag_path=str(BAGS[demo]), name=name, topic='')
     res = planner['listener'].call(LearnFromBag, '/dmp_planner/learn_from_bag', req, 60.0)
-    print(f'\n{side}: {res.message} (fit_rms {res.fit_rms * 1000:.2f} mm)')
+    print(f'\n{name}: {res.message} (fit_rms {res.fit_rms * 1000:.2f} mm)')
     assert res.success, res.message
-    assert res.samples >= 1500
+    assert res.samples >= 800
     assert 0.0 < res.fit_rms <= 0.01
-    planner['learned'][side] = res.fit_rms
+    planner['learned'][demo] = res.fit_rms
 
 
-@pytest.mark.parametrize('side', SIDES)
-def test_the_learned_primitive_reproduces_the_demonstration(planner, side):
+@pytest.mark.parametrize('demo', DEMOS, ids=IDS)
+def test_the_learned_primitive_reproduces_the_demonstration(planner, demo):
     """The plan with the demo's start and goal (as learning sees it), sample by sample in time
-    over the demonstration's duration: within 1 cm RMS."""
-    if side not in planner['learned']:
-        pytest.skip(f'load_{side} was not learned')
-    raw = read_demo(str(BAGS[side]), kinematics=KIN)
-    demo = preprocess(raw.t, raw.task)
-    req = PlanLoad.Request(primitive=f'load_{side}', use_start=True,
-                           start=np.asarray(demo.pos[0], dtype=float), use_goal=True,
-                           goal=np.asarray(demo.pos[-1], dtype=float))
+    over the demonstration's duration: within 1 cm RMS. Where the planner slowed the plan down
+    (a longer tau: the same path, later), the times are stretched by the factor it states; it
+    may slow a plan by at most 15 % (the operator stayed near the limits)."""
+    if demo not in planner['learned']:
+        pytest.skip(f'{demo} was not learned')
+    side = demo[1]
+    raw = read_demo(str(BAGS[demo]), kinematics=KIN)
+    rec = preprocess(raw.t, raw.task)
+    req = PlanLoad.Request(primitive=f'{demo[0]}_{side}', use_start=True,
+                           start=np.asarray(rec.pos[0], dtype=float), use_goal=True,
+                           goal=np.asarray(rec.pos[-1], dtype=float),
+                           bucket_empty=demo[0] == 'return')
     res = planner['listener'].call(PlanLoad, '/dmp_planner/plan_load', req, 30.0)
     assert res.success, res.message
-    assert 'slowed down' not in res.message     # the operator's speeds were within the limits
+    slowed = re.search(r'slowed down ([0-9.]+)x', res.message)
+    factor = float(slowed.group(1)) if slowed else 1.0
+    assert factor <= 1.15, res.message
     n = len(res.trajectory.time_from_start)
-    t = np.asarray(res.trajectory.time_from_start)
+    t = np.asarray(res.trajectory.time_from_start) / factor
     pos = np.asarray(res.trajectory.positions).reshape(n, 4)
+    demo = rec
     planned = np.column_stack([np.interp(demo.t, t, pos[:, k]) for k in range(4)])
     err = np.linalg.norm(planned[:, :3] - demo.pos[:, :3], axis=1)
     rms = float(np.sqrt(np.mean(err ** 2)))

@@ -31,9 +31,10 @@ procs_stop() {
     [ "$alive" = 0 ] && break
     sleep 0.1
   done
-  for pid in "${PROCS_PIDS[@]}"; do
+  for i in "${!PROCS_PIDS[@]}"; do
+    pid="${PROCS_PIDS[$i]}"
     if kill -0 "$pid" 2>/dev/null; then
-      echo "[procs] $pid did not stop in ${PROCS_GRACE}s; killing it" >&2
+      echo "[procs] ${PROCS_NAMES[$i]} ($pid) did not stop in ${PROCS_GRACE}s; killing it" >&2
       kill -KILL -- "-$pid" 2>/dev/null || kill -KILL "$pid" 2>/dev/null
     fi
   done

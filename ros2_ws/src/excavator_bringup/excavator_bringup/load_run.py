@@ -46,6 +46,8 @@ class RunConfig:
 
     goal_timeout: float = 20.0        # wait for a fresh load goal
     goal_fresh: float = 1.0           # a goal counts as fresh within this of now
+    goal_settle: float = 0.5          # and only from data this long after the load was asked
+    # for (after a reset and a truck move: the first goals may still see the truck where it was)
     motion_timeout: float = 40.0      # a motion must be done within this
     dump_wait: float = 2.0            # after the load motion: at most this long for the bucket
     # to empty (the return starts as soon as /sim/payload counts none in it)
@@ -236,9 +238,14 @@ class LoadRunner:
 
     # --- the sim (for evaluations) ----------------------------------------------------------
     def reset(self, truck=None) -> None:
+        before = self.sim_now()
         res = self.call(Trigger, '/mujoco_sim/reset', Trigger.Request())
         if not res.success:
             raise RuntimeError(f'reset failed: {res.message}')
+        # Until /clock shows the new time base, "now" would still be the old run's.
+        deadline = time.monotonic() + self.config.service_timeout
+        while self.sim_now() >= before > 0.5 and time.monotonic() < deadline:
+            time.sleep(0.01)
         if truck is not None:
             req = SetTruckPose.Request()
             req.pose.position.x, req.pose.position.y = float(truck[0]), float(truck[1])
@@ -288,12 +295,17 @@ class LoadRunner:
         m = LoadMetrics()
         obs = self.obs
         self.log('[perception] waiting for a fresh load goal on /truck/load_goal')
+        asked = self.sim_now()
 
         def fresh_goal() -> bool:
             with obs.lock:
                 g, now = obs.goal, obs.now
-            # Stamps after now come from before a reset of the sim: not fresh.
-            return g is not None and 0.0 <= now - stamp_s(g.header.stamp) <= cfg.goal_fresh
+            if g is None:
+                return False
+            stamp = stamp_s(g.header.stamp)
+            # Stamps after now come from before a reset of the sim: not fresh. Stamps before
+            # asked + goal_settle may come from scans of the truck before it was moved.
+            return stamp >= asked + cfg.goal_settle and 0.0 <= now - stamp <= cfg.goal_fresh
         if not self.wait_sim(fresh_goal, cfg.goal_timeout):
             m.failed_step = 'perception'
             m.reasons.append(f'no fresh load goal within {cfg.goal_timeout:.0f} s of sim time: '
@@ -317,6 +329,13 @@ class LoadRunner:
         load = self._execute('load', req, m)
         if load is None:
             return self._finish(m, t_start)
+        if np.linalg.norm(np.asarray(load.goal[:3]) - np.asarray(goal.goal[:3])) > 0.1:
+            # The planner planned to another goal than the one perceived here (it had an older
+            # one): say so, it is a failure of the run, not of the motion.
+            m.reasons.append(f'the planner used the goal {np.round(load.goal, 3).tolist()}, not '
+                             f'the perceived {np.round(goal.goal, 3).tolist()}')
+            m.failed_step = 'planning'
+
         m.primitive = load.primitive
         m.load_time = self.sim_now() - t_start
         m.final_error = self._pivot_error(np.asarray(load.goal))

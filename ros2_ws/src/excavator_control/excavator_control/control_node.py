@@ -181,7 +181,7 @@ class JointControllerNode(Node):
                   'teleop', 'm/s', 0.01, 10.0),
             Param('teleop_pitch_rate_limit', 1.2, 'largest bucket pitch rate in task-space '
                   'teleop', 'rad/s', 0.01, 10.0),
-            Param('teleop_accel_limit', [0.45, 1.0, 1.5, 3.0], 'largest joint accelerations of '
+            Param('teleop_accel_limit', [0.6, 1.0, 1.5, 6.0], 'largest joint accelerations of '
                   'the teleop reference, joint order', 'rad/s^2', check=_accel_check),
             Param('teleop_limit_margin', 0.02, 'the teleop reference stops this far inside the '
                   'joint limits', 'rad', 0.0, 0.5),

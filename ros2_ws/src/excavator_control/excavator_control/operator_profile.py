@@ -6,7 +6,7 @@ bucket is (the FK of the measured joints), in the order an operator works:
 
 1. wait: a reaction time at rest after the start (0.3 to 0.5 s);
 2. lift: raise the pivot from the dig pose (about (7.0, 0, 2.95) m, q 3.1 rad, bucket full) to
-   the carry height (4.6 to 4.7 m), rolling the bucket out a little (q to 2.65 to 2.75 rad:
+   the carry height (4.7 to 4.8 m), rolling the bucket out a little (q to 2.65 to 2.75 rad:
    with q kept at 3.1 the bucket joint would reach its limit as the boom rises; the load stays
    in);
 3. lift and swing: after 5 to 10 % of the lift, the swing to the carry point above the bed
@@ -73,9 +73,11 @@ TASKS = ('load', 'return')
 DIG_XYZ = (7.0, 0.0, 2.95)
 # Nominal speeds and times (each drawn within +-10 % or +-5 %).
 LIFT_SPEED = 1.4      # [m/s] peak of the lift
-TRAVEL_TIME = 4.0     # [s] of the swing (80 degrees: it peaks at about 0.7 rad/s)
+TRAVEL_TIME = 4.2     # [s] of the swing (80 degrees: it peaks at about 0.7 rad/s)
 DUMP_RATE = 1.1       # [rad/s] of the bucket opening
 STEER = 0.8           # [1/s] how hard the person steers the bucket back to where it was meant
+ARRIVED = 0.05        # [m] close enough to the aim: the person lets go
+SETTLE_MAX = 1.5      # [s] ... or lets go after this long trying
 TREMOR = 0.005        # [-] tremor of the rates, of the speed
 
 
@@ -158,7 +160,7 @@ BELL = Shape(0.5, 0.5)
 # The load's swing accelerates a full bucket at full reach (80 kN m give its turret about
 # 0.42 rad/s^2) and brakes it pulled in (0.63): 60 % of it accelerating. The return's
 # accelerates an empty bucket pulled in (0.87) and brakes it at full reach (0.62): 42 %.
-LOAD_SWING = SwingShape(0.6)
+LOAD_SWING = SwingShape(0.5)
 RETURN_SWING = SwingShape(0.42)
 # The lift starts briskly from rest (a lever pushed, about 0.4 s to speed); the swing is the
 # lever held over (SwingShape); the bucket opens fairly briskly and stops softly.
@@ -273,7 +275,7 @@ class OperatorProfile:
         self.lateral = np.array([-radial[1], radial[0]])
         # Where the pivot should stop, with a person's imprecision of up to 10 cm either way.
         self.carry_xy = bed - radial * u(0.55, 0.75) + self.lateral * u(-0.1, 0.1)
-        self.carry_z = 4.65 + u(-0.05, 0.05)           # [m]
+        self.carry_z = 4.75 + u(-0.05, 0.05)           # [m]
         self.carry_q = u(2.65, 2.75)                   # [rad] the bucket rolled a little to lift
         self.dump_q = u(0.75, 0.85)                    # [rad] (at 1.2 half the load stays in)
         self.reaction = u(0.3, 0.5)                    # [s] at rest before the lift
@@ -320,6 +322,7 @@ class OperatorProfile:
         self.path_start = np.zeros(2)
         self.path_share = 0.0
         self.dump: Optional[Approach] = None
+        self.settle_start = math.nan
         self.last_t: Optional[float] = None
         self.last_offset = np.zeros(3)
         self.done_time = math.nan
@@ -334,6 +337,14 @@ class OperatorProfile:
         """Seven smooth noise signals of about unit amplitude at time t [s]."""
         freqs, phases = self.noise_terms
         return np.sin(2 * math.pi * freqs * t + phases).sum(axis=1) / math.sqrt(1.5)
+
+    def _arrived(self, t: float, pose: np.ndarray) -> bool:
+        """The person lets go once the bucket is where they aimed (within ARRIVED [m]), still
+        steering it there until then (the machine lags the hand), or after SETTLE_MAX [s]."""
+        if math.isnan(self.settle_start):
+            self.settle_start = t
+        near = float(np.linalg.norm(self.aim[:3] - pose[:3])) <= ARRIVED
+        return near or t - self.settle_start >= SETTLE_MAX
 
     def _enter(self, phase: str, t: float) -> None:
         self.phase = phase
@@ -397,7 +408,8 @@ class OperatorProfile:
                 self.aim[2] = self.dig_z
             if self.lower is not None:
                 v += self.lower.step(t, dt, pace)
-                if self.travel.done and self.close.done and self.lower.done:
+                if self.travel.done and self.close.done and self.lower.done and \
+                        self._arrived(t, pose):
                     self._enter('done', t)
                     self.done_time = t
         return v
@@ -443,7 +455,7 @@ class OperatorProfile:
             v[3] += self.dump.step(t, self.dump_q - self.intended[3], pace)
             if self.phase == 'swing_and_dump' and self.travel.done:
                 self._enter('dump', t)
-            if self.phase == 'dump' and self.dump.done:
+            if self.phase == 'dump' and self.dump.done and self._arrived(t, pose):
                 self._enter('done', t)
                 self.done_time = t
         # The waver off the straight line (as a rate: the change of the offset).

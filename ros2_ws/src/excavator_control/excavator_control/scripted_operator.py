@@ -7,8 +7,9 @@ It drives the same interface a person at scripts/teleop.sh does: TeleopCommand m
 teleop/command (task-space rates), which the control node integrates into its reference. The
 decisions are operator_profile.OperatorProfile's (--task load: lift, swing over the bed and
 dump; --task return: from where the load ended, swing back to the dig pose, closing the bucket
-and lowering it once clear of the truck), made on each joint state from the FK of the measured joints, and stamped with that joint state's sim
-time; nothing depends on the wall clock, so a seed gives the same operator every run.
+and lowering it once clear of the truck), made on each joint state from the FK of the
+measured joints, and stamped with that joint state's sim time; nothing depends on the wall
+clock, so a seed gives the same operator every run.
 
 Start-up: it waits for joint states, for control to hold the arm (control/status) and for
 --wait-subscribers subscribers of teleop/command (control, and a recorder that is to record

@@ -48,7 +48,7 @@ class TeleopConfig:
     task_speed_limit: float = 4.0    # [m/s] largest pivot speed in task mode
     pitch_rate_limit: float = 1.2    # [rad/s] largest bucket pitch rate in task mode
     accel_limit: Sequence[float] = field(
-        default_factory=lambda: [0.45, 1.0, 1.5, 3.0])  # [rad/s^2] per joint
+        default_factory=lambda: [0.6, 1.0, 1.5, 6.0])  # [rad/s^2] per joint
     limit_margin: float = 0.02       # [rad] the reference stops this far inside the limits
     max_lead: float = 0.1            # [rad] largest lead of the reference over the measurement
 

@@ -180,7 +180,7 @@ class Planner:
         """
         cfg = self.config
         if not (time_scale == 0.0 or 0.2 <= time_scale <= 5.0):
-            return PlanResult(False, f'time_scale must be 0 (the demonstration\'s pace) or '
+            return PlanResult(False, "time_scale must be 0 (the demonstration's pace) or "
                               f'within [0.2, 5], got {time_scale}.')
         if payload_kg is not None and not (math.isfinite(payload_kg) and payload_kg >= 0.0):
             return PlanResult(False, f'payload_kg must be finite and >= 0, got {payload_kg}.')

@@ -5,7 +5,7 @@ import math
 from excavator_dmp_planner.demo import (
     loading_motion, preprocess, synthetic_loading_demo)
 from excavator_dmp_planner.dmp import (
-    DMP, DMPConfig, DMPState, ObstacleCoupling, point_obstacle, SphereObstacle)
+    DMP, DMPConfig, DMPState, finish, ObstacleCoupling, point_obstacle, SphereObstacle)
 import numpy as np
 import pytest
 
@@ -296,6 +296,8 @@ def test_dims_are_general():
     ({'dt': 1.0}, 'dt must be at most tau / 10'),
     ({'pos_tol': -1e-3}, 'pos_tol must be > 0'),
     ({'max_duration': 1.0}, 'max_duration must be >= tau'),
+    ({'earliest': 0.0}, 'earliest must be within'),
+    ({'earliest': np.nan}, 'earliest must be within'),
     ({'obstacles': [(1.0, 2.0, 3.0)]}, 'SphereObstacle'),
 ])
 def test_bad_plan_input_raises_clear_error(clean, kwargs, message):
@@ -343,3 +345,30 @@ def test_bad_demos_raise_clear_error():
     t, y = synthetic_loading_demo()
     with pytest.raises(ValueError, match='Demo or a'):
         DMP.fit([42])
+
+
+def test_finish_ends_a_loose_plan_at_the_goal_at_rest_smoothly(clean):
+    """The DMP until within 3 cm and slow, then the quintic blend: exactly at the goal, at
+    rest, with position, velocity and acceleration continuous where the blend starts."""
+    dmp, demo = clean
+    goal = np.array([1.2, 5.5, 4.4, 0.9])
+    loose = dmp.plan(demo.pos[0], goal, pos_tol=0.03, vel_tol=0.05, earliest=0.7)
+    tight = dmp.plan(demo.pos[0], goal)
+    assert loose.reached and loose.t[-1] < tight.t[-1]
+    done = finish(loose, 0.4)
+    k = len(loose.t)
+    assert done.t[-1] == pytest.approx(loose.t[-1] + 0.4)
+    np.testing.assert_allclose(done.pos[-1], goal, atol=1e-12)
+    np.testing.assert_allclose(done.vel[-1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(done.acc[-1], 0.0, atol=1e-9)
+    np.testing.assert_array_equal(done.pos[:k], loose.pos)
+    dt = loose.t[1] - loose.t[0]
+    # Across the junction the steps are what the velocity and acceleration say.
+    np.testing.assert_allclose(done.pos[k] - done.pos[k - 1], done.vel[k - 1] * dt +
+                               0.5 * done.acc[k - 1] * dt * dt, atol=2e-5)
+    assert np.abs(done.acc[k] - done.acc[k - 1]).max() < 0.2
+    # The blend does not overshoot the way the plan was going by more than the gap it closes.
+    gap = np.abs(goal - loose.pos[-1])
+    assert np.all(np.abs(done.pos[k:] - goal) <= gap + 0.02)
+    with pytest.raises(ValueError, match='duration'):
+        finish(loose, 0.0)

@@ -85,7 +85,27 @@ def test_plans_respect_the_joint_speed_limits(planner, kin):
     assert np.all(np.abs(ik.qd) <= kin.velocity_limit * planner.config.speed_margin + 1e-9)
 
 
+def test_time_scale_speeds_a_plan_up_within_the_limits(planner):
+    base = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL)
+    quick = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL, time_scale=0.8)
+    assert base.success and quick.success, (base.message, quick.message)
+    assert quick.plan.t[-1] < base.plan.t[-1]
+    # Asked far too fast, it is slowed down to the limits, and says so; an empty bucket needs
+    # less effort, so it may go at least as fast as a full one.
+    full = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL, time_scale=0.3)
+    empty = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL, time_scale=0.3,
+                         payload_kg=0.0)
+    assert full.success and 'slowed down' in full.message
+    assert empty.success and empty.plan.t[-1] <= full.plan.t[-1] + 1e-9
+
+
 @pytest.mark.parametrize('kwargs, words', [
+    (dict(primitive='load_left', start=LOADING_START, goal=LOADING_GOAL, time_scale=0.1),
+     'time_scale must be'),
+    (dict(primitive='load_left', start=LOADING_START, goal=LOADING_GOAL,
+          time_scale=math.nan), 'time_scale must be'),
+    (dict(primitive='load_left', start=LOADING_START, goal=LOADING_GOAL, payload_kg=-1.0),
+     'payload_kg must be'),
     (dict(primitive='load_nowhere', start=LOADING_START, goal=LOADING_GOAL), 'unknown primitive'),
     (dict(primitive='load_left', start=LOADING_START, goal=[math.nan, 0, 0, 0]), 'finite'),
     (dict(primitive='load_left', start=[math.inf, 0, 0, 0], goal=LOADING_GOAL), 'finite'),

@@ -3,9 +3,11 @@
 The goal is the task-space point of GRAPH.md: the bucket pivot x, y, z [m] in base_link and the
 bucket's pitch q [rad]. At the goal the bucket has its dumping pitch `q_dump`, the centre of its
 cavity is over the bed's centre, its lowest point is `clearance` above the top of the bed's
-walls at every pitch from `q_carry` (the bucket comes in curled) to `q_dump` (it opens over the
-bed, and hangs deepest on the way), and its mouth (the opening the load leaves by) is over the inside of the bed,
-`bed_margin` in from the walls; the rest of the bucket may reach out over a wall, above it.
+walls (and `top_clearance` above the truck's highest point, the cab's roof, which it passes on
+its way in) at every pitch from `q_carry` (the bucket comes in curled) to `q_dump` (it opens
+over the bed, and hangs deepest on the way), and its mouth (the opening the load leaves by) is
+over the inside of the bed, `bed_margin` in from the walls; the rest of the bucket may reach
+out over a wall, above it.
 The bucket's shape comes from the description model (its geoms in the bucket frame), the bed's
 from the scene model, and the reach from the kinematics core (ExcavatorKinematics.ik, the same
 IK the controller uses), so that the goal is one the arm can reach inside its limits.
@@ -37,6 +39,8 @@ class GoalConfig:
     q_carry: float = 2.95             # [rad] pitch the bucket comes over the truck with; it opens
     # from there to q_dump over the bed, so the clearance holds for every pitch in between
     clearance: float = 0.3            # [m] bucket's lowest point over the walls' top
+    top_clearance: float = 0.15       # [m] ... and over the truck's highest point (the cab's
+    # roof), which the bucket passes on its way in and out
     min_clearance: float = 0.2        # [m] least clearance tried when out of reach
     max_raise: float = 1.0            # [m] most extra clearance tried when out of reach
     max_shift: float = 1.0            # [m] most the cavity centre may move off the bed centre
@@ -129,8 +133,11 @@ class GoalPlanner:
         return max(self.bucket_at(q)[1] for q in np.linspace(lo, hi, samples))
 
     def plan(self, x: float, y: float, yaw: float, wall_top: float,
-             q_seed: Optional[Sequence[float]] = None) -> Tuple[Optional[DumpGoal], str]:
-        """The dump goal over a truck at x, y [m], yaw [rad] whose walls' top is at wall_top [m].
+             q_seed: Optional[Sequence[float]] = None,
+             top: Optional[float] = None) -> Tuple[Optional[DumpGoal], str]:
+        """The dump goal over a truck at x, y [m], yaw [rad] whose walls' top is at wall_top [m]
+        and whose highest point (the cab's roof) is at top [m] (default: the truck model's, as
+        high over the walls as in the model).
 
         Returns (goal, reason) or (None, reason) when no goal within the search is reachable.
         """
@@ -170,6 +177,7 @@ class GoalPlanner:
             ((abs(s) + 2.0 * max(0.0, cfg.clearance - c) + max(0.0, c - cfg.clearance), s, c)
              for s in shifts for c in clearances),
             key=lambda t: (t[0], abs(t[1]), -t[2]))
+        roof = top if top is not None else wall_top + (self.truck.top - self.truck.wall_top)
         cy, sy = math.cos(yaw), math.sin(yaw)
         inside = self.truck.bed_inside
         seed = self.kin.nominal if q_seed is None else np.asarray(q_seed, dtype=float)
@@ -191,7 +199,7 @@ class GoalPlanner:
                 last = (f"the bucket's mouth would not be over the bed {m:.2f} m in from the "
                         f'walls with its cavity {shift:+.2f} m off the centre')
                 continue
-            z = wall_top + hang + clearance
+            z = max(wall_top + hang + clearance, roof + hang + cfg.top_clearance)
             goal = np.array([pivot[0], pivot[1], z, cfg.q_dump])
             res = self.kin.ik(goal, seed)
             if res.success:

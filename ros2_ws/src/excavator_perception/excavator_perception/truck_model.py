@@ -111,6 +111,9 @@ class TruckModel:
         walls = [names[n] for n in WALL_GEOMS]
         self.floor_top = float(floor.pos[2] + floor.size[2])
         self.wall_top = float(max(w.pos[2] + w.size[2] for w in walls))
+        # The truck's highest point (the cab, 2.8 m): the bucket swings in over it.
+        self.top = float(max(g.pos[2] + (g.size[2] if g.kind == BOX else g.size[1])
+                             for g in self.geoms if abs(g.rot[2, 2]) > 0.999))
         # The bed's inside: the floor's extent less the walls that stand on it.
         lo = floor.pos[:2] - floor.size[:2]
         hi = floor.pos[:2] + floor.size[:2]

@@ -45,7 +45,9 @@ def test_the_goal_is_over_the_bed_clear_and_reachable(planner, machine, truck):
         joints = np.array(goal.joints, dtype=float)
         joints[3] += q - cfg.q_dump
         lowest.append(_bucket_world(machine, joints)[0][:, 2].min())
-    assert min(lowest) == pytest.approx(2.5 + goal.clearance, abs=5e-3)
+    # ... or the top clearance over the cab's roof (2.8 m), whichever is higher.
+    assert min(lowest) == pytest.approx(max(2.5 + goal.clearance, 2.8 + cfg.top_clearance),
+                                        abs=5e-3)
     assert corners[:, 2].min() > 2.5 + goal.clearance + 0.5   # at q_dump alone: far higher
     assert goal.clearance >= 0.2
     # The mouth is over the inside of the bed (0.1 m in); the cavity over the bed's centre.
@@ -76,7 +78,7 @@ def test_a_truck_out_of_reach_gets_no_goal(planner):
 
 
 def test_a_close_truck_moves_the_dump_point_within_the_bed(planner):
-    goal, why = planner.plan(1.0, 4.8, 0.0, 2.5)
+    goal, why = planner.plan(1.0, 5.0, 0.0, 2.5)
     assert goal is not None, why
     assert goal.shift > 0.0     # out from the bed's centre, so that the boom reaches it
     goal, why = planner.plan(0.0, 3.0, 0.0, 2.5)  # too close for any goal
