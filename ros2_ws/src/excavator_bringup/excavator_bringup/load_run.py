@@ -70,6 +70,7 @@ class Observer:
         self.lock = threading.Lock()
         self.now = 0.0
         self.joints: List[tuple] = []
+        self.latest_joints: Optional[tuple] = None   # (sim time [s], joints [rad])
         self.states: List[np.ndarray] = []
         self.record_states = record_states
         self.status: Optional[ControlStatus] = None
@@ -107,14 +108,15 @@ class Observer:
             self.now = stamp_s(msg.clock)
 
     def _on_joints(self, msg: JointState) -> None:
-        if not self.recording:
-            return
         try:
             idx = [list(msg.name).index(j) for j in JOINT_NAMES]
         except ValueError:
             return
+        sample = (stamp_s(msg.header.stamp), np.asarray(msg.position)[idx])
         with self.lock:
-            self.joints.append((stamp_s(msg.header.stamp), np.asarray(msg.position)[idx]))
+            self.latest_joints = sample
+            if self.recording:
+                self.joints.append(sample)
 
     def _on_state(self, msg: Float64MultiArray) -> None:
         if self.recording and self.record_states:
@@ -368,20 +370,16 @@ class LoadRunner:
         return self._finish(m, t_start)
 
     def _current_joints(self) -> Optional[np.ndarray]:
-        got = {}
-        sub_lock = threading.Event()
-
-        def cb(msg: JointState) -> None:
-            try:
-                got['q'] = np.asarray(msg.position)[[list(msg.name).index(j)
-                                                     for j in JOINT_NAMES]]
-                sub_lock.set()
-            except ValueError:
-                pass
-        sub = self.node.create_subscription(JointState, '/joint_states', cb, RELIABLE)
-        sub_lock.wait(10.0)
-        self.node.destroy_subscription(sub)
-        return got.get('q')
+        """The newest joint state, waiting up to 10 s of wall time for one (from the observer's
+        subscription: creating one here would race the executor's thread)."""
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            with self.obs.lock:
+                latest = self.obs.latest_joints
+            if latest is not None and abs(latest[0] - self.sim_now()) < 0.5:
+                return latest[1]
+            time.sleep(0.01)
+        return None
 
     def _pivot_error(self, goal: np.ndarray) -> float:
         with self.obs.lock:

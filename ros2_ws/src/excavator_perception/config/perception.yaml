@@ -35,6 +35,7 @@ truck_pose_estimator:
     q_carry: 2.95            # [rad] pitch it comes in with: the clearance holds from it to q_dump
     clearance: 0.3           # [m] bucket's lowest point over the walls' top (every pitch)
     min_clearance: 0.2       # [m]
+    comfort_radius: 5.0      # [m] pivots nearer the swing axis are moved out where the bed allows
     max_raise: 1.0           # [m]
     max_shift: 1.0           # [m]
     stats_period: 10.0       # [s] wall, rate/latency log line

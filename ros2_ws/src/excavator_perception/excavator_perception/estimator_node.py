@@ -168,6 +168,8 @@ class EstimatorNode(Node):
                   3.0),
             Param('max_shift', 1.0, "most the dump point may move off the bed's centre", 'm',
                   0.0, 3.0),
+            Param('comfort_radius', 5.0, 'dump points with the pivot nearer the swing axis are '
+                  'moved out where the bed allows', 'm', 0.0, 10.0),
             Param('stats_period', 10.0, 'wall time between the rate/latency log lines (0: '
                   'never)', 's', 0.0, 3600.0),
             Param('thread_niceness', 5, "how much lower the stereo thread's OS priority is",
@@ -210,7 +212,8 @@ class EstimatorNode(Node):
         self.goal_planner = GoalPlanner(GoalConfig(
             q_dump=p['q_dump'], q_carry=p['q_carry'], clearance=p['clearance'],
             min_clearance=p['min_clearance'],
-            max_raise=p['max_raise'], max_shift=p['max_shift']), truck=self.laser_fitter.model)
+            max_raise=p['max_raise'], max_shift=p['max_shift'],
+            comfort_radius=p['comfort_radius']), truck=self.laser_fitter.model)
         self.wall_top = self.laser_fitter.model.wall_top
         for cam in (p['left_camera'], p['right_camera']):
             self.laser_machine.optical_pose(cam)  # raises with the reason if it is missing

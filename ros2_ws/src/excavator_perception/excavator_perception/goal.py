@@ -46,6 +46,9 @@ class GoalConfig:
     max_shift: float = 1.0            # [m] most the cavity centre may move off the bed centre
     step: float = 0.25                # [m] search step of shifts and clearances
     bed_margin: float = 0.1           # [m] the bucket's mouth stays this far inside the walls
+    comfort_radius: float = 5.0       # [m] a pivot nearer the swing axis than this costs twice
+    # the shortfall: at the carry height the boom is then near its raise limit, and a motion
+    # learned on a farther truck cuts inside its reach on the way
 
 
 @dataclass
@@ -172,10 +175,15 @@ class GoalPlanner:
                 break
             k += 1
         # Cost: a shift of the cavity costs its length; a lower clearance twice its drop (the
-        # walls matter more than where in the bed the load lands); a higher one its rise.
+        # walls matter more than where in the bed the load lands); a higher one its rise; a
+        # pivot inside comfort_radius twice the shortfall.
+
+        def cost(s: float, c: float) -> float:
+            pivot_r = dist + s - cav
+            return (abs(s) + 2.0 * max(0.0, cfg.clearance - c) + max(0.0, c - cfg.clearance)
+                    + 2.0 * max(0.0, cfg.comfort_radius - pivot_r))
         candidates: List[Tuple[float, float, float]] = sorted(
-            ((abs(s) + 2.0 * max(0.0, cfg.clearance - c) + max(0.0, c - cfg.clearance), s, c)
-             for s in shifts for c in clearances),
+            ((cost(s, c), s, c) for s in shifts for c in clearances),
             key=lambda t: (t[0], abs(t[1]), -t[2]))
         roof = top if top is not None else wall_top + (self.truck.top - self.truck.wall_top)
         cy, sy = math.cos(yaw), math.sin(yaw)
