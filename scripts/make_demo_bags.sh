@@ -5,7 +5,8 @@
 # topics, --zstd) and the scripted operator, which drives through /teleop/command like a person
 # at teleop.sh. The load: lift and swing over the bed, opening the bucket as the swing slows
 # down. Then, the arm held over the bed and a new recording, the return: swing back to the dig
-# pose, closing the bucket and lowering it once clear of the truck. Everything is stopped
+# pose, closing the bucket and lowering it once clear of the truck. Control runs with an
+# expert's teleop limits (swing 0.6 rad/s^2, operator_profile.DEMO_TELEOP). Everything is stopped
 # cleanly after each side. The operator is deterministic (seeded, sim time); the physics run is
 # not bit for bit (DDS timing, the payload's particles), so two runs differ by millimetres. The
 # simulator runs at real-time factor 1: about 40 s of wall time a side.
@@ -128,7 +129,9 @@ make_one() {  # SIDE SEED: the load, then (the arm held over the bed) the return
   [ "$side" = right ] && sim_args+=(-p "truck_pose:=[1.0, -6.0, 0.0]")
   log "$side: simulator, control, scripted operator (seed $seed), recorder on domain $ROS_DOMAIN_ID"
   start sim "$HERE/start_sim.sh" "${sim_args[@]}"
-  start control "$HERE/start_control.sh"
+  # An expert's teleop limits (excavator_control.operator_profile.DEMO_TELEOP).
+  start control "$HERE/start_control.sh" -p "joint_controller:teleop_accel_limit:=[0.6, 1.0, 1.5, 6.0]" \
+    -p joint_controller:teleop_task_speed_limit:=4.0
   wait_log control 'trajectory follower:' 90 || return 1
   record_one "$side" "$seed" load "$out/demo_load_$side" || return 1
   record_one "$side" "$seed" return "$out/demo_return_$side" || return 1

@@ -4,7 +4,10 @@
 # until Ctrl-C or SIGTERM, then ends its nodes cleanly.
 #
 #   scripts/start_control.sh [-p NAME:=VALUE ...] [-r FROM:=TO ...]
-#     -p NAME:=VALUE  a parameter (see ros2_ws/src/excavator_control/config/control.yaml)
+#     -p NODE:NAME:=VALUE  a parameter of node joint_controller or trajectory_follower (see
+#                     ros2_ws/src/excavator_control/config/control.yaml), e.g.
+#                     -p joint_controller:payload_kg:=0.0 (a bare NAME:=VALUE does not override
+#                     the config file, which names the nodes)
 #     -r FROM:=TO     a remapping, e.g. -r joint_states:=/relay/joint_states
 # The emergency stop: ros2_ws/install/excavator_control/lib/excavator_control/estop on|off
 set -euo pipefail
@@ -17,7 +20,7 @@ while [ $# -gt 0 ]; do
     -p|-r)
       [ $# -ge 2 ] || { echo "start_control.sh: $1 needs a value (see --help)" >&2; exit 2; }
       ros_args+=("$1" "$2"); shift ;;
-    -h|--help) sed -n '2,10p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,13p' "$0"; exit 0 ;;
     *) echo "start_control.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift

@@ -355,12 +355,14 @@ def test_tracks_a_swing_and_dump_with_a_full_bucket(graph):
 
 def test_emergency_stop_stops_refuses_plans_and_releases(graph):
     start = KIN.fk(graph.latest_q())
-    t = np.linspace(0.0, 6.0, 601)
+    # 12 s: the stop comes from a new process (estop on), which takes seconds of wall time to
+    # start on a loaded machine; the arm must still be swinging then.
+    t = np.linspace(0.0, 12.0, 1201)
     phi = math.atan2(start[1], start[0])
-    pos, vel, acc = cylindrical_plan(t, start, phi_moves=[(0.0, 6.0, phi - 0.6)])
+    pos, vel, acc = cylindrical_plan(t, start, phi_moves=[(0.0, 12.0, phi - 0.6)])
     stamp = graph.send(t, pos, vel, acc, lead=0.3)
     graph.wait_status('executing', 20.0, stamp=stamp)
-    graph.wait_until(stamp + 0.5, 'the arm starting to swing')
+    graph.wait_until(stamp + 1.5, 'the arm starting to swing')
 
     # Engage from a script, as a person or a supervisor would; release through the service.
     before = graph.now()

@@ -18,6 +18,7 @@ import subprocess
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_dmp_planner.demo import preprocess
 from excavator_dmp_planner.demo_bag import read_demo
+from excavator_dmp_planner.planner import PlannerConfig
 from excavator_interfaces.srv import LearnFromBag, PlanLoad
 from excavator_sim.bagio import open_bag
 from graph import fresh_domain, Listener, ROOT, ros_env, Script
@@ -160,9 +161,11 @@ def test_learn_from_bag_fits_the_demonstration(planner, demo):
 @pytest.mark.parametrize('demo', DEMOS, ids=IDS)
 def test_the_learned_primitive_reproduces_the_demonstration(planner, demo):
     """The plan with the demo's start and goal (as learning sees it), sample by sample in time
-    over the demonstration's duration: within 1 cm RMS. Where the planner slowed the plan down
-    (a longer tau: the same path, later), the times are stretched by the factor it states; it
-    may slow a plan by at most 15 % (the operator stayed near the limits)."""
+    until the DMP hands over to the finishing blend (the last finish_time of the plan, which
+    ends it at the goal while the demonstration still settles): within 1 cm RMS. Where the
+    planner slowed the plan down (a longer tau: the same path, later), the times are stretched
+    by the factor it states; it may slow a plan by at most 15 % (the operator stayed near the
+    limits)."""
     if demo not in planner['learned']:
         pytest.skip(f'{demo} was not learned')
     side = demo[1]
@@ -181,10 +184,12 @@ def test_the_learned_primitive_reproduces_the_demonstration(planner, demo):
     t = np.asarray(res.trajectory.time_from_start) / factor
     pos = np.asarray(res.trajectory.positions).reshape(n, 4)
     demo = rec
-    planned = np.column_stack([np.interp(demo.t, t, pos[:, k]) for k in range(4)])
-    err = np.linalg.norm(planned[:, :3] - demo.pos[:, :3], axis=1)
+    dmp_part = demo.t <= t[-1] - PlannerConfig().finish_time / factor
+    assert dmp_part.mean() > 0.7
+    planned = np.column_stack([np.interp(demo.t, t, pos[:, k]) for k in range(4)])[dmp_part]
+    err = np.linalg.norm(planned[:, :3] - demo.pos[dmp_part, :3], axis=1)
     rms = float(np.sqrt(np.mean(err ** 2)))
-    pitch = float(np.sqrt(np.mean((planned[:, 3] - demo.pos[:, 3]) ** 2)))
+    pitch = float(np.sqrt(np.mean((planned[:, 3] - demo.pos[dmp_part, 3]) ** 2)))
     print(f'\n{side}: {res.message}; reproduction RMS {rms * 1000:.2f} mm (max '
           f'{err.max() * 1000:.1f} mm), pitch RMS {math.degrees(pitch):.2f} deg over '
           f'{demo.duration:.2f} s')

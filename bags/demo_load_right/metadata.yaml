@@ -5,20 +5,20 @@ rosbag2_bagfile_information:
     recorder: record_demo
     time: sim (receive time)
   duration:
-    nanoseconds: 13880000000
+    nanoseconds: 13850000000
   files:
   - duration:
-      nanoseconds: 13880000000
-    message_count: 4874
+      nanoseconds: 13850000000
+    message_count: 4875
     path: demo_load_right.mcap
     starting_time:
-      nanoseconds_since_epoch: 380000000
-  message_count: 4874
+      nanoseconds_since_epoch: 390000000
+  message_count: 4875
   relative_file_paths:
   - demo_load_right.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 380000000
+    nanoseconds_since_epoch: 390000000
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 2
@@ -44,7 +44,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 1389
+  - message_count: 1386
     topic_metadata:
       name: /clock
       offered_qos_profiles:
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 1286
+  - message_count: 1288
     topic_metadata:
       name: /effort_controller/commands
       offered_qos_profiles:
@@ -90,7 +90,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 1282
+  - message_count: 1284
     topic_metadata:
       name: /joint_states
       offered_qos_profiles:

@@ -5,15 +5,15 @@ rosbag2_bagfile_information:
     recorder: record_demo
     time: sim (receive time)
   duration:
-    nanoseconds: 11500000000
+    nanoseconds: 13290000000
   files:
   - duration:
-      nanoseconds: 11500000000
-    message_count: 4229
+      nanoseconds: 13290000000
+    message_count: 4929
     path: demo_return_right.mcap
     starting_time:
       nanoseconds_since_epoch: 15500000000
-  message_count: 4229
+  message_count: 4929
   relative_file_paths:
   - demo_return_right.mcap
   ros_distro: rosbags
@@ -44,30 +44,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/String
       type_description_hash: 
         RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-  - message_count: 1151
-    topic_metadata:
-      name: /clock
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 0
-          sec: 0
-        depth: 0
-        durability: volatile
-        history: keep_last
-        lifespan:
-          nsec: 0
-          sec: 0
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 0
-          sec: 0
-        reliability: reliable
-      serialization_format: cdr
-      type: rosgraph_msgs/msg/Clock
-      type_description_hash: 
-        RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 1090
+  - message_count: 1391
     topic_metadata:
       name: /effort_controller/commands
       offered_qos_profiles:
@@ -90,7 +67,30 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 1087
+  - message_count: 1330
+    topic_metadata:
+      name: /clock
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 0
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: rosgraph_msgs/msg/Clock
+      type_description_hash: 
+        RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
+  - message_count: 1287
     topic_metadata:
       name: /joint_states
       offered_qos_profiles:
@@ -113,7 +113,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 108
+  - message_count: 128
     topic_metadata:
       name: /sim/payload
       offered_qos_profiles:

@@ -19,9 +19,9 @@ joint_controller:
     # Teleoperation (teleop/command): rates integrated into the reference within these limits.
     teleop_deadman_timeout: 0.3  # [s] of sim time without a command: come to rest and hold
     teleop_speed_fraction: 0.9   # [-] share of the model's joint velocity limits teleop may use
-    teleop_task_speed_limit: 4.0  # [m/s] largest bucket pivot speed in task mode
+    teleop_task_speed_limit: 3.0  # [m/s] largest bucket pivot speed in task mode
     teleop_pitch_rate_limit: 1.2  # [rad/s] largest bucket pitch rate in task mode
-    teleop_accel_limit: [0.6, 1.0, 1.5, 6.0]  # [rad/s^2] per joint (swing: a full bucket)
+    teleop_accel_limit: [0.3, 1.0, 1.5, 3.0]  # [rad/s^2] per joint (swing: a full bucket, reach)
     teleop_limit_margin: 0.02    # [rad] the reference stops this far inside the joint limits
     teleop_max_lead: 0.1         # [rad] largest lead of the reference over the measured joints
 trajectory_follower:

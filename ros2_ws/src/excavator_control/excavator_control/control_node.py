@@ -177,11 +177,11 @@ class JointControllerNode(Node):
                   'arm comes to rest and holds', 's', 0.01, 10.0),
             Param('teleop_speed_fraction', 0.9, "share of the model's joint velocity limits "
                   'teleop may use', '', 0.01, 1.0),
-            Param('teleop_task_speed_limit', 4.0, 'largest bucket pivot speed in task-space '
+            Param('teleop_task_speed_limit', 3.0, 'largest bucket pivot speed in task-space '
                   'teleop', 'm/s', 0.01, 10.0),
             Param('teleop_pitch_rate_limit', 1.2, 'largest bucket pitch rate in task-space '
                   'teleop', 'rad/s', 0.01, 10.0),
-            Param('teleop_accel_limit', [0.6, 1.0, 1.5, 6.0], 'largest joint accelerations of '
+            Param('teleop_accel_limit', [0.3, 1.0, 1.5, 3.0], 'largest joint accelerations of '
                   'the teleop reference, joint order', 'rad/s^2', check=_accel_check),
             Param('teleop_limit_margin', 0.02, 'the teleop reference stops this far inside the '
                   'joint limits', 'rad', 0.0, 0.5),

@@ -43,8 +43,8 @@ wall clock.
 
 Tuned for learning (the operator is the stand-in for a person, so it, not the planner, was
 tuned): the joint speeds stay under 90 % of the limits (swing 1.187, boom 0.70, stick 0.90,
-bucket 1.40 rad/s) and the swing's acceleration under the 0.4 rad/s^2 that control's teleop
-allows (80 kN m on a full bucket's turret at the carry radius allows 0.57), so that a DMP
+bucket 1.40 rad/s) and the swing's acceleration within the 0.6 rad/s^2 of DEMO_TELEOP, so
+that a DMP
 learned from the demonstration replays it without being slowed down (the planner keeps joint
 speeds under 95 % of the limits and the rigid-body efforts under 90 %). A DMP reproduces
 a demonstration like a blur over a share of its duration (the error grows with the
@@ -68,6 +68,12 @@ TRUCK_XY = {'left': (1.0, 6.0), 'right': (1.0, -6.0)}
 PHASES = ('wait', 'lift', 'lift_and_swing', 'swing_and_dump', 'dump', 'done')
 RETURN_PHASES = ('wait', 'swing_back', 'swing_and_lower', 'done')
 TASKS = ('load', 'return')
+# Control's teleop limits the scripted operator is recorded with (scripts/make_demo_bags.sh
+# passes them to start_control.sh): an expert's, beyond control's defaults for people (swing
+# 0.3 rad/s^2, bucket 3, 3 m/s): the swing up to the 0.6 rad/s^2 that 80 kN m give a full
+# bucket's turret pulled in (the operator's swing keeps below the 0.42 of full reach while it is
+# there), the bucket's up to 6 (90 kN m on about 4000 kg m^2 would give 20).
+DEMO_TELEOP = {'accel_limit': [0.6, 1.0, 1.5, 6.0], 'task_speed_limit': 4.0}
 # Where the return goes: the dig pose the simulator starts in [m], with the bucket opened for
 # the next cut (the load starts there at q 3.1 rad, curled round a full bucket).
 DIG_XYZ = (7.0, 0.0, 2.95)
@@ -480,12 +486,13 @@ def simulate(profile: OperatorProfile, kin, q0: Sequence[float], teleop=None,
              dt: float = 0.01, duration: float = 40.0, tail: float = 1.0):
     """Run the operator against a teleop reference with perfect tracking (a kinematic check).
 
-    kin: ExcavatorKinematics; teleop: a teleop_reference.TeleopReference (default: one with the
-    default limits); the measured joints are the reference itself. Returns (t (N,) [s],
-    joints (N, 4) [rad], commands (N, 4), phases (N,) list) until tail [s] after done.
+    kin: ExcavatorKinematics; teleop: a teleop_reference.TeleopReference (default: one with
+    DEMO_TELEOP's limits, as the shipped demonstrations were recorded); the measured joints are
+    the reference itself. Returns (t (N,) [s], joints (N, 4) [rad], commands (N, 4), phases (N,)
+    list) until tail [s] after done.
     """
-    from .teleop_reference import TeleopReference
-    tele = teleop or TeleopReference(kin)
+    from .teleop_reference import TeleopConfig, TeleopReference
+    tele = teleop or TeleopReference(kin, TeleopConfig(**DEMO_TELEOP))
     q = np.asarray(q0, dtype=float)
     tele.start(q, np.zeros(4), 0.0)
     times, joints, commands, phases = [], [], [], []

@@ -45,10 +45,10 @@ class TeleopConfig:
 
     deadman_timeout: float = 0.3     # [s] of sim time without a command: come to rest and hold
     speed_fraction: float = 0.9      # [-] share of the model's joint velocity limits
-    task_speed_limit: float = 4.0    # [m/s] largest pivot speed in task mode
+    task_speed_limit: float = 3.0    # [m/s] largest pivot speed in task mode
     pitch_rate_limit: float = 1.2    # [rad/s] largest bucket pitch rate in task mode
     accel_limit: Sequence[float] = field(
-        default_factory=lambda: [0.6, 1.0, 1.5, 6.0])  # [rad/s^2] per joint
+        default_factory=lambda: [0.3, 1.0, 1.5, 3.0])  # [rad/s^2] per joint
     limit_margin: float = 0.02       # [rad] the reference stops this far inside the limits
     max_lead: float = 0.1            # [rad] largest lead of the reference over the measurement
 

@@ -6,9 +6,9 @@ same seed makes the same operator. The simulator run is in tests/test_demo_bags.
 """
 import math
 
-from excavator_control.operator_profile import (DIG_XYZ, OperatorProfile, PHASES, RETURN_PHASES,
-                                                simulate, SwingShape, TRUCK_XY)
-from excavator_control.teleop_reference import TeleopReference
+from excavator_control.operator_profile import (DEMO_TELEOP, DIG_XYZ, OperatorProfile, PHASES,
+                                                RETURN_PHASES, simulate, SwingShape, TRUCK_XY)
+from excavator_control.teleop_reference import TeleopConfig, TeleopReference
 from excavator_description.kinematics import ExcavatorKinematics
 import numpy as np
 import pytest
@@ -29,11 +29,11 @@ def runs(kin):
     out = {}
     for side in ('left', 'right'):
         profile = OperatorProfile(side, seed=3)
-        tele = TeleopReference(kin)
+        tele = TeleopReference(kin, TeleopConfig(**DEMO_TELEOP))
         t, q, commands, phases = simulate(profile, kin, Q0, tele)
         out[side] = (profile, t, q, commands, phases)
         back = OperatorProfile(side, seed=3, task='return')
-        out[f'return_{side}'] = (back,) + simulate(back, kin, q[-1], TeleopReference(kin))
+        out[f'return_{side}'] = (back,) + simulate(back, kin, q[-1])
     return out
 
 
@@ -111,7 +111,7 @@ def test_speeds_stay_inside_the_machine_limits(kin, runs, run):
     ratio = np.abs(qd).max(axis=0) / kin.velocity_limit
     assert np.all(ratio < 0.92), ratio
     assert np.all(np.isfinite(commands))
-    # The swing's acceleration stays at control's teleop limit (0.6 rad/s^2) or under.
+    # The swing's acceleration stays within the demonstrations' teleop limit (0.6 rad/s^2).
     qdd = np.gradient(qd[:, 0], t)
     assert np.abs(qdd).max() < 0.6 + 1e-6
 

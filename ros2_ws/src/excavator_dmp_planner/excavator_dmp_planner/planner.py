@@ -33,10 +33,10 @@ class PlannerConfig:
     # rate below vel_tol; then a quintic blend of finish_time brings it to the goal at rest
     # (dmp.finish). The DMP's own last centimetre would take as long as the whole move. With
     # finish_time 0 the DMP alone runs until within the tolerances, and stops there.
-    pos_tol: float = 0.02            # [m]
-    q_tol: float = 0.02              # [rad]
-    vel_tol: float = 0.05            # [m/s], [rad/s]
-    finish_time: float = 0.4         # [s]
+    pos_tol: float = 0.04            # [m]
+    q_tol: float = 0.04              # [rad]
+    vel_tol: float = 0.1             # [m/s], [rad/s]
+    finish_time: float = 0.3         # [s]
     earliest: float = 0.7            # the hand-over comes at earliest x tau or later (a
     # demonstration's trimmed tail, the machine settling, is still part of its tau)
     max_duration_factor: float = 3.0  # plans are cut at this times tau (never reached)

@@ -61,13 +61,13 @@ class PlannerNode(Node):
             Param('library_dir', default_library_dir(), 'directory of the DMP library, one '
                   'JSON file per primitive', read_only=True),
             Param('dt', 0.01, 'plan sample spacing', 's', 0.001, 0.1),
-            Param('pos_tol', 0.02, 'the DMP hands over to the finishing blend with x, y, z '
+            Param('pos_tol', 0.04, 'the DMP hands over to the finishing blend with x, y, z '
                   'within this of the goal', 'm', 1e-5, 0.2),
-            Param('q_tol', 0.02, 'the DMP hands over with q within this of the goal', 'rad',
+            Param('q_tol', 0.04, 'the DMP hands over with q within this of the goal', 'rad',
                   1e-5, 0.2),
-            Param('vel_tol', 0.05, 'the DMP hands over with every rate below this', 'm/s, '
+            Param('vel_tol', 0.1, 'the DMP hands over with every rate below this', 'm/s, '
                   'rad/s', 1e-5, 1.0),
-            Param('finish_time', 0.4, 'duration of the quintic blend that ends a plan at its '
+            Param('finish_time', 0.3, 'duration of the quintic blend that ends a plan at its '
                   'goal, at rest (0: none; the DMP alone runs until within the tolerances)',
                   's', 0.0, 5.0),
             Param('goal_max_age', 2.0, 'a perceived load goal older than this is refused', 's',
