@@ -181,15 +181,23 @@ def test_the_learned_primitive_reproduces_the_demonstration(planner, demo):
     factor = float(slowed.group(1)) if slowed else 1.0
     assert factor <= 1.15, res.message
     n = len(res.trajectory.time_from_start)
-    t = np.asarray(res.trajectory.time_from_start) / factor
     pos = np.asarray(res.trajectory.positions).reshape(n, 4)
     demo = rec
-    dmp_part = demo.t <= t[-1] - PlannerConfig().finish_time / factor
-    assert dmp_part.mean() > 0.7
-    planned = np.column_stack([np.interp(demo.t, t, pos[:, k]) for k in range(4)])[dmp_part]
-    err = np.linalg.norm(planned[:, :3] - demo.pos[dmp_part, :3], axis=1)
+
+    def compare(k: float):
+        """Errors against the demonstration with the plan's times divided by k."""
+        t = np.asarray(res.trajectory.time_from_start) / k
+        part = demo.t <= t[-1] - PlannerConfig().finish_time / k
+        planned = np.column_stack([np.interp(demo.t, t, pos[:, j]) for j in range(4)])[part]
+        err = np.linalg.norm(planned[:, :3] - demo.pos[part, :3], axis=1)
+        return err, planned[:, 3] - demo.pos[part, 3], part.mean()
+    # The message rounds the factor to 0.01: at 3 m/s that alone is centimetres by the end, so
+    # the factor is taken within +-0.005 of the stated one (no slow-down: exactly 1).
+    ks = np.linspace(factor - 0.005, factor + 0.005, 21) if slowed else [1.0]
+    err, dq, share = min((compare(k) for k in ks), key=lambda e: np.mean(e[0] ** 2))
+    assert share > 0.7
     rms = float(np.sqrt(np.mean(err ** 2)))
-    pitch = float(np.sqrt(np.mean((planned[:, 3] - demo.pos[dmp_part, 3]) ** 2)))
+    pitch = float(np.sqrt(np.mean(dq ** 2)))
     print(f'\n{side}: {res.message}; reproduction RMS {rms * 1000:.2f} mm (max '
           f'{err.max() * 1000:.1f} mm), pitch RMS {math.degrees(pitch):.2f} deg over '
           f'{demo.duration:.2f} s')
