@@ -266,8 +266,12 @@ class Planner:
                 return PlanResult(False, f'{primitive} did not reach the goal within '
                                   f'{cfg.max_duration_factor * tau:.1f} s; final error '
                                   f'{np.round(plan.final_error, 4).tolist()}', primitive, g)
+            blend = 0
             if cfg.finish_time > 0.0:
-                plan = finish(plan, cfg.finish_time)
+                # Slowed down, the blend is stretched with the rest of the plan.
+                n_dmp = len(plan.t)
+                plan = finish(plan, cfg.finish_time * tau / asked)
+                blend = len(plan.t) - n_dmp + 1
             ik = self.kin.ik_trajectory(plan.pos, plan.vel,
                                         seed if seed is not None else self.kin.nominal)
             if not ik.success:
@@ -276,7 +280,7 @@ class Planner:
                                   f'at t = {t_bad:.2f} s (point {ik.bad_index}): {ik.reason}',
                                   primitive, g, plan)
             ratio = float(np.max(np.abs(ik.qd) / self.kin.velocity_limit))
-            effort = self._effort_ratio(plan.t, ik.q, ik.qd, payload_kg)
+            effort = self._effort_ratio(plan.t, ik.q, ik.qd, payload_kg, blend)
             if ratio <= cfg.speed_margin and effort > cfg.effort_margin:
                 # Inertial efforts scale with 1/tau^2 (gravity does not): stretch tau.
                 tau *= math.sqrt(effort / cfg.effort_margin) * 1.03
@@ -295,13 +299,17 @@ class Planner:
                           'check the demonstration.', primitive, g, plan, ratio)
 
     def _effort_ratio(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
-                      payload_kg: float) -> float:
+                      payload_kg: float, blend: int = 0) -> float:
         """Highest |tau| / effort limit of the rigid-body efforts the plan needs (RNEA), with
-        payload_kg [kg] in the bucket."""
+        payload_kg [kg] in the bucket: every effort_stride-th point, and each of the last blend
+        points (the finishing blend: short, so its peak would fall between the others)."""
         cfg = self.config
         qdd = np.gradient(qd, t, axis=0)
         worst = 0.0
-        for i in range(0, len(t), max(1, cfg.effort_stride)):
+        n = len(t)
+        points = sorted(set(range(0, n, max(1, cfg.effort_stride)))
+                        | set(range(max(0, n - blend), n)))
+        for i in points:
             tau = self.kin.inverse_dynamics(q[i], qd[i], qdd[i], payload_kg=payload_kg,
                                             include_damping=True)
             worst = max(worst, float(np.max(np.abs(tau) / self.kin.effort_limit)))

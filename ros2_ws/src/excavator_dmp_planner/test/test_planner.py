@@ -99,6 +99,24 @@ def test_time_scale_speeds_a_plan_up_within_the_limits(planner):
     assert empty.success and empty.plan.t[-1] <= full.plan.t[-1] + 1e-9
 
 
+def test_a_sharp_finish_is_checked_point_by_point(planner, kin):
+    """The finishing blend is short: every one of its points is checked against the efforts."""
+    planner.config.finish_time = 0.05  # a sharp one: checked every 10th point only, its
+    planner.config.pos_tol = planner.config.q_tol = 0.05  # efforts would reach 2.9x the limits
+    planner.config.vel_tol = 0.2
+    result = planner.plan('load_left', start=LOADING_START, goal=[1.3, 5.6, 4.4, 1.0],
+                          time_scale=0.8)
+    assert result.success, result.message
+    plan = result.plan
+    ik = kin.ik_trajectory(plan.pos, plan.vel, kin.nominal)
+    qdd = np.gradient(ik.qd, plan.t, axis=0)
+    tail = range(len(plan.t) - 12, len(plan.t))
+    worst = max(float(np.max(np.abs(kin.inverse_dynamics(
+        ik.q[i], ik.qd[i], qdd[i], payload_kg=planner.config.payload_kg, include_damping=True))
+        / kin.effort_limit)) for i in tail)
+    assert worst <= planner.config.effort_margin + 1e-9
+
+
 @pytest.mark.parametrize('kwargs, words', [
     (dict(primitive='load_left', start=LOADING_START, goal=LOADING_GOAL, time_scale=0.1),
      'time_scale must be'),
