@@ -5,7 +5,7 @@ dmp_planner:
     pos_tol: 0.04        # [m] the DMP hands over to the finishing blend with x, y, z this near
     q_tol: 0.04          # [rad] ... and q this near the goal
     vel_tol: 0.1         # [m/s], [rad/s] ... and every rate below this
-    finish_time: 0.3     # [s] quintic blend to the goal at rest (0: none, the DMP alone)
+    finish_time: 0.2     # [s] quintic blend to the goal at rest (0: none, the DMP alone)
     goal_max_age: 2.0    # [s] of sim time: an older /truck/load_goal is refused
     tau_scale: 1.0       # plan duration relative to the demonstration's
     speed_margin: 0.95   # joint speeds stay below this share of their limits

@@ -36,7 +36,7 @@ class PlannerConfig:
     pos_tol: float = 0.04            # [m]
     q_tol: float = 0.04              # [rad]
     vel_tol: float = 0.1             # [m/s], [rad/s]
-    finish_time: float = 0.3         # [s]
+    finish_time: float = 0.2         # [s]
     earliest: float = 0.7            # the hand-over comes at earliest x tau or later (a
     # demonstration's trimmed tail, the machine settling, is still part of its tau)
     max_duration_factor: float = 3.0  # plans are cut at this times tau (never reached)

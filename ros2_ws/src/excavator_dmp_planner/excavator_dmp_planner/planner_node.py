@@ -67,7 +67,7 @@ class PlannerNode(Node):
                   1e-5, 0.2),
             Param('vel_tol', 0.1, 'the DMP hands over with every rate below this', 'm/s, '
                   'rad/s', 1e-5, 1.0),
-            Param('finish_time', 0.3, 'duration of the quintic blend that ends a plan at its '
+            Param('finish_time', 0.2, 'duration of the quintic blend that ends a plan at its '
                   'goal, at rest (0: none; the DMP alone runs until within the tolerances)',
                   's', 0.0, 5.0),
             Param('goal_max_age', 2.0, 'a perceived load goal older than this is refused', 's',
