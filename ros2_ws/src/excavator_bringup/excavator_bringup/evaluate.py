@@ -5,9 +5,10 @@
 The graph must be running (scripts/evaluate.sh starts it). For each load the simulator is reset
 (full bucket, arm at its start pose) and the truck is put at a random pose within reach on either
 side: its centre 5.0 to 7.0 m to the side of the machine (|y|), -1.0 to 2.5 m along it (x), yaw
-within +-20 deg of parallel to the machine. (Closer than about 4.7 m no dump goal exists: the
-bucket, which hangs up to 1.8 m below its pivot while it opens, must stay 0.3 m over the walls,
-and that high the boom cannot reach in so far.) Then one load runs as in the main job.
+within +-20 deg of parallel to the machine. (Closer than about 4.9 m no dump goal exists: the
+bucket, which hangs up to 1.8 m below its pivot while it opens, must stay 0.3 m over the walls
+and 0.15 m over the cab's roof, and that high the boom cannot reach in so far.) Then one load
+runs as in the main job.
 """
 import argparse
 import json
