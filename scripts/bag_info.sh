@@ -7,4 +7,4 @@ set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 case "${1:-}" in -h|--help) sed -n '2,5p' "$0"; exit 0 ;; esac
 source "$HERE/env.sh"
-exec "$HERE/../ros2_ws/install/excavator_sim/lib/excavator_sim/bag_info" "$@"
+exec "$HERE/../ros2_ws/install/excavator_bags/lib/excavator_bags/bag_info" "$@"

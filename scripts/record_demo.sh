@@ -13,4 +13,4 @@ set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 case "${1:-}" in -h|--help) sed -n '2,13p' "$0"; exit 0 ;; esac
 source "$HERE/env.sh"
-exec "$HERE/../ros2_ws/install/excavator_sim/lib/excavator_sim/record_demo" "$@"
+exec "$HERE/../ros2_ws/install/excavator_bags/lib/excavator_bags/record_demo" "$@"

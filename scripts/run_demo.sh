@@ -43,7 +43,7 @@ if [ "$record" = 1 ] && [ -e "$out/bag" ]; then
   echo "run_demo.sh: $out/bag exists (a bag is never overwritten): give a new --out" >&2; exit 2
 fi
 echo "[demo] setup"
-bash "$HERE/setup.sh" | sed 's/^/  /'
+bash "$HERE/setup.sh"  # not piped: its progress reaches the screen as it happens
 source "$HERE/env.sh"
 source "$HERE/lib/procs.sh"
 mkdir -p "$out"

@@ -7,6 +7,9 @@ VENV="$ROOT/.venv"
 PY="${PYTHON:-python3.11}"
 command -v "$PY" >/dev/null 2>&1 || PY=python3
 log() { printf '[setup] %s\n' "$*"; }
+# One setup at a time per checkout: a second one waits for the first instead of racing it.
+exec 9>"/tmp/excavator-setup-$(printf '%s' "$ROOT" | sha256sum | cut -c1-12).lock"
+flock 9
 
 # 1. Debian packages: open3d needs libusb; headless MuJoCo rendering needs EGL and Mesa;
 #    tmux drives the teleop test.
@@ -34,7 +37,11 @@ want="$(cat "$ROOT/requirements.txt" "$ROOT/requirements-test.txt" | sha256sum |
 have="$(cat "$VENV/.requirements.sha256" 2>/dev/null || true)"
 if [ "$want" != "$have" ]; then
   log 'pip install (pinned requirements; about a minute, 2 GB)'
-  "$VENV/bin/python" -m pip install -q -r "$ROOT/requirements.txt" -r "$ROOT/requirements-test.txt"
+  # One line per package as it comes, so that a first setup shows progress as it happens.
+  "$VENV/bin/python" -m pip install --progress-bar off -r "$ROOT/requirements.txt" \
+    -r "$ROOT/requirements-test.txt" 2>&1 | tee "$VENV/pip-install.log" \
+    | { grep --line-buffered -E '^(Collecting|Installing collected|Successfully|ERROR)' || true; } \
+    | cut -c1-99 || { log "pip install failed; the whole log is in $VENV/pip-install.log"; exit 1; }
   # The wheels' exported CMake files name the include paths of the machine that built them.
   # Point them at this interpreter's and numpy's, so that rosidl's Python generator builds.
   pyinc="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
@@ -60,12 +67,14 @@ src_hash="$(find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' -pr
 if [ "$src_hash" != "$(cat .build.sha256 2>/dev/null || true)" ] || [ ! -f install/setup.bash ]; then
   log 'colcon build'
   mkdir -p "$ROOT/ros2_ws/log"
+  # Each package's start and end reach the screen as they happen; the rest goes to the log.
   colcon build --symlink-install --event-handlers console_cohesion- summary+ \
     --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" 2>&1 \
-    > "$ROOT/ros2_ws/log/colcon_build.txt" || {
+    | tee "$ROOT/ros2_ws/log/colcon_build.txt" \
+    | { grep --line-buffered -E '^(Starting|Finished|Failed|Summary)' || true; } \
+    | sed -u 's/^/  /' || {
     tail -n 40 "$ROOT/ros2_ws/log/colcon_build.txt"
     log "colcon build failed; the whole log is in ros2_ws/log/colcon_build.txt"; exit 1; }
-  tail -n 4 "$ROOT/ros2_ws/log/colcon_build.txt"
   echo "$src_hash" > .build.sha256
 else
   log 'workspace up to date'

@@ -12,8 +12,8 @@ import time
 from typing import Dict, List
 
 from excavator_interfaces.msg import PayloadStatus
-from excavator_sim.bagio import BagWriter, open_bag
-from excavator_sim.recorder import clock_stamp_ns
+from excavator_bags.bagio import BagWriter, open_bag
+from excavator_bags.recorder import clock_stamp_ns
 from graph import fresh_domain, ros_env, Script
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -184,6 +184,7 @@ def test_round_trip_matches_the_wire(recorded):
     log = _log(rec)
     assert rc == 0, log[-3000:]
     table = _table(log)
+    print('\n' + log[log.find('record_demo: closed'):])
     assert set(table) == set(RECORDED) | {'/teleop/command'}, log[-3000:]
     with open_bag(out) as bag:
         assert bag.notes == []

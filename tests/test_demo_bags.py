@@ -20,7 +20,7 @@ from excavator_dmp_planner.demo import preprocess
 from excavator_dmp_planner.demo_bag import read_demo
 from excavator_dmp_planner.planner import PlannerConfig
 from excavator_interfaces.srv import LearnFromBag, PlanLoad
-from excavator_sim.bagio import open_bag
+from excavator_bags.bagio import open_bag
 from graph import fresh_domain, Listener, ROOT, ros_env, Script
 import numpy as np
 import pytest

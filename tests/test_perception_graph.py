@@ -15,7 +15,7 @@ import time
 
 from excavator_interfaces.msg import LoadGoal
 from excavator_interfaces.srv import SetTruckPose
-from excavator_sim.bagio import BagWriter, open_bag
+from excavator_bags.bagio import BagWriter, open_bag
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from graph import fresh_domain, Listener, ROOT, ros_env, Script, stamp_s
 import numpy as np

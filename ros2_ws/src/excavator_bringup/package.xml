@@ -11,7 +11,10 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>excavator_interfaces</exec_depend>
   <exec_depend>excavator_description</exec_depend>
-  <exec_depend>excavator_sim</exec_depend>
+  <exec_depend>excavator_common</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <!-- The simulator is not a dependency: run.gif is rendered by its render_gif when it is
+       installed (the main job runs against it), and skipped otherwise. -->
   <exec_depend>excavator_dmp_planner</exec_depend>
   <test_depend>python3-pytest</test_depend>
 

@@ -12,7 +12,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>excavator_interfaces</exec_depend>
   <exec_depend>excavator_description</exec_depend>
-  <exec_depend>excavator_sim</exec_depend>
+  <exec_depend>excavator_common</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>

@@ -8,7 +8,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>excavator_sim</exec_depend>
+  <exec_depend>excavator_common</exec_depend>
+  <exec_depend>excavator_bags</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>excavator_interfaces</exec_depend>
   <exec_depend>excavator_description</exec_depend>

@@ -12,11 +12,13 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>excavator_interfaces</exec_depend>
   <exec_depend>excavator_description</exec_depend>
-  <exec_depend>excavator_sim</exec_depend>
+  <exec_depend>excavator_common</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- From pip (requirements.txt): opencv-python-headless (SGBM), open3d (RANSAC, ICP). -->
   <exec_depend>python3-opencv</exec_depend>
+  <!-- The core tests make their data with the simulator's scene and sensors. -->
+  <test_depend>excavator_sim</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

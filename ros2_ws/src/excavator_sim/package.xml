@@ -15,6 +15,7 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>excavator_interfaces</exec_depend>
   <exec_depend>excavator_description</exec_depend>
+  <exec_depend>excavator_common</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

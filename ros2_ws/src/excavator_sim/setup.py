@@ -24,9 +24,10 @@ setup(
             'sim_node = excavator_sim.sim_node:main',
             'stereo_node = excavator_sim.stereo_node:main',
             'topic_monitor = excavator_sim.topic_monitor:main',
-            'record_demo = excavator_sim.recorder:main',
-            'play_bag = excavator_sim.player:main',
-            'bag_info = excavator_sim.bagio:main',
+            'render_gif = excavator_sim.render:main',
+            'record_demo = excavator_bags.recorder:main',
+            'play_bag = excavator_bags.player:main',
+            'bag_info = excavator_bags.bagio:main',
         ],
     },
 )

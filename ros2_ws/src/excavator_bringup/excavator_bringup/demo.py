@@ -10,16 +10,19 @@ import json
 import math
 import os
 from pathlib import Path
+import subprocess
 import sys
 import threading
 import time
 
+from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 from .load_run import LoadRunner, RunConfig
 from .metrics import pose_error, Thresholds
-from .outputs import plot_paths, write_gif
+from .outputs import plot_paths
 
 
 def default_bag(side: str, task: str = 'load') -> Path:
@@ -58,6 +61,22 @@ def summary_text(m, wall: float) -> str:
     ]
     lines += [f'why               {r}' for r in m.reasons]
     return '\n'.join(lines)
+
+
+def render_gif(out: Path, states) -> None:
+    """run.gif through the simulator's render_gif (this package does not import the sim)."""
+    try:
+        exe = Path(get_package_prefix('excavator_sim')) / 'lib' / 'excavator_sim' / 'render_gif'
+    except PackageNotFoundError:
+        print('[video] skipped: excavator_sim (render_gif) is not installed', flush=True)
+        return
+    np.savez_compressed(out / 'states.npz', states=np.vstack(states))
+    print(f'[video] rendering {len(states)} frames', flush=True)
+    done = subprocess.run([str(exe), str(out / 'states.npz'), str(out / 'run.gif')])
+    (out / 'states.npz').unlink()
+    if done.returncode:
+        print(f'[video] render_gif failed with status {done.returncode}; no run.gif',
+              flush=True)
 
 
 def main(argv=None) -> int:
@@ -109,9 +128,7 @@ def main(argv=None) -> int:
                    metrics.truck_estimate, metrics.goal,
                    title=f'{metrics.primitive or "load"}: planned and executed bucket pivot')
     if states and not ns.no_video:
-        print(f'[video] rendering {len(states)} frames', flush=True)
-        n_particles = (states[0].size - 1 - 7 - 4) // 3
-        write_gif(out / 'run.gif', states, n_particles)
+        render_gif(out, states)
     print('\n' + text, flush=True)
     print(f'\noutputs in {out}: {", ".join(sorted(p.name for p in out.iterdir()))}')
     return 0 if metrics.success else 1

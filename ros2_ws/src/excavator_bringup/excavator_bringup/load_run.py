@@ -13,6 +13,8 @@ import threading
 import time
 from typing import Callable, Dict, List, Optional
 
+from excavator_common.qos import LATCHED, reliable, SENSOR
+from excavator_common.timeutil import stamp_s
 from excavator_description.kinematics import ExcavatorKinematics, JOINT_NAMES
 from excavator_interfaces.msg import (Clearance, ControlStatus, LoadGoal, PayloadStatus,
                                       TaskTrajectory)
@@ -22,7 +24,6 @@ import numpy as np
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -30,14 +31,8 @@ from std_srvs.srv import Trigger
 
 from .metrics import judge, LoadMetrics, Thresholds, tracking, yaw_of
 
-RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE = reliable(50)  # observations for the metrics: a deep queue, nothing lost
 SIDES = ('left', 'right')
-
-
-def stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 @dataclass
@@ -95,7 +90,7 @@ class Observer:
         node.create_subscription(TaskTrajectory, '/control/task_trajectory', self._on_traj,
                                  RELIABLE)
         node.create_subscription(Float64MultiArray, '/mujoco_sim/state', self._on_state,
-                                 qos_profile_sensor_data)
+                                 SENSOR)
 
     def _set(self, attr: str) -> Callable:
         def callback(msg) -> None:

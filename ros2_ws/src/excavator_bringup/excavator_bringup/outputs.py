@@ -1,7 +1,11 @@
-"""The run's pictures (no rclpy): planned and executed paths; a GIF from the overview camera."""
+"""The run's pictures (no rclpy): planned and executed paths of the bucket pivot.
+
+The GIF of the run is rendered by the simulator's `render_gif` (excavator_sim.render), which
+holds the MuJoCo scene; this package does not import the simulator.
+"""
 import math
 from pathlib import Path
-from typing import List, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -68,28 +72,4 @@ def plot_paths(path: Path, plans: Sequence[np.ndarray], executed: np.ndarray,
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    return path
-
-
-def write_gif(path: Path, states: List[np.ndarray], n_particles: int, fps: float = 5.0,
-              width: int = 480, height: int = 360, camera: str = 'overview') -> Path:
-    """Render state vectors (see Scene.state_vector) from a scene camera into a GIF."""
-    from excavator_sim.scene import Scene, SceneConfig
-    import mujoco
-    from PIL import Image
-    scene = Scene(SceneConfig(n_particles=n_particles, settle_time=0.0))
-    renderer = mujoco.Renderer(scene.model, height=height, width=width)
-    frames = []
-    try:
-        for state in states:
-            scene.apply_state_vector(state)
-            renderer.update_scene(scene.data, camera=camera)
-            frames.append(Image.fromarray(renderer.render()).convert(
-                'P', palette=Image.ADAPTIVE, colors=128))
-    finally:
-        renderer.close()
-    if not frames:
-        raise ValueError('no frames to write')
-    frames[0].save(path, save_all=True, append_images=frames[1:], loop=0,
-                   duration=int(1000 / fps), optimize=True)
     return path

@@ -3,8 +3,7 @@ import math
 
 from excavator_bringup.metrics import judge, LoadMetrics, pose_error, summarize, Thresholds
 from excavator_bringup.metrics import tracking
-from excavator_bringup.outputs import plot_paths, write_gif
-from excavator_sim.scene import Scene, SceneConfig
+from excavator_bringup.outputs import plot_paths
 import numpy as np
 import pytest
 
@@ -54,15 +53,9 @@ def test_summaries_and_pose_errors():
     assert math.isnan(pose_error((0, 0, 0), None)['position'])
 
 
-def test_outputs_are_written(tmp_path):
+def test_the_paths_plot_is_written(tmp_path):
     plan = np.column_stack([np.linspace(6, 1, 50), np.linspace(0, 6, 50),
                             np.full(50, 4.0), np.full(50, 2.0)])
     png = plot_paths(tmp_path / 'p.png', [plan], plan + 0.01, (1.0, 6.0, 0.0),
                      (1.02, 6.01, 0.01), plan[-1])
     assert png.stat().st_size > 10_000
-    scene = Scene(SceneConfig(n_particles=10, settle_time=0.0))
-    states = [scene.state_vector()]
-    scene.step(50)
-    states.append(scene.state_vector())
-    gif = write_gif(tmp_path / 'r.gif', states, 10, width=160, height=120)
-    assert gif.read_bytes()[:6] in (b'GIF89a', b'GIF87a')

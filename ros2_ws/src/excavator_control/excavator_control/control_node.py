@@ -90,7 +90,7 @@ from typing import Callable, List, Optional
 from builtin_interfaces.msg import Time
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_interfaces.msg import ControlStatus, TaskTrajectory, TeleopCommand
-from excavator_sim.params import declare, length_check, Param
+from excavator_common.params import declare, length_check, Param
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor

@@ -1,6 +1,7 @@
 # Parameters of the dmp_planner node. Units in brackets.
 dmp_planner:
   ros__parameters:
+    use_sim_time: true   # plans, goals and their ages in sim time (/clock)
     dt: 0.01             # [s] plan sample spacing
     pos_tol: 0.04        # [m] the DMP hands over to the finishing blend with x, y, z this near
     q_tol: 0.04          # [rad] ... and q this near the goal

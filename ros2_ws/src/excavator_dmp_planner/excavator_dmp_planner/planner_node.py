@@ -16,24 +16,21 @@ import threading
 import time
 from typing import Optional
 
-from builtin_interfaces.msg import Time
+from excavator_common.params import declare, Param
+from excavator_common.qos import LATCHED, RELIABLE
+from excavator_common.spin import spin
+from excavator_common.timeutil import now_s, stamp_s
 from excavator_interfaces.msg import ControlStatus, LoadGoal, TaskTrajectory
 from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad
-from excavator_sim.params import declare, Param
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from .demo_bag import JOINT_NAMES
 from .planner import LoadGoalState, Planner, PlannerConfig, position_rms
-
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def default_library_dir() -> str:
@@ -47,16 +44,11 @@ def _doubles(values: np.ndarray) -> array.array:
     return out
 
 
-def to_seconds(stamp: Time) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
 class PlannerNode(Node):
     """A thin layer over planner.Planner."""
 
     def __init__(self, **kwargs):
-        super().__init__('dmp_planner', parameter_overrides=[
-            Parameter('use_sim_time', Parameter.Type.BOOL, True)], **kwargs)
+        super().__init__('dmp_planner', **kwargs)
         p = declare(self, [
             Param('library_dir', default_library_dir(), 'directory of the DMP library, one '
                   'JSON file per primitive', read_only=True),
@@ -108,7 +100,8 @@ class PlannerNode(Node):
         # of its own (the node's executor is single-threaded, for speed).
         self._status_node = rclpy.create_node('dmp_planner_status', context=self.context,
                                               parameter_overrides=[Parameter(
-                                                  'use_sim_time', Parameter.Type.BOOL, True)])
+                                                  'use_sim_time', Parameter.Type.BOOL,
+                                                  self.get_parameter('use_sim_time').value)])
         self._status_node.create_subscription(ControlStatus, 'control/status', self._on_status,
                                               LATCHED)
         self._status_executor = SingleThreadedExecutor(context=self.context)
@@ -156,7 +149,7 @@ class PlannerNode(Node):
     def _on_goal(self, msg: LoadGoal) -> None:
         with self._lock:
             self._goal = LoadGoalState(np.asarray(msg.goal, dtype=float), msg.side,
-                                       to_seconds(msg.header.stamp))
+                                       stamp_s(msg.header.stamp))
 
     def _on_status(self, msg: ControlStatus) -> None:
         with self._status_cv:
@@ -176,7 +169,7 @@ class PlannerNode(Node):
     def _plan(self, request, response) -> None:
         with self._lock:
             joints, goal = self._joints, self._goal
-        now = self.get_clock().now().nanoseconds * 1e-9
+        now = now_s(self.get_clock())
         result = self.planner.plan(
             primitive=request.primitive,
             start=list(request.start) if request.use_start else None,
@@ -255,26 +248,9 @@ class PlannerNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    # MultiThreadedExecutor doubled plan_load's round trip in rclpy; a plan_load that arrives
-    # during a learn_from_bag (well under a second) waits for it.
-    executor = SingleThreadedExecutor()
-    try:
-        node = PlannerNode()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:  # noqa: BLE001
-        # SIGTERM shuts the context down while the executor's threads still wait on it.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
+    # One single-threaded executor: a MultiThreadedExecutor doubled plan_load's round trip in
+    # rclpy; a plan_load that arrives during a learn_from_bag (well under a second) waits for it.
+    spin(lambda: [PlannerNode()], args=args, name='dmp_planner')
 
 
 if __name__ == '__main__':

@@ -29,7 +29,7 @@ from typing import Dict, List, Optional, Tuple
 
 from builtin_interfaces.msg import Time
 from excavator_interfaces.msg import LoadGoal
-from excavator_sim.params import declare, length_check, Param
+from excavator_common.params import declare, length_check, Param
 from geometry_msgs.msg import PoseWithCovarianceStamped
 import numpy as np
 import rclpy

@@ -24,6 +24,7 @@ mujoco_sim:
     seed: 0
 mujoco_stereo:
   ros__parameters:
+    use_sim_time: true           # images stamped with the physics' sim time
     width: 640                   # [px]
     height: 480                  # [px]
     rate: 10.0                   # [Hz] of sim time

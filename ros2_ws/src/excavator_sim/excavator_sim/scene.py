@@ -372,15 +372,3 @@ class Scene:
                        or (d.contact[i].geom2 in truck and d.contact[i].geom1 in machine))
         return {'bucket_truck': float(least(self.bucket_geoms)),
                 'arm_truck': float(least(self.arm_geoms)), 'contacts': int(contacts)}
-
-    def contacts_between(self, body_a: Sequence[int], body_b: Sequence[int]) -> int:
-        """Count active contacts between geoms of two sets of bodies."""
-        d, m = self.data, self.model
-        a, b = set(body_a), set(body_b)
-        n = 0
-        for i in range(d.ncon):
-            b1 = m.geom_bodyid[d.contact[i].geom1]
-            b2 = m.geom_bodyid[d.contact[i].geom2]
-            if (b1 in a and b2 in b) or (b1 in b and b2 in a):
-                n += 1
-        return n

@@ -11,33 +11,22 @@ import threading
 import time
 from typing import List, Optional
 
-from builtin_interfaces.msg import Time
+from excavator_common.params import declare, length_check, Param
+from excavator_common.qos import LATCHED, RELIABLE, SENSOR
+from excavator_common.spin import spin
+from excavator_common.timeutil import to_stamp
 from excavator_interfaces.msg import Clearance, PayloadStatus
 from excavator_interfaces.srv import SetTruckPose
 from geometry_msgs.msg import PoseStamped
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, LaserScan
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .params import declare, length_check, Param, stamp
 from .scene import JOINT_NAMES, quat_to_yaw, Scene, SceneConfig, yaw_to_quat
 from .sensors import LaserConfig, PlanarLaser
-
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                      history=HistoryPolicy.KEEP_LAST)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def to_time(seconds: float) -> Time:
-    sec, nanosec = stamp(seconds)
-    return Time(sec=sec, nanosec=nanosec)
 
 
 class Schedule:
@@ -69,7 +58,7 @@ class LaserNode(Node):
         for i, name in enumerate(names):
             self.lasers[name] = PlanarLaser(scene.model, f'laser_{name}', config, seed=seed + i)
             self.pubs[name] = self.create_publisher(LaserScan, f'scan/{name}',
-                                                    qos_profile_sensor_data)
+                                                    SENSOR)
         self.config = config
         self.schedule = Schedule(config.rate)
 
@@ -79,7 +68,7 @@ class LaserNode(Node):
         out = []
         for name, laser in self.lasers.items():
             msg = LaserScan()
-            msg.header.stamp = to_time(scene.time)
+            msg.header.stamp = to_stamp(scene.time)
             msg.header.frame_id = f'laser_{name}'
             msg.angle_min, msg.angle_max = cfg.angle_min, cfg.angle_max
             msg.angle_increment = cfg.angle_increment
@@ -155,7 +144,7 @@ class SimNode(Node):
         self.payload_pub = self.create_publisher(PayloadStatus, 'sim/payload', RELIABLE)
         self.clearance_pub = self.create_publisher(Clearance, 'sim/clearance', RELIABLE)
         self.state_pub = self.create_publisher(Float64MultiArray, 'mujoco_sim/state',
-                                               qos_profile_sensor_data)
+                                               SENSOR)
         self.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                  self._on_command, RELIABLE)
         self.lockstep = p['lockstep']
@@ -285,7 +274,7 @@ class SimNode(Node):
         out = []
         s = self.schedules
         if s['clock'].due(t):
-            out.append((self.clock_pub, Clock(clock=to_time(t))))
+            out.append((self.clock_pub, Clock(clock=to_stamp(t))))
         if s['joints'].due(t):
             out.append((self.joint_pub, self._joint_state_msg(t)))
             # Lockstep only while commands flow: with the brakes on nobody is controlling.
@@ -301,7 +290,7 @@ class SimNode(Node):
             c = self.scene.clearance()
             msg = Clearance(bucket_truck=c['bucket_truck'], arm_truck=c['arm_truck'],
                             machine_truck_contacts=c['contacts'])
-            msg.header.stamp = to_time(t)
+            msg.header.stamp = to_stamp(t)
             msg.header.frame_id = 'world'
             out.append((self.clearance_pub, msg))
         if s['state'].due(t):
@@ -314,7 +303,7 @@ class SimNode(Node):
     def _joint_state_msg(self, t: float) -> JointState:
         q, qd, tau = self.scene.joint_state()
         msg = JointState()
-        msg.header.stamp = to_time(t)
+        msg.header.stamp = to_stamp(t)
         msg.name = list(JOINT_NAMES)
         msg.position, msg.velocity, msg.effort = q.tolist(), qd.tolist(), tau.tolist()
         return msg
@@ -322,7 +311,7 @@ class SimNode(Node):
     def _truck_msg(self, t: float) -> PoseStamped:
         x, y, yaw = self.scene.truck_pose()
         msg = PoseStamped()
-        msg.header.stamp = to_time(t)
+        msg.header.stamp = to_stamp(t)
         msg.header.frame_id = self.frame_id
         msg.pose.position.x, msg.pose.position.y = x, y
         w, _, _, z = yaw_to_quat(yaw)
@@ -334,7 +323,7 @@ class SimNode(Node):
         msg = PayloadStatus(total=c['total'], in_bucket=c['in_bucket'], in_truck=c['in_truck'],
                             spilled=c['spilled'], in_flight=c['in_flight'],
                             particle_mass=self.scene.config.particle_mass)
-        msg.header.stamp = to_time(t)
+        msg.header.stamp = to_stamp(t)
         msg.header.frame_id = 'world'
         return msg
 
@@ -406,26 +395,10 @@ class SimNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    executor = SingleThreadedExecutor()
-    try:
+    def make():
         node = SimNode()
-        executor.add_node(node)
-        if node.lasers:
-            executor.add_node(node.lasers)
-        node.start()
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.stop()
-            if node.lasers:
-                node.lasers.destroy_node()
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
+        return [node, node.lasers] if node.lasers else [node]
+    spin(make, args=args, name='mujoco_sim')
 
 
 if __name__ == '__main__':

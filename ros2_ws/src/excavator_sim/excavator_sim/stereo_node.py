@@ -8,27 +8,25 @@ own; when it cannot keep up it renders the newest state and drops older ones.
 import threading
 from typing import Optional
 
+from excavator_common.params import declare, Param
+from excavator_common.qos import SENSOR
+from excavator_common.spin import spin
+from excavator_common.timeutil import to_stamp
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Float64, Float64MultiArray
 
-from .params import declare, Param
 from .scene import Scene, SceneConfig
 from .sensors import StereoRig
-from .sim_node import to_time
 
 
 class StereoNode(Node):
     """Publishes stereo/{left,right}/image_raw and camera_info, rectified pinhole images."""
 
     def __init__(self):
-        super().__init__('mujoco_stereo',
-                         parameter_overrides=[rclpy.parameter.Parameter(
-                             'use_sim_time', rclpy.parameter.Parameter.Type.BOOL, True)])
+        super().__init__('mujoco_stereo')
         p = declare(self, [
             Param('width', 640, 'image width', 'px', 64, 1920, read_only=True),
             Param('height', 480, 'image height', 'px', 48, 1080, read_only=True),
@@ -44,7 +42,7 @@ class StereoNode(Node):
         self._cv = threading.Condition()
         self._stop = False
         self.frames = 0
-        qos = qos_profile_sensor_data
+        qos = SENSOR
         self.pubs = {side: (self.create_publisher(Image, f'stereo/{side}/image_raw', qos),
                             self.create_publisher(CameraInfo, f'stereo/{side}/camera_info', qos))
                      for side in ('left', 'right')}
@@ -117,7 +115,7 @@ class StereoNode(Node):
         return info
 
     def _publish(self, t: float, left: np.ndarray, right: np.ndarray) -> None:
-        stamp = to_time(t)
+        stamp = to_stamp(t)
         for side, pixels in (('left', left), ('right', right)):
             img = Image()
             img.header.stamp = stamp
@@ -139,18 +137,7 @@ class StereoNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = StereoNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin(lambda: [StereoNode()], args=args, name='mujoco_stereo')
 
 
 if __name__ == '__main__':

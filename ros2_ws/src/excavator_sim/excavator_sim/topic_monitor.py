@@ -13,12 +13,14 @@ import threading
 import time
 from typing import Dict
 
+from excavator_common.qos import LATCHED, reliable, SENSOR
+from excavator_common.timeutil import stamp_s
 from excavator_interfaces.msg import PayloadStatus
 from geometry_msgs.msg import PoseStamped
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan
 
@@ -37,17 +39,11 @@ TOPICS = {
 
 
 def _qos(kind: str) -> QoSProfile:
-    if kind == 'sensor':
-        return qos_profile_sensor_data
-    if kind == 'latched':
-        return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    return QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+    return {'sensor': SENSOR, 'latched': LATCHED}.get(kind) or reliable(50)
 
 
 def _stamp(msg) -> float:
-    t = msg.clock if isinstance(msg, Clock) else msg.header.stamp
-    return t.sec + t.nanosec * 1e-9
+    return stamp_s(msg.clock if isinstance(msg, Clock) else msg.header.stamp)
 
 
 class Monitor(Node):

@@ -32,8 +32,8 @@ import threading
 import time
 from typing import Dict, List
 
-from excavator_sim.bagio import BagError, open_bag
-from excavator_sim.recorder import import_msg, split_ros_args
+from excavator_bags.bagio import BagError, open_bag
+from excavator_bags.recorder import import_msg, split_ros_args
 import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node

@@ -706,12 +706,6 @@ def open_bag(path, recover: bool = True) -> Bag:
     return Bag(path, recover)
 
 
-def read_messages(path, topics: Optional[Iterable[str]] = None) -> Iterator[BagMessage]:
-    """Shorthand: open, read `topics` in time order, close."""
-    with open_bag(path) as bag:
-        yield from bag.messages(topics)
-
-
 def list_topics(path) -> Dict[str, TopicInfo]:
     with open_bag(path) as bag:
         return dict(bag.topics)

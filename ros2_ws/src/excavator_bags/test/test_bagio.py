@@ -6,8 +6,8 @@ import subprocess
 import sys
 import textwrap
 
-from excavator_sim import bagio
-from excavator_sim.bagio import BagError, BagWriter, open_bag, qos_dict
+from excavator_bags import bagio
+from excavator_bags.bagio import BagError, BagWriter, open_bag, qos_dict
 from mcap.reader import make_reader
 import numpy as np
 import pytest
@@ -268,7 +268,7 @@ def test_writer_never_overwrites(tmp_path):
 KILLED_WRITER = textwrap.dedent('''
     import os, signal, sys
     sys.path.insert(0, {src!r})
-    from excavator_sim.bagio import BagWriter
+    from excavator_bags.bagio import BagWriter
     out = BagWriter({path!r}, zstd=True)
     out.add_topic('/n', 'std_msgs/msg/String')
     cdr = lambda i: b'\\x00\\x01\\x00\\x00' + (len(str(i)) + 1).to_bytes(4, 'little') \\

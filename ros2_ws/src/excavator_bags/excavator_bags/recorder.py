@@ -40,7 +40,7 @@ import threading
 import time
 from typing import Dict, List, Optional, Tuple
 
-from excavator_sim.bagio import BagError, BagWriter, qos_dict
+from excavator_bags.bagio import BagError, BagWriter, qos_dict
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks, UnsupportedEventTypeError

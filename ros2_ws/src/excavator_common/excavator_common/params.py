@@ -1,7 +1,7 @@
 """Parameters that explain themselves: unit, range, and a refusal with a reason."""
 from dataclasses import dataclass
 import math
-from typing import Any, Callable, Dict, Iterable, Optional, Tuple
+from typing import Any, Callable, Dict, Iterable, Optional
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import SetParametersResult
@@ -87,9 +87,3 @@ def length_check(n: int) -> Callable[[Any], Optional[str]]:
             return f'expected {n} values, got {len(value)}'
         return None
     return check
-
-
-def stamp(seconds: float) -> Tuple[int, int]:
-    """Split sim time [s] into (sec, nanosec) for a builtin_interfaces/Time."""
-    ns = int(round(seconds * 1e9))
-    return ns // 1_000_000_000, ns % 1_000_000_000
