@@ -17,18 +17,48 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 
+from excavator_common.spin import background_node
 from excavator_dmp_planner.demo import LOADING_START
 from excavator_dmp_planner.planner import Planner
 from excavator_dmp_planner.synthetic_bag import demo_joints, write_bag
 from excavator_interfaces.srv import LearnFromBag, PlanLoad
 import numpy as np
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def _measure(node, calls: int, bag: Path, tmp: Path):
+    """plan_load round trips over DDS, and the same plans in-process, in seconds."""
+    learn = node.create_client(LearnFromBag, '/dmp_planner/learn_from_bag')
+    assert learn.wait_for_service(timeout_sec=60.0), 'the planner did not start'
+    res = learn.call(LearnFromBag.Request(bag_path=str(bag), name='load_left'), 60.0)
+    assert res.success, res.message
+    client = node.create_client(PlanLoad, '/dmp_planner/plan_load')
+    client.wait_for_service(timeout_sec=10.0)
+    rng = np.random.default_rng(0)
+    goals = np.column_stack([rng.uniform(0.5, 2.5, calls), rng.uniform(4.5, 6.5, calls),
+                             rng.uniform(4.0, 4.8, calls), rng.uniform(1.0, 1.4, calls)])
+    times, points = [], []
+    for i in range(calls + 20):
+        req = PlanLoad.Request(primitive='load_left', use_start=True,
+                               start=np.asarray(LOADING_START, dtype=float), use_goal=True,
+                               goal=goals[i % calls])
+        t0 = time.perf_counter()
+        out = client.call(req, timeout_sec=10.0)
+        dt = time.perf_counter() - t0
+        assert out is not None and out.success, out.message if out else 'no answer'
+        if i >= 20:  # warm-up
+            times.append(dt)
+            points.append(len(out.trajectory.time_from_start))
+    planner = Planner(str(tmp / 'library'))
+    local = []
+    for g in goals[:100]:
+        t0 = time.perf_counter()
+        assert planner.plan('load_left', LOADING_START, g).success
+        local.append(time.perf_counter() - t0)
+    return times, points, local
 
 
 def main() -> None:
@@ -38,51 +68,16 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix='bench_plan_'))
     t, joints, _ = demo_joints()
     bag = write_bag(str(tmp / 'demo'), t, joints)
-    os.environ['ROS_DOMAIN_ID'] = str(160 + os.getpid() % 40)
-    env = dict(os.environ)
+    domain = 160 + os.getpid() % 40
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     procs = [subprocess.Popen([str(ROOT / 'scripts' / s)] + a, env=env, start_new_session=True,
                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
              for s, a in (('start_sim.sh', ['--no-stereo', '--no-lasers']),
                           ('start_planner.sh', ['--library', str(tmp / 'library')]))]
-    rclpy.init()
-    node = rclpy.create_node('bench_plan_load')
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    th = threading.Thread(target=ex.spin, daemon=True)
-    th.start()
     try:
-        learn = node.create_client(LearnFromBag, '/dmp_planner/learn_from_bag')
-        assert learn.wait_for_service(timeout_sec=60.0), 'the planner did not start'
-        res = learn.call(LearnFromBag.Request(bag_path=str(bag), name='load_left'), 60.0)
-        assert res.success, res.message
-        client = node.create_client(PlanLoad, '/dmp_planner/plan_load')
-        client.wait_for_service(timeout_sec=10.0)
-        rng = np.random.default_rng(0)
-        goals = np.column_stack([rng.uniform(0.5, 2.5, ns.calls), rng.uniform(4.5, 6.5, ns.calls),
-                                 rng.uniform(4.0, 4.8, ns.calls), rng.uniform(1.0, 1.4, ns.calls)])
-        times, points = [], []
-        for i in range(ns.calls + 20):
-            req = PlanLoad.Request(primitive='load_left', use_start=True,
-                                   start=np.asarray(LOADING_START, dtype=float), use_goal=True,
-                                   goal=goals[i % ns.calls])
-            t0 = time.perf_counter()
-            out = client.call(req, timeout_sec=10.0)
-            dt = time.perf_counter() - t0
-            assert out is not None and out.success, out.message if out else 'no answer'
-            if i >= 20:  # warm-up
-                times.append(dt)
-                points.append(len(out.trajectory.time_from_start))
-        planner = Planner(str(tmp / 'library'))
-        local = []
-        for g in goals[:100]:
-            t0 = time.perf_counter()
-            assert planner.plan('load_left', LOADING_START, g).success
-            local.append(time.perf_counter() - t0)
+        with background_node('bench_plan_load', domain_id=domain) as node:
+            times, points, local = _measure(node, ns.calls, bag, tmp)
     finally:
-        ex.shutdown()
-        th.join(2.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
         for p in procs:
             p.send_signal(signal.SIGTERM)
         for p in procs:

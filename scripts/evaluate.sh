@@ -19,18 +19,13 @@ while [ $# -gt 0 ]; do
 done
 source "$HERE/env.sh"
 source "$HERE/lib/procs.sh"
+GRAPH_TAG=evaluate
+source "$HERE/lib/graph.sh"
 mkdir -p "$out"
 export PROCS_LOG_DIR="$out/logs"
 BIN="$ROOT/ros2_ws/install"
-trap 'procs_stop; exit 130' INT
-trap 'procs_stop; exit 143' TERM
-procs_start sim "$HERE/start_sim.sh"
-procs_start perception "$HERE/start_perception.sh"
-procs_start planner "$HERE/start_planner.sh" --library "$library"
-procs_start control "$HERE/start_control.sh"
-"$BIN/excavator_bringup/lib/excavator_bringup/wait_ready" --timeout 120 --topic /clock \
-  --topic /control/status --service /dmp_planner/plan_load --service /mujoco_sim/reset \
-  || { echo "[evaluate] the graph did not come up; see $PROCS_LOG_DIR" >&2; procs_stop; exit 1; }
+graph_start "$library"
+graph_wait_ready
 rc=0
 "$BIN/excavator_bringup/lib/excavator_bringup/evaluate" --n "$n" --out "$out" \
   ${seed[@]+"${seed[@]}"} || rc=$?

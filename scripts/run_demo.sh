@@ -46,24 +46,13 @@ echo "[demo] setup"
 bash "$HERE/setup.sh"  # not piped: its progress reaches the screen as it happens
 source "$HERE/env.sh"
 source "$HERE/lib/procs.sh"
+GRAPH_TAG=demo
+source "$HERE/lib/graph.sh"
 mkdir -p "$out"
 export PROCS_LOG_DIR="$out/logs"
 BIN="$ROOT/ros2_ws/install"
-trap 'procs_stop; exit 130' INT
-trap 'procs_stop; exit 143' TERM
-echo "[demo] starting the graph (logs in $PROCS_LOG_DIR)"
-procs_start sim "$HERE/start_sim.sh" -p "truck_pose:=[${truck[0]}, ${truck[1]}, ${truck[2]}]"
-procs_start perception "$HERE/start_perception.sh"
-procs_start planner "$HERE/start_planner.sh" --library "$library"
-procs_start control "$HERE/start_control.sh"
-if ! "$BIN/excavator_bringup/lib/excavator_bringup/wait_ready" --timeout 120 \
-    --topic /clock --topic /joint_states --topic /scan/upper --topic /scan/lower \
-    --topic /stereo/left/image_raw --topic /control/status \
-    --service /dmp_planner/plan_load --service /mujoco_sim/reset; then
-  echo "[demo] the graph did not come up; see $PROCS_LOG_DIR" >&2
-  procs_stop; exit 1
-fi
-echo "[demo] graph ready"
+graph_start "$library" -p "truck_pose:=[${truck[0]}, ${truck[1]}, ${truck[2]}]"
+graph_wait_ready --topic /scan/upper --topic /scan/lower --topic /stereo/left/image_raw
 if [ "$record" = 1 ]; then
   procs_start recorder "$HERE/record_demo.sh" "$out/bag" --all --zstd
 fi

@@ -12,13 +12,11 @@ import os
 from pathlib import Path
 import subprocess
 import sys
-import threading
 import time
 
 from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+from excavator_common.spin import background_node
 import numpy as np
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 
 from .load_run import LoadRunner, RunConfig
 from .metrics import pose_error, Thresholds
@@ -97,14 +95,8 @@ def main(argv=None) -> int:
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
     wall0 = time.monotonic()
-    rclpy.init()
-    node = rclpy.create_node('load_demo', parameter_overrides=[
-        rclpy.parameter.Parameter('use_sim_time', rclpy.parameter.Parameter.Type.BOOL, True)])
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    spin = threading.Thread(target=ex.spin, daemon=True)
-    spin.start()
-    try:
+    # A client of the simulated graph only (it reads the sim's ground truth): sim time.
+    with background_node('load_demo', use_sim_time=True) as node:
         runner = LoadRunner(node, RunConfig(record_states=not ns.no_video), th,
                             log=lambda s: print(s, flush=True))
         runner.ensure_library({'left': ns.demo_left, 'right': ns.demo_right},
@@ -113,11 +105,6 @@ def main(argv=None) -> int:
         executed, plans = runner.executed_path(), runner.planned_paths()
         with runner.obs.lock:
             states = list(runner.obs.states)
-    finally:
-        ex.shutdown()
-        spin.join(2.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
     wall = time.monotonic() - wall0
     text = summary_text(metrics, wall)
     (out / 'summary.txt').write_text(text + '\n')

@@ -15,12 +15,10 @@ import json
 import math
 from pathlib import Path
 import sys
-import threading
 import time
 
+from excavator_common.spin import background_node
 import numpy as np
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 
 from .demo import default_bag
 from .load_run import LoadRunner, RunConfig
@@ -108,17 +106,11 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(seed)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
-    rclpy.init()
-    node = rclpy.create_node('load_evaluation', parameter_overrides=[
-        rclpy.parameter.Parameter('use_sim_time', rclpy.parameter.Parameter.Type.BOOL, True)])
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    spin = threading.Thread(target=ex.spin, daemon=True)
-    spin.start()
     rows = []
     wall0 = time.monotonic()
     quiet = []
-    try:
+    # A client of the simulated graph only (it reads the sim's ground truth): sim time.
+    with background_node('load_evaluation', use_sim_time=True) as node:
         runner = LoadRunner(node, RunConfig(record_states=False), Thresholds(),
                             log=quiet.append)
         runner.ensure_library({s: default_bag(s) for s in ('left', 'right')},
@@ -132,11 +124,6 @@ def main(argv=None) -> int:
             row['truck_error'] = pose_error(truck, m.truck_estimate)['position']
             rows.append(row)
             print(progress(i + 1, ns.n, sum(r['success'] for r in rows)), flush=True)
-    finally:
-        ex.shutdown()
-        spin.join(2.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
     text = write_report(out, rows, seed, time.monotonic() - wall0)
     plot_report(out, rows)
     print(text)

@@ -9,11 +9,9 @@ arrived (any QoS-compatible subscription), a service when a client sees its serv
 import argparse
 import importlib
 import sys
-import threading
 import time
 
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from excavator_common.spin import background_node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 
@@ -68,19 +66,8 @@ def main(argv=None) -> int:
     ap.add_argument('--service', action='append', default=[], help='a service that must exist')
     ap.add_argument('--timeout', type=float, default=120.0, help='[s] wall time')
     ns = ap.parse_args(argv)
-    rclpy.init()
-    node = rclpy.create_node('wait_ready')
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    th = threading.Thread(target=ex.spin, daemon=True)
-    th.start()
-    try:
+    with background_node('wait_ready') as node:
         missing = wait_ready(node, ns.topic, ns.service, ns.timeout)
-    finally:
-        ex.shutdown()
-        th.join(2.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
     if missing:
         print(f'not ready after {ns.timeout:.0f} s: {", ".join(missing)}', file=sys.stderr)
         return 1

@@ -1,5 +1,7 @@
 """The one main loop (STYLE.md 2): spin nodes on one executor, then end them cleanly.
 
+`background_node` is the client side: a node spinning on a thread while a command calls services.
+
     def main(args=None):
         spin(lambda: [MyNode()], args=args, name='my_node')
 
@@ -10,12 +12,15 @@ first, then each `destroy_node()`, and rclpy shuts down. A
 ValueError while the nodes are made (a bad parameter at start-up) is printed with the node's
 name and the process exits with status 2, so that a script sees why it failed.
 """
+import contextlib
 import sys
-from typing import Callable, List, Optional, Sequence
+import threading
+from typing import Callable, Iterator, List, Optional, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 
 def spin(make_nodes: Callable[[], Sequence[Node]], args: Optional[List[str]] = None,
@@ -53,3 +58,32 @@ def spin(make_nodes: Callable[[], Sequence[Node]], args: Optional[List[str]] = N
         rclpy.try_shutdown()
     if code:
         sys.exit(code)
+
+
+@contextlib.contextmanager
+def background_node(name: str, use_sim_time: bool = False, args: Optional[List[str]] = None,
+                    domain_id: Optional[int] = None) -> Iterator[Node]:
+    """A node spinning on a thread of its own, for command-line clients and tests.
+
+        with background_node('planner_cli') as node:
+            client = node.create_client(PlanLoad, '/dmp_planner/plan_load')
+            client.call(request, timeout)   # answered on the background thread
+
+    rclpy is initialised on entry and shut down on exit. use_sim_time: the node's clock follows
+    /clock (for clients that wait in sim time; they only ever run against a simulator).
+    domain_id: the ROS domain; None: ROS_DOMAIN_ID from the environment.
+    """
+    rclpy.init(args=args, domain_id=domain_id)
+    node = rclpy.create_node(name, parameter_overrides=[
+        Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, name=f'{name}_spin', daemon=True)
+    thread.start()
+    try:
+        yield node
+    finally:
+        executor.shutdown()
+        thread.join(2.0)
+        node.destroy_node()
+        rclpy.try_shutdown()

@@ -11,23 +11,15 @@ import argparse
 import json
 import os
 import sys
-import threading
 
+from excavator_common.spin import background_node
 from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad
 import numpy as np
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 
 
 def _call(srv_type, name: str, request, timeout: float):
     """Call a service with an executor spinning in the background (0.5 ms round trips)."""
-    rclpy.init()
-    node = rclpy.create_node('planner_cli')
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
-    try:
+    with background_node('planner_cli') as node:
         client = node.create_client(srv_type, name)
         if not client.wait_for_service(timeout_sec=timeout):
             print(f'{name} is not available after {timeout:.0f} s: is scripts/start_planner.sh '
@@ -37,11 +29,6 @@ def _call(srv_type, name: str, request, timeout: float):
         if result is None:
             print(f'{name} did not answer within {timeout:.0f} s', file=sys.stderr)
         return result
-    finally:
-        executor.shutdown()
-        thread.join(timeout=2.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
 
 
 def plan_main(argv=None) -> int:

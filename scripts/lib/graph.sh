@@ -1,0 +1,27 @@
+# Sourced by run_demo.sh and evaluate.sh (after env.sh and procs.sh): the autonomy graph as four
+# supervised processes, each from its own start script, ended on Ctrl-C, SIGTERM or failure.
+#   graph_start LIBRARY_DIR [start_sim.sh options ...]
+#   graph_wait_ready [wait_ready options ...]   exit 1, naming what is missing, if it times out
+# GRAPH_TAG (default graph), set before calling them, prefixes their lines.
+_GRAPH_HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+
+graph_start() {
+  local library="$1"; shift
+  trap 'procs_stop; exit 130' INT
+  trap 'procs_stop; exit 143' TERM
+  echo "[${GRAPH_TAG:-graph}] starting the graph (logs in $PROCS_LOG_DIR)"
+  procs_start sim "$_GRAPH_HERE/start_sim.sh" "$@"
+  procs_start perception "$_GRAPH_HERE/start_perception.sh"
+  procs_start planner "$_GRAPH_HERE/start_planner.sh" --library "$library"
+  procs_start control "$_GRAPH_HERE/start_control.sh"
+}
+
+graph_wait_ready() {
+  if ! "$_GRAPH_HERE/../ros2_ws/install/excavator_bringup/lib/excavator_bringup/wait_ready" \
+      --timeout 120 --topic /clock --topic /joint_states --topic /control/status \
+      --service /dmp_planner/plan_load --service /mujoco_sim/reset "$@"; then
+    echo "[${GRAPH_TAG:-graph}] the graph did not come up; see $PROCS_LOG_DIR" >&2
+    procs_stop; exit 1
+  fi
+  echo "[${GRAPH_TAG:-graph}] graph ready"
+}
