@@ -1,4 +1,4 @@
-# Sourced by run_demo.sh and evaluate.sh (after env.sh and procs.sh): the autonomy graph as four
+# Sourced by run_demo.sh and evaluate.sh (after env.sh and procs.sh): the autonomy graph as five
 # supervised processes, each from its own start script, ended on Ctrl-C, SIGTERM or failure.
 #   graph_start LIBRARY_DIR [start_sim.sh options ...]
 #   graph_wait_ready [wait_ready options ...]   exit 1, naming what is missing, if it times out
@@ -11,6 +11,7 @@ graph_start() {
   trap 'procs_stop; exit 143' TERM
   echo "[${GRAPH_TAG:-graph}] starting the graph (logs in $PROCS_LOG_DIR)"
   procs_start sim "$_GRAPH_HERE/start_sim.sh" "$@"
+  procs_start state_publisher "$_GRAPH_HERE/start_state_publisher.sh"
   procs_start perception "$_GRAPH_HERE/start_perception.sh"
   procs_start planner "$_GRAPH_HERE/start_planner.sh" --library "$library"
   procs_start control "$_GRAPH_HERE/start_control.sh"

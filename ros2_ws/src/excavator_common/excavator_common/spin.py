@@ -9,8 +9,9 @@
 They share one SingleThreadedExecutor. Before the spin, each node's `start()` (if it has one)
 runs. Ctrl-C and SIGTERM end the spin; then each node's `stop()` (if it has one) runs, last node
 first, then each `destroy_node()`, and rclpy shuts down. A
-ValueError while the nodes are made (a bad parameter at start-up) is printed with the node's
-name and the process exits with status 2, so that a script sees why it failed.
+ValueError or rclpy ParameterException while the nodes are made (a bad parameter at start-up,
+our check's or the descriptor's range) is printed with the node's name and the process exits
+with status 2, so that a script sees why it failed.
 """
 import contextlib
 import sys
@@ -18,6 +19,7 @@ import threading
 from typing import Callable, Iterator, List, Optional, Sequence
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -40,7 +42,7 @@ def spin(make_nodes: Callable[[], Sequence[Node]], args: Optional[List[str]] = N
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:
+    except (ValueError, ParameterException) as exc:  # a bad parameter: say which and why
         print(f'{name}: {exc}', file=sys.stderr)
         code = 2
     except Exception:  # noqa: BLE001

@@ -1,0 +1,8 @@
+# Parameters of the state_publisher node. Units in brackets; see the node's descriptors.
+state_publisher:
+  ros__parameters:
+    use_sim_time: true      # /tf carries the stamps of /joint_states; /tf_static is stamped now
+    model: ''               # MJCF of the machine; empty: excavator_description's excavator.xml
+    publish_frequency: 0.0  # [Hz] of sim time, the most /tf messages a second; 0: one per joint state
+    world_frame: world      # parent of base_link on /tf_static (the MJCF's pose); empty: none
+    frame_prefix: ''        # put before every frame of the machine (two machines in one graph)

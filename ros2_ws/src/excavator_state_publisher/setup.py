@@ -1,0 +1,27 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'excavator_state_publisher'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Excavator autonomy maintainers',
+    maintainer_email='maintainers@excavator-autonomy.org',
+    description='/tf from /joint_states, /tf_static and /robot_description from the one MJCF.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'state_publisher = excavator_state_publisher.state_publisher_node:main',
+        ],
+    },
+)
