@@ -1,8 +1,13 @@
 # Parameters of the control process (scripts/start_control.sh): two nodes, one executor.
 # Units in brackets; each node's descriptors say the same, with the allowed ranges.
+# This file is the one place of these values: the nodes take their defaults from the copy
+# installed in share/excavator_control/config (excavator_control/defaults.py), so a node started
+# without --params-file gets them too. Every parameter of the two nodes must be here.
 /**:
   ros__parameters:
-    use_sim_time: true           # every timing in control is sim time (/clock)
+    # Every timing in control is sim time (/clock). Set for all nodes (/**), so that a bare
+    # `-p use_sim_time:=false` after --params-file overrides it (the node then warns).
+    use_sim_time: true
 joint_controller:
   ros__parameters:
     # Gains per joint, in joint order: swing, boom, stick, bucket. Changeable while running;

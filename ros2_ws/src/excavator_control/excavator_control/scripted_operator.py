@@ -19,32 +19,29 @@ after this), then keeps the arm at rest for --settle seconds of sim time before 
 move. When the dump is done
 it sends zeros for --hold seconds of sim time and exits 0 (control's deadman then holds the
 arm). It exits 1 if control reports an emergency stop or a watchdog, or if it is not done
-within --timeout seconds of wall time; 2 on bad arguments.
+within --timeout seconds of wall time; 2 on bad arguments; 130 when Ctrl-C or SIGTERM ends it.
+It runs on sim time unless `--ros-args -p use_sim_time:=false` says otherwise (sim_time.py).
 """
 import argparse
 import sys
-import time
 from typing import Optional
 
+from excavator_common.qos import LATCHED, NEWEST, RELIABLE
+from excavator_common.spin import spin
+from excavator_common.timeutil import stamp_s
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_interfaces.msg import ControlStatus, TeleopCommand
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from .operator_profile import OperatorProfile
+from .sim_time import prefer_sim_time
 
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                      history=HistoryPolicy.KEEP_LAST)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-NEWEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-                    history=HistoryPolicy.KEEP_LAST)
 MARKER_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 READY_STATES = ('holding', 'done', 'rejected', 'teleop')
@@ -54,9 +51,11 @@ class ScriptedOperator(Node):
     """Sends the profile's TeleopCommands, one per joint state, until the dump is done."""
 
     def __init__(self, side: str, seed: int, wait_marker: bool, settle: float, hold: float,
-                 subscribers: int = 1, task: str = 'load'):
-        super().__init__('scripted_operator',
-                         parameter_overrides=[Parameter('use_sim_time', value=True)])
+                 subscribers: int = 1, task: str = 'load', timeout: float = 180.0):
+        super().__init__('scripted_operator')
+        prefer_sim_time(self)  # true unless -p use_sim_time:=false
+        self.timeout = timeout  # [s] of wall time
+        self.code: Optional[int] = None  # the exit status, once it is decided
         self.kin = ExcavatorKinematics()
         self.profile = OperatorProfile(side, seed, task=task)
         self.settle, self.hold = settle, hold
@@ -64,7 +63,7 @@ class ScriptedOperator(Node):
         self.subscribers = subscribers
         self.marker_seen = not wait_marker
         self.control_state = ''
-        self.start: Optional[float] = None     # [s] sim time of the profile's t = 0
+        self.t0: Optional[float] = None        # [s] sim time of the profile's t = 0
         self.phase = ''
         self.finished = False
         self.failure = ''
@@ -83,6 +82,25 @@ class ScriptedOperator(Node):
             f'scripted operator, {task}, side {side}, seed {seed}: {plan}; waiting for joint '
             'states, control' + (" and the recorder's start marker" if wait_marker else ''))
 
+    def start(self) -> None:
+        """Called by excavator_common.spin before spinning: the wall-clock deadline."""
+        self.create_timer(self.timeout, self._on_timeout,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _end(self, code: int) -> None:
+        """Decide the exit status and end the spin (rclpy shuts down; main exits with it)."""
+        if self.code is None:
+            self.code = code
+            rclpy.try_shutdown(context=self.context)
+
+    def _on_timeout(self) -> None:
+        if self.code is not None:
+            return
+        self.get_logger().error(f'not done after {self.timeout:g} s of wall time (phase '
+                                f'{self.phase or "not started"}, control '
+                                f'{self.control_state or "not heard"})')
+        self._end(1)
+
     def _on_marker(self, msg: String) -> None:
         if msg.data == 'start' and not self.marker_seen:
             self.marker_seen = True
@@ -90,9 +108,10 @@ class ScriptedOperator(Node):
 
     def _on_status(self, msg: ControlStatus) -> None:
         self.control_state = msg.state
-        if self.start is not None and msg.state in ('estop', 'watchdog') and not self.failure:
+        if self.t0 is not None and msg.state in ('estop', 'watchdog') and not self.failure:
             self.failure = f'control reports {msg.state}: {msg.message}'
             self.get_logger().error(f'stopping: {self.failure}')
+            self._end(1)
 
     def _on_joint_state(self, msg: JointState) -> None:
         try:
@@ -100,6 +119,7 @@ class ScriptedOperator(Node):
         except Exception as exc:  # noqa: BLE001 - say it and stop, do not drive blind
             self.failure = f'operator step failed: {exc!r}'
             self.get_logger().error(self.failure)
+            self._end(1)
 
     def _step(self, msg: JointState) -> None:
         if self.finished or self.failure:
@@ -107,18 +127,18 @@ class ScriptedOperator(Node):
         if self._index is None:
             names = list(msg.name)
             self._index = [names.index(j) for j in self.kin.joint_names]
-        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        t = stamp_s(msg.header.stamp)
         q = np.array([msg.position[i] for i in self._index])
-        if self.start is None:
+        if self.t0 is None:
             if self.marker_seen and self.control_state in READY_STATES and \
                     self.pub.get_subscription_count() >= self.subscribers:
-                self.start = t + self.settle
+                self.t0 = t + self.settle
                 self.get_logger().info(f'ready at t = {t:.2f} s; first move after '
                                        f'{self.settle:g} s at rest')
             return
-        if t < self.start:
+        if t < self.t0:
             return
-        cmd = self.profile.command(t - self.start, self.kin.fk(q))
+        cmd = self.profile.command(t - self.t0, self.kin.fk(q))
         if cmd.phase != self.phase:
             self.phase = cmd.phase
             pose = self.kin.fk(q)
@@ -131,9 +151,10 @@ class ScriptedOperator(Node):
         out.mode = cmd.mode
         out.velocity = np.asarray(cmd.velocity, dtype=float)
         self.pub.publish(out)
-        if cmd.done and t - self.start - self.profile.done_time >= self.hold:
+        if cmd.done and t - self.t0 - self.profile.done_time >= self.hold:
             self.finished = True
             self.get_logger().info(f'done at t = {t:.2f} s')
+            self._end(0)
 
 
 def main(args=None) -> None:
@@ -161,31 +182,20 @@ def main(args=None) -> None:
     for name in ('settle', 'hold'):
         if not 0.0 <= getattr(opts, name) <= 60.0:
             parser.error(f'--{name} must be within [0, 60] s')
-    rclpy.init(args=args)
     if not 0 <= opts.wait_subscribers <= 10:
         parser.error('--wait-subscribers must be within [0, 10]')
-    node = ScriptedOperator(opts.side, opts.seed, opts.wait_marker, opts.settle, opts.hold,
-                            opts.wait_subscribers, opts.task)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    code = 1
-    deadline = time.monotonic() + opts.timeout
-    try:
-        while not node.finished and not node.failure and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-        if node.finished:
-            code = 0
-        elif not node.failure:
-            node.get_logger().error(f'not done after {opts.timeout:g} s of wall time (phase '
-                                    f'{node.phase or "not started"}, control '
-                                    f'{node.control_state or "not heard"})')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    sys.exit(code)
+    if not opts.timeout > 0.0:
+        parser.error('--timeout must be > 0 s')
+    nodes = []
+
+    def make_nodes():
+        nodes.append(ScriptedOperator(opts.side, opts.seed, opts.wait_marker, opts.settle,
+                                      opts.hold, opts.wait_subscribers, opts.task, opts.timeout))
+        return nodes
+
+    spin(make_nodes, args=args, name='scripted_operator')
+    # No status decided: Ctrl-C or SIGTERM ended it.
+    sys.exit(nodes[0].code if nodes and nodes[0].code is not None else 130)
 
 
 if __name__ == '__main__':

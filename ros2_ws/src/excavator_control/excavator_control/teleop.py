@@ -14,7 +14,13 @@ rest and holds it, which is also what happens if this program dies. The bottom l
 mode, the speed scale, what is commanded, the measured joints [rad], the pivot x, y, z [m] and
 the pitch q [rad] (FK of the joints), and control's state.
 
-Needs a terminal (stdin a tty); the terminal is put back as it was on exit.
+Needs a terminal (stdin a tty); the terminal is put back as it was on exit. It runs on sim time
+unless `--ros-args -p use_sim_time:=false` says otherwise (sim_time.py).
+
+Its main loop is not excavator_common.spin: the keyboard loop owns the main thread and the
+executor spins in another, and rclpy's signal handlers are off, so that Ctrl-C and SIGTERM first
+send the zero command and put the terminal back, then shut rclpy down (with rclpy's handlers
+the context would be gone before the zero command could go out).
 """
 import argparse
 import os
@@ -28,26 +34,20 @@ import time
 import tty
 from typing import Optional
 
+from excavator_common.qos import LATCHED, NEWEST, RELIABLE
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_interfaces.msg import ControlStatus, TeleopCommand
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
+from .sim_time import prefer_sim_time
 from .teleop_keys import HELP, KeyboardTeleop, status_line
 
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                      history=HistoryPolicy.KEEP_LAST)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-NEWEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-                    history=HistoryPolicy.KEEP_LAST)
 LINGER = 0.5  # [s] of wall time of zero commands after the last key
 
 
@@ -55,7 +55,8 @@ class TeleopNode(Node):
     """Publishes the commands; keeps the newest joint state and control status."""
 
     def __init__(self):
-        super().__init__('teleop', parameter_overrides=[Parameter('use_sim_time', value=True)])
+        super().__init__('teleop')
+        prefer_sim_time(self)  # true unless -p use_sim_time:=false
         self.kin = ExcavatorKinematics()
         self.pub = self.create_publisher(TeleopCommand, 'teleop/command', RELIABLE)
         self.create_subscription(JointState, 'joint_states', self._on_joints, NEWEST)

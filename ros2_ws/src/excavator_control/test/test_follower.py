@@ -4,16 +4,10 @@ import math
 from excavator_control.follower import DIMS, FollowerConfig, parse_layout, quintic_resample
 from excavator_control.follower import validate, Validation
 from excavator_control.pid import FeedForward
-from excavator_description.kinematics import ExcavatorKinematics
 import numpy as np
 import pytest
 
 Q0 = np.array([0.0, -0.6, 1.5, 2.2])
-
-
-@pytest.fixture(scope='module')
-def kin():
-    return ExcavatorKinematics()
 
 
 def minimum_jerk(t, t_end, start, goal):

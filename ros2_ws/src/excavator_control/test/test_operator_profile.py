@@ -9,7 +9,6 @@ import math
 from excavator_control.operator_profile import (DEMO_TELEOP, DIG_XYZ, OperatorProfile, PHASES,
                                                 RETURN_PHASES, simulate, SwingShape, TRUCK_XY)
 from excavator_control.teleop_reference import TeleopConfig, TeleopReference
-from excavator_description.kinematics import ExcavatorKinematics
 import numpy as np
 import pytest
 
@@ -17,11 +16,6 @@ Q0 = [0.0, -0.6, 1.5, 2.2]   # the simulator's start joints: pivot (7.0, 0, 2.95
 WALL_TOP = 2.5               # [m] of the bed's walls
 HANG = 1.8                   # [m] the bucket reaches this far below the pivot (opening)
 BED_HALF = (2.65, 1.2)       # [m] the bed's half sizes in the truck frame (walls included)
-
-
-@pytest.fixture(scope='module')
-def kin():
-    return ExcavatorKinematics()
 
 
 @pytest.fixture(scope='module')

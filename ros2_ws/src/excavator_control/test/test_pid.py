@@ -3,17 +3,11 @@ import math
 
 from excavator_control.pid import FeedForward, gain_problem, gains_problem, JointController
 from excavator_control.pid import JointPid, PidGains
-from excavator_description.kinematics import ExcavatorKinematics
 import numpy as np
 import pytest
 
 LIMIT = np.array([80e3, 550e3, 250e3, 90e3])
 Q0 = np.array([0.0, -0.6, 1.5, 2.2])
-
-
-@pytest.fixture(scope='module')
-def kin():
-    return ExcavatorKinematics()
 
 
 def gains(kp=(1e6,) * 4, ki=(0.0,) * 4, kd=(1e5,) * 4, i_limit=(1e5,) * 4):

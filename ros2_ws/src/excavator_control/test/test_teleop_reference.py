@@ -2,17 +2,11 @@
 import math
 
 from excavator_control.teleop_reference import command_problem, TeleopConfig, TeleopReference
-from excavator_description.kinematics import ExcavatorKinematics
 import numpy as np
 import pytest
 
 Q0 = np.array([0.0, -0.6, 1.5, 2.2])
 DT = 0.01
-
-
-@pytest.fixture(scope='module')
-def kin():
-    return ExcavatorKinematics()
 
 
 def drive(tele, mode, velocity, seconds, t0=0.0, measured=None, every=1):

@@ -7,18 +7,13 @@ import math
 import warnings
 
 from excavator_description import paths
-from excavator_description.kinematics import ExcavatorKinematics, JOINT_NAMES, TASK_DIMS
+from excavator_description.kinematics import JOINT_NAMES, TASK_DIMS
 import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
 
 G = 9.81
-
-
-@pytest.fixture(scope='module')
-def kin():
-    return ExcavatorKinematics()
 
 
 @pytest.fixture(scope='module')

@@ -2,18 +2,12 @@
 import math
 from pathlib import Path
 
-from excavator_description.kinematics import ExcavatorKinematics
 from excavator_dmp_planner.demo import LOADING_GOAL, LOADING_START
 from excavator_dmp_planner.demo_bag import DemoBagError, read_demo
 from excavator_dmp_planner.planner import LoadGoalState, Planner
 from excavator_dmp_planner.synthetic_bag import demo_joints, write_bag
 import numpy as np
 import pytest
-
-
-@pytest.fixture(scope='module')
-def kin():
-    return ExcavatorKinematics()
 
 
 @pytest.fixture(scope='module')
