@@ -14,6 +14,7 @@ truck_pose_estimator:
     stereo_skip_out_of_view: true  # while the lasers put the truck outside the cameras' view
     stereo_max_age: 1.0      # [s] sim: older stereo estimates are not fused
     prior_max_age: 2.0       # [s] sim: older estimates no longer seed the fit
+    view_max_age: 0.5        # [s] sim: older laser estimates no longer skip out-of-view pairs
     left_camera: stereo_left     # cameras of excavator_description's model
     right_camera: stereo_right
     publish_points: true

@@ -9,14 +9,20 @@ Publishes:
   truck/load_goal   excavator_interfaces/LoadGoal, RELIABLE + TRANSIENT_LOCAL depth 1
   ~/lasers/pose, ~/stereo/pose   each sensor's own estimate (same type; for evaluation)
 
-Threads. The executor only stores messages. A laser thread takes the newest set of scans (one
-per scan topic with the same stamp), at most `rate` times a second of sim time, fits the truck
-and publishes at once, stamped with the scans' stamp. A stereo thread, at a lower OS priority,
-takes the newest image pair only (older ones are dropped), makes the cloud, fits, and keeps its
-estimate for the laser thread to fuse while it is fresh (`stereo_max_age`). When no laser
-estimate has been published for `scan_timeout` of sim time (lasers off, silent or not seeing the
-truck), the stereo thread publishes its own. OpenCV's and open3d's heavy calls release Python's
-GIL, so the stereo work does not hold up the lasers.
+This node is wiring only. What the threads share (pending scans and images, joint history,
+each sensor's last estimate, what was published, the counters) has one owner, a
+`tracker.TruckTracker` with its own lock: it groups the scans into sweeps, pairs the images,
+ages the priors, gates the fusion and forgets on a jump back in time (see its docstring).
+
+Threads. The executor's callbacks only hand messages to the tracker. A laser thread takes the
+newest sweep (one scan per scan topic with the same stamp), at most `rate` times a second of
+sim time, fits the truck and publishes at once, stamped with the scans' stamp. A stereo thread,
+at a lower OS priority, takes the newest image pair only (older ones are dropped), makes the
+cloud, fits, and hands its estimate to the tracker, which fuses it with the laser estimates
+while it is fresh (`stereo_max_age`). When no laser estimate has been published for
+`scan_timeout` of sim time (lasers off, silent or not seeing the truck), the stereo estimate
+is published on its own. OpenCV's and open3d's heavy calls release Python's GIL, so the stereo
+work does not hold up the lasers. Each thread has its own machine model and fitter.
 
 When no truck is seen, or the fit fails a check, nothing is published (the latched messages
 keep their old stamps: a reader sees them age) and the reason is logged, throttled.
@@ -27,77 +33,41 @@ import threading
 import time
 from typing import Dict, List, Optional, Tuple
 
-from builtin_interfaces.msg import Time
-from excavator_interfaces.msg import LoadGoal
 from excavator_common.params import declare, length_check, Param
+from excavator_common.qos import LATCHED, NEWEST, SENSOR
+from excavator_common.spin import spin
+from excavator_common.timeutil import stamp_s, to_stamp
+from excavator_interfaces.msg import LoadGoal
 from geometry_msgs.msg import PoseWithCovarianceStamped
 import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile
-from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan, PointCloud2, PointField
 
 from .goal import GoalConfig, GoalPlanner
 from .laser import Beams, check_ranges, check_scan, scan_beams
-from .machine import JointHistory, joints_from_state, MachineModel
+from .machine import joints_from_state, MachineModel
 from .stereo import camera_from_info, cloud_fields, image_to_gray, MatcherConfig
 from .stereo import footprint_in_view, stereo_cloud, StereoMatcher
-from .truck import Estimate, fuse, laser_config, stereo_config, TruckFitter
+from .tracker import Pair, Sweep, TrackerConfig, TruckTracker
+from .truck import Estimate, laser_config, stereo_config, TruckFitter
 from .truck_model import TruckModel
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     history=HistoryPolicy.KEEP_LAST)
-SENSOR = qos_profile_sensor_data
 # Roll and pitch are not estimated: the truck stands on the flat site. Their variance [rad^2]
 # in the 6x6 covariance says how far from flat it may be.
 TILT_VAR = math.radians(1.0) ** 2
-
-
-def stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def to_stamp(t: float) -> Time:
-    ns = int(round(t * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-class Stats:
-    """Counts and wall latencies [s] of one kind of output, for the periodic log line."""
-
-    def __init__(self):
-        self.latencies: List[float] = []
-        self.count = 0
-        self.rejected = 0
-        self.dropped = 0
-        self.skipped = 0
-
-    def line(self, name: str, period: float) -> str:
-        lat = np.array(self.latencies) * 1e3
-        text = (f'{name}: {self.count} estimates ({self.count / period:.1f} /s), '
-                f'{self.rejected} fits rejected, {self.dropped} inputs dropped')
-        if self.skipped:
-            text += f', {self.skipped} skipped (truck out of view)'
-        if lat.size:
-            text += (f', latency p50 {np.percentile(lat, 50):.0f} ms, p95 '
-                     f'{np.percentile(lat, 95):.0f} ms, max {lat.max():.0f} ms')
-        return text
-
-    def reset(self) -> None:
-        self.__init__()
+# The parameters that the tracker decides with (TrackerConfig's fields of the same names).
+TRACKER_PARAMS = ('rate', 'max_latency', 'scan_sync', 'scan_timeout', 'stereo_rate',
+                  'stereo_max_age', 'prior_max_age', 'view_max_age', 'stereo_skip_out_of_view',
+                  'fuse_gate', 'joint_timeout')
 
 
 class EstimatorNode(Node):
     """A thin layer over the perception cores."""
 
     def __init__(self, **kwargs):
-        super().__init__('truck_pose_estimator', parameter_overrides=[
-            Parameter('use_sim_time', Parameter.Type.BOOL, True)], **kwargs)
+        super().__init__('truck_pose_estimator', **kwargs)
         p = declare(self, [
             Param('base_frame', 'base_link', "frame of the outputs (the machine's base)"),
             Param('use_lasers', True, 'use the planar lasers', read_only=True),
@@ -120,6 +90,8 @@ class EstimatorNode(Node):
                   'fused with a laser estimate', 's', 0.0, 10.0),
             Param('prior_max_age', 2.0, 'a previous estimate older than this (sim time) no '
                   'longer seeds a fit; the fit then searches from scratch', 's', 0.0, 60.0),
+            Param('view_max_age', 0.5, 'a laser estimate older than this (sim time) no longer '
+                  "decides that the truck is out of the cameras' view", 's', 0.0, 10.0),
             Param('left_camera', 'stereo_left', 'left camera of the description model',
                   read_only=True),
             Param('right_camera', 'stereo_right', 'right camera of the description model',
@@ -183,8 +155,6 @@ class EstimatorNode(Node):
         ])
         self.p = p
         self.base_frame = p['base_frame']
-        self.rate = p['rate']
-        self.stereo_rate = p['stereo_rate']
         self.add_post_set_parameters_callback(self._on_params)
         if not (p['use_lasers'] or p['use_stereo']):
             raise ValueError('use_lasers and use_stereo are both false: nothing to estimate '
@@ -216,30 +186,25 @@ class EstimatorNode(Node):
             comfort_radius=p['comfort_radius']), truck=self.laser_fitter.model)
         self.wall_top = self.laser_fitter.model.wall_top
         for cam in (p['left_camera'], p['right_camera']):
-            self.laser_machine.optical_pose(cam)  # raises with the reason if it is missing
+            try:
+                self.laser_machine.optical_pose(cam)
+            except KeyError as exc:  # a bad parameter: say so and end (excavator_common.spin)
+                raise ValueError(f'{exc.args[0]}; set left_camera and right_camera to cameras '
+                                 'of the model') from None
         self.matcher = StereoMatcher(MatcherConfig(
             num_disparities=p['num_disparities'], block_size=p['block_size'],
             min_contrast=p['min_contrast'], max_depth=p['max_depth'],
             threads=p['stereo_threads']))
 
-        self.lock = threading.Lock()           # the inputs below
-        self.pub_lock = threading.Lock()       # fusion, goal, publication
-        self.joints = JointHistory(max_extrapolation=p['joint_timeout'])
-        self._scans: Dict[float, Dict[str, Tuple[LaserScan, float]]] = {}
-        self._images: Dict[str, Tuple[Image, float]] = {}
-        self._infos: Dict[str, CameraInfo] = {}
-        self._scan_cv = threading.Condition(self.lock)
-        self._image_cv = threading.Condition(self.lock)
-        self._stop = False
+        self.scan_topics = list(p['scan_topics']) if p['use_lasers'] else []
+        self.tracker = TruckTracker(
+            self.scan_topics,
+            TrackerConfig(**{name: p[name] for name in TRACKER_PARAMS}))
+        # The goal planner's kinematics must not be shared between threads, and publications
+        # leave in the order the tracker decided them: both threads publish under this lock.
+        # It guards no estimator state (the tracker owns that).
+        self._out_lock = threading.Lock()
         self._warned: Dict[str, float] = {}
-        self.laser_prior: Optional[Estimate] = None
-        self.stereo_prior: Optional[Estimate] = None
-        self.stereo_est: Optional[Estimate] = None
-        self.last_published: Optional[Estimate] = None
-        self.last_laser_publish = -math.inf    # sim time of the last laser-driven estimate
-        self.last_laser_t = -math.inf
-        self.last_stereo_t = -math.inf
-        self.stats = {'lasers': Stats(), 'stereo': Stats()}
         self._stats_t = time.monotonic()
 
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, 'truck/pose', LATCHED)
@@ -251,47 +216,53 @@ class EstimatorNode(Node):
                                             LATCHED)}
         self.points_pub = self.create_publisher(PointCloud2, 'stereo/points', SENSOR)
         self.create_subscription(JointState, 'joint_states', self._on_joints, SENSOR)
-        self.scan_topics = list(p['scan_topics']) if p['use_lasers'] else []
         for topic in self.scan_topics:
             self.create_subscription(LaserScan, topic,
                                      lambda msg, t=topic: self._on_scan(t, msg), SENSOR)
-        image_qos = QoSProfile(depth=2, reliability=ReliabilityPolicy.BEST_EFFORT,
-                               history=HistoryPolicy.KEEP_LAST)
         if p['use_stereo']:
+            # Only the newest image of each side is ever used (NEWEST: best effort, depth 1).
             for side in ('left', 'right'):
                 self.create_subscription(Image, f'stereo/{side}/image_raw',
-                                         lambda msg, s=side: self._on_image(s, msg), image_qos)
+                                         lambda msg, s=side: self._on_image(s, msg), NEWEST)
                 self.create_subscription(CameraInfo, f'stereo/{side}/camera_info',
                                          lambda msg, s=side: self._on_info(s, msg), SENSOR)
-        self._threads = []
+        self._threads: List[threading.Thread] = []
         if self.scan_topics:
             self._threads.append(threading.Thread(target=self._laser_loop, name='lasers',
                                                   daemon=True))
         if p['use_stereo']:
             self._threads.append(threading.Thread(target=self._stereo_loop, name='stereo',
                                                   daemon=True))
-        for th in self._threads:
-            th.start()
         if p['stats_period'] > 0.0:
             self.create_timer(p['stats_period'], self._log_stats,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def start(self) -> None:
+        """Start the laser and stereo threads (excavator_common.spin calls this)."""
+        for th in self._threads:
+            th.start()
         sources = []
         if self.scan_topics:
-            sources.append(f'{", ".join(self.scan_topics)} at up to {self.rate:g} Hz')
-        if p['use_stereo']:
-            sources.append(f'stereo at up to {self.stereo_rate:g} Hz')
+            sources.append(f'{", ".join(self.scan_topics)} at up to {self.p["rate"]:g} Hz')
+        if self.p['use_stereo']:
+            sources.append(f'stereo at up to {self.p["stereo_rate"]:g} Hz')
         self.get_logger().info(f'estimating the truck from {" and ".join(sources)} (sim time); '
                                f'outputs in {self.base_frame}')
+
+    def stop(self) -> None:
+        """End the threads (excavator_common.spin calls this before destroy_node)."""
+        self.tracker.stop()
+        for th in self._threads:
+            if th.is_alive():
+                th.join(timeout=5.0)
 
     # --- parameters -----------------------------------------------------------------------------
     def _on_params(self, changes) -> None:
         for change in changes:
-            if change.name == 'rate':
-                self.rate = float(change.value)
-            elif change.name == 'stereo_rate':
-                self.stereo_rate = float(change.value)
-            elif change.name in self.p:
+            if change.name in self.p:
                 self.p[change.name] = change.value
+            if change.name in TRACKER_PARAMS:
+                self.tracker.configure(**{change.name: change.value})
 
     # --- warnings ---------------------------------------------------------------------------
     def warn(self, key: str, text: str, period: float = 5.0) -> None:
@@ -311,13 +282,12 @@ class EstimatorNode(Node):
         now = time.monotonic()
         period = max(now - self._stats_t, 1e-6)
         self._stats_t = now
+        stats = self.tracker.take_stats()
         used = (['lasers'] if self.scan_topics else []) + \
             (['stereo'] if self.p['use_stereo'] else [])
-        self.get_logger().info('; '.join(self.stats[k].line(k, period) for k in used))
-        for s in self.stats.values():
-            s.reset()
+        self.get_logger().info('; '.join(stats[k].line(k, period) for k in used))
 
-    # --- callbacks: store only ------------------------------------------------------------------
+    # --- callbacks: hand over only ----------------------------------------------------------
     def _on_joints(self, msg: JointState) -> None:
         try:
             q = joints_from_state(msg.name, msg.position)
@@ -326,99 +296,62 @@ class EstimatorNode(Node):
                           'boom_joint, stick_joint and bucket_joint; ignored (names: '
                           f'{list(msg.name)})')
                 return
-            with self.lock:
-                self.joints.add(stamp_s(msg.header.stamp), q)
+            self.tracker.add_joints(stamp_s(msg.header.stamp), q)
         except Exception as exc:  # noqa: BLE001 - never let a callback raise
             self.warn('joints-exc', f'joint_states message ignored: {exc}')
 
     def _on_scan(self, topic: str, msg: LaserScan) -> None:
         try:
-            t = stamp_s(msg.header.stamp)
-            with self._scan_cv:
-                self._scans.setdefault(t, {})[topic] = (msg, time.monotonic())
-                while len(self._scans) > 8:
-                    del self._scans[min(self._scans)]
-                self._scan_cv.notify()
+            self.tracker.add_scan(topic, stamp_s(msg.header.stamp), msg, time.monotonic())
         except Exception as exc:  # noqa: BLE001
             self.warn('scan-exc', f'{topic} message ignored: {exc}')
 
     def _on_image(self, side: str, msg: Image) -> None:
         try:
-            with self._image_cv:
-                self._images[side] = (msg, time.monotonic())
-                self._image_cv.notify()
+            self.tracker.add_image(side, stamp_s(msg.header.stamp), msg, time.monotonic())
         except Exception as exc:  # noqa: BLE001
             self.warn('image-exc', f'stereo/{side}/image_raw message ignored: {exc}')
 
     def _on_info(self, side: str, msg: CameraInfo) -> None:
         try:
-            with self.lock:
-                self._infos[side] = msg
+            self.tracker.add_info(side, msg)
         except Exception as exc:  # noqa: BLE001
             self.warn('info-exc', f'stereo/{side}/camera_info message ignored: {exc}')
 
     # --- the laser thread -------------------------------------------------------------------
-    def _next_scans(self) -> Optional[Tuple[float, Dict[str, Tuple[LaserScan, float]]]]:
-        """Wait for the newest complete set of scans; None when stopping."""
-        with self._scan_cv:
-            while not self._stop:
-                now = time.monotonic()
-                ready = None
-                for t in sorted(self._scans, reverse=True):
-                    group = self._scans[t]
-                    first = min(a for _, a in group.values())
-                    if len(group) == len(self.scan_topics) or \
-                            now - first >= self.p['scan_sync']:
-                        ready = t
-                        break
-                if ready is not None:
-                    group = self._scans.pop(ready)
-                    dropped = [t for t in self._scans if t < ready]
-                    for t in dropped:
-                        del self._scans[t]
-                    self.stats['lasers'].dropped += len(dropped)
-                    return ready, group
-                self._scan_cv.wait(0.01 if self._scans else 0.2)
-        return None
-
     def _laser_loop(self) -> None:
         while True:
-            item = self._next_scans()
-            if item is None:
+            sweep = self.tracker.next_sweep(time.monotonic)
+            if sweep is None:
                 return
-            t, group = item
             try:
-                self._laser_step(t, group)
+                self._laser_step(sweep)
             except Exception as exc:  # noqa: BLE001 - keep estimating; say what went wrong
                 if not rclpy.ok():
                     return
                 self.warn('laser-exc', f'laser estimate failed: {type(exc).__name__}: {exc}')
 
-    def _laser_step(self, t: float, group: Dict[str, Tuple[LaserScan, float]]) -> None:
-        if t < self.last_laser_t:  # time jumped back: a reset or a replayed bag
-            self._forget(t)
-        if t - self.last_laser_t < 1.0 / self.rate - 1e-6:
+    def _laser_step(self, sweep: Sweep) -> None:
+        t = sweep.t
+        turn = self.tracker.laser_turn(t, sweep.arrival, time.monotonic())
+        if turn.forgot:
+            self.get_logger().info(f'sim time jumped back to {t:.3f} s; forgetting the '
+                                   'previous estimates')
+        if turn.reason == 'late':
+            self.warn('late', f'scans at t = {t:.3f} s waited {turn.waited * 1e3:.0f} ms (more '
+                      f'than max_latency {self.p["max_latency"] * 1e3:.0f} ms) and were '
+                      'dropped; the machine is too busy for this rate: lower the rate parameter')
+        if not turn.go:
             return
-        arrival = min(a for _, a in group.values())
-        waited = time.monotonic() - arrival
-        if waited > self.p['max_latency']:
-            self.stats['lasers'].dropped += 1
-            self.warn('late', f'scans at t = {t:.3f} s waited {waited * 1e3:.0f} ms (more than '
-                      f'max_latency {self.p["max_latency"] * 1e3:.0f} ms) and were dropped; '
-                      'the machine is too busy for this rate: lower the rate parameter')
-            return
-        self.last_laser_t = t
         scans = [(topic, msg, ranges) for topic, msg, ranges in
-                 (self._checked(topic, msg) for topic, (msg, _) in sorted(group.items()))
+                 (self._checked(topic, msg) for topic, msg in sorted(sweep.scans.items()))
                  if ranges is not None]
         if not scans:
             return
-        with self.lock:
-            q = self.joints.at(t)
-            newest = self.joints.latest()
+        q, newest = self.tracker.joints_at(t)
         if q is None:
             self.warn('no-joints', f"no joint state at the scans' stamp {t:.3f} s (newest: "
-                      f'{"none" if newest is None else f"{newest[0]:.3f} s"}); is joint_states '
+                      f'{"none" if newest is None else f"{newest:.3f} s"}); is joint_states '
                       'published with the same clock?')
             return
         m = self.laser_machine
@@ -430,28 +363,20 @@ class EstimatorNode(Node):
             beams.append(b)
             eyes.append((b.origin, b.height))
         points = np.concatenate([b.points for b in beams])
-        # The lasers' own last estimate, else a fresh stereo one: it seeds the fit and settles
-        # what the lasers alone cannot (which end of a truck seen end-on has the cab).
-        prior = self._prior(self.laser_prior, t) or self._prior(self.stereo_est, t)
-        est, why = self.laser_fitter.fit(points, eyes, beams, prior, t)
+        # The prior (the lasers' own last estimate, else a fresh stereo one) seeds the fit and
+        # settles what the lasers alone cannot (which end of a truck seen end-on has the cab).
+        est, why = self.laser_fitter.fit(points, eyes, beams, turn.prior, t)
         if est is None:
-            self.stats['lasers'].rejected += 1
+            self.tracker.count('lasers', 'rejected')
             self.note('laser-none', f'lasers: no truck estimate at t = {t:.2f} s: {why}')
             return
-        self.laser_prior = est
         self._publish_sensor(est)
-        with self.pub_lock:
-            stereo = self.stereo_est
-            if stereo is not None and not (0.0 <= t - stereo.stamp <= self.p['stereo_max_age']):
-                stereo = None
-            fused, how = fuse(est, stereo, self.p['fuse_gate'])
+        with self._out_lock:
+            fused, how = self.tracker.laser_estimate(est)
             if 'disagree' in how:
                 self.warn('disagree', f'truck estimates: {how}')
-            fused.stamp = t
             self._publish(fused)
-            self.last_laser_publish = t
-        self.stats['lasers'].count += 1
-        self.stats['lasers'].latencies.append(time.monotonic() - arrival)
+        self.tracker.count('lasers', 'count', time.monotonic() - sweep.arrival)
 
     def _checked(self, topic: str, msg: LaserScan) -> Tuple[str, LaserScan, Optional[np.ndarray]]:
         """(topic, msg, ranges), ranges None (and a throttled warning) if the scan is unusable."""
@@ -481,37 +406,7 @@ class EstimatorNode(Node):
                       b.echo[keep])
         return b
 
-    def _prior(self, prior: Optional[Estimate], t: float) -> Optional[Estimate]:
-        if prior is not None and 0.0 <= t - prior.stamp <= self.p['prior_max_age']:
-            return prior
-        return None
-
-    def _forget(self, t: float) -> None:
-        self.get_logger().info(f'sim time jumped back to {t:.3f} s; forgetting the previous '
-                               'estimates')
-        self.laser_prior = self.stereo_prior = self.stereo_est = None
-        self.last_laser_t = self.last_stereo_t = -math.inf
-        self.last_laser_publish = -math.inf
-        # The joint history restarts by itself when the joint states' stamps jump back.
-
     # --- the stereo thread ------------------------------------------------------------------
-    def _next_pair(self):
-        with self._image_cv:
-            while not self._stop:
-                left = self._images.get('left')
-                right = self._images.get('right')
-                if left and right:
-                    tl, tr = stamp_s(left[0].header.stamp), stamp_s(right[0].header.stamp)
-                    if tl == tr:
-                        del self._images['left'], self._images['right']
-                        infos = (self._infos.get('left'), self._infos.get('right'))
-                        return tl, left, right, infos
-                    # One side is newer: drop the older one, wait for its partner.
-                    del self._images['left' if tl < tr else 'right']
-                    self.stats['stereo'].dropped += 1
-                self._image_cv.wait(0.2)
-        return None
-
     def _stereo_loop(self) -> None:
         try:
             os.setpriority(os.PRIO_PROCESS, threading.get_native_id(),
@@ -519,48 +414,44 @@ class EstimatorNode(Node):
         except (AttributeError, OSError):
             pass  # not Linux, or not allowed: run at the same priority
         while True:
-            item = self._next_pair()
-            if item is None:
+            pair = self.tracker.next_pair()
+            if pair is None:
                 return
             try:
-                self._stereo_step(*item)
+                self._stereo_step(pair)
             except Exception as exc:  # noqa: BLE001
                 if not rclpy.ok():
                     return
                 self.warn('stereo-exc', f'stereo estimate failed: {type(exc).__name__}: {exc}')
 
-    def _stereo_step(self, t, left, right, infos) -> None:
-        if t < self.last_stereo_t:
-            self.stereo_prior = self.stereo_est = None
-            self.last_stereo_t = -math.inf
-        if t - self.last_stereo_t < 1.0 / self.stereo_rate - 1e-6:
+    def _stereo_step(self, pair: Pair) -> None:
+        t = pair.t
+        if not self.tracker.stereo_due(t):
             return
-        (lmsg, arrival), (rmsg, _) = left, right
         images = []
-        for side, msg in (('left', lmsg), ('right', rmsg)):
+        for side, msg in (('left', pair.left), ('right', pair.right)):
             gray, rgb, why = image_to_gray(msg.encoding, msg.width, msg.height, msg.step,
                                            msg.data)
             if gray is None:
                 self.warn(f'image-{side}-{why[:16]}', f'stereo/{side}/image_raw ignored: {why}')
                 return
             images.append((gray, rgb))
-        if infos[0] is None or infos[1] is None:
+        if pair.infos[0] is None or pair.infos[1] is None:
             self.warn('no-info', 'stereo images without camera_info on both sides yet; '
                       'waiting for stereo/{left,right}/camera_info')
             return
-        cam, why = camera_from_info(*infos)
+        cam, why = camera_from_info(*pair.infos)
         if cam is None:
             self.warn(f'info-{why[:16]}', f'stereo camera_info unusable: {why}')
             return
-        for side, msg in (('left', lmsg), ('right', rmsg)):
+        for side, msg in (('left', pair.left), ('right', pair.right)):
             if (msg.width, msg.height) != (cam.width, cam.height):
                 self.warn(f'size-{side}', f'stereo/{side}/image_raw is {msg.width}x'
                           f'{msg.height} but camera_info says {cam.width}x{cam.height}; '
                           'pair ignored')
                 return
-        self.last_stereo_t = t
-        with self.lock:
-            q = self.joints.at(t)
+        turn = self.tracker.stereo_turn(t)
+        q, _ = self.tracker.joints_at(t)
         if q is None:
             self.warn('no-joints-stereo', f"no joint state at the images' stamp {t:.3f} s")
             return
@@ -568,13 +459,12 @@ class EstimatorNode(Node):
         m.set_joints(q)
         pl, rl = m.optical_pose(self.p['left_camera'])
         pr, rr = m.optical_pose(self.p['right_camera'])
-        known = self._prior(self.laser_prior, t)
-        if self.p['stereo_skip_out_of_view'] and known is not None and \
-                0.0 <= t - known.stamp <= 0.5:
+        known = turn.view
+        if known is not None:
             model = self.stereo_fitter.model
             if not footprint_in_view(known.x, known.y, known.yaw, model.footprint, model.top,
                                      cam, pl, rl):
-                self.stats['stereo'].skipped += 1
+                self.tracker.count('stereo', 'skipped')
                 return
         model_b = float(np.linalg.norm(pl - pr))
         if abs(model_b - cam.baseline) > 0.01:
@@ -586,20 +476,17 @@ class EstimatorNode(Node):
         if self.p['publish_points']:
             self._publish_points(t, cloud, colours)
         cloud = cloud[~m.self_mask(cloud, self.p['self_filter_margin'])]
-        prior = self._prior(self.stereo_prior, t) or self._prior(self.last_published, t)
-        est, why = self.stereo_fitter.fit(cloud, [(pl, pl[2])], [view], prior, t)
+        est, why = self.stereo_fitter.fit(cloud, [(pl, pl[2])], [view], turn.prior, t)
         if est is None:
-            self.stats['stereo'].rejected += 1
+            self.tracker.count('stereo', 'rejected')
             self.note('stereo-none', f'stereo: no truck estimate at t = {t:.2f} s: {why}')
             return
-        self.stereo_prior = est
         self._publish_sensor(est)
-        with self.pub_lock:
-            self.stereo_est = est
-            if t - self.last_laser_publish > self.p['scan_timeout']:
-                self._publish(est)
-        self.stats['stereo'].count += 1
-        self.stats['stereo'].latencies.append(time.monotonic() - arrival)
+        with self._out_lock:
+            alone = self.tracker.stereo_estimate(est, turn.epoch)
+            if alone is not None:
+                self._publish(alone)
+        self.tracker.count('stereo', 'count', time.monotonic() - pair.arrival)
 
     # --- outputs ----------------------------------------------------------------------------
     def _pose_msg(self, est: Estimate) -> PoseWithCovarianceStamped:
@@ -622,10 +509,9 @@ class EstimatorNode(Node):
         self.sensor_pubs[est.source].publish(self._pose_msg(est))
 
     def _publish(self, est: Estimate) -> None:
-        """Publish the pose, and the load goal if one is reachable (pub_lock held)."""
+        """Publish the pose, and the load goal if one is reachable (_out_lock held)."""
         msg = self._pose_msg(est)
         self.pose_pub.publish(msg)
-        self.last_published = est
         wall_top = est.z + self.wall_top
         goal, why = self.goal_planner.plan(est.x, est.y, est.yaw, wall_top)
         if goal is None:
@@ -654,28 +540,9 @@ class EstimatorNode(Node):
         msg.data = cloud_fields(points, np.clip(rgb, 0, 255).astype(np.uint8))
         self.points_pub.publish(msg)
 
-    def stop(self) -> None:
-        with self.lock:
-            self._stop = True
-            self._scan_cv.notify_all()
-            self._image_cv.notify_all()
-        for th in self._threads:
-            th.join(timeout=5.0)
-
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = EstimatorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin(lambda: [EstimatorNode()], args=args, name='truck_pose_estimator')
 
 
 if __name__ == '__main__':

@@ -117,10 +117,6 @@ class MachineModel:
         rot = d.cam_xmat[cid].reshape(3, 3) @ OPTICAL_FROM_MUJOCO
         return self._in_base(d.cam_xpos[cid].copy(), rot)
 
-    def camera_fovy(self, camera: str) -> float:
-        """Vertical field of view [rad] of a camera of the model."""
-        return math.radians(float(self.model.cam_fovy[self.model.camera(camera).id]))
-
     # --- the machine's own volume ---------------------------------------------------------------
     def geoms(self) -> List[GeomVolume]:
         """Every geom of the machine, placed at the current joints."""

@@ -233,12 +233,6 @@ def cloud_fields(points: np.ndarray, rgb: Optional[np.ndarray] = None) -> bytes:
     return rec.tobytes()
 
 
-def depth_error(depth: float, cam: StereoCamera, disparity_std: float = 0.25) -> float:
-    """[m] depth std for a disparity std [px] at a depth [m]: z^2 / (fx B) * std."""
-    return depth * depth / (cam.fx * cam.baseline) * disparity_std if math.isfinite(depth) \
-        else math.inf
-
-
 def machine_masks(machine: MachineModel, cam: StereoCamera,
                   poses: Sequence[Tuple[np.ndarray, np.ndarray]],
                   bodies: Sequence[str] = ('boom', 'stick', 'bucket'), margin: float = 0.1,
