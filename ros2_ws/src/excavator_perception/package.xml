@@ -13,6 +13,7 @@
   <exec_depend>excavator_interfaces</exec_depend>
   <exec_depend>excavator_description</exec_depend>
   <exec_depend>excavator_common</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- From pip (requirements.txt): opencv-python-headless (SGBM), open3d (RANSAC, ICP). -->

@@ -4,6 +4,7 @@ truck_pose_estimator:
   ros__parameters:
     use_sim_time: true
     base_frame: base_link
+    truck_frame: truck       # the estimate on /tf: base_frame -> truck_frame
     use_lasers: true
     use_stereo: true
     scan_topics: [scan/upper, scan/lower]

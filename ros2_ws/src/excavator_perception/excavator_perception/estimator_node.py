@@ -34,16 +34,17 @@ import time
 from typing import Dict, List, Optional, Tuple
 
 from excavator_common.params import declare, length_check, Param
-from excavator_common.qos import LATCHED, NEWEST, SENSOR
+from excavator_common.qos import LATCHED, NEWEST, reliable, SENSOR
 from excavator_common.spin import spin
 from excavator_common.timeutil import stamp_s, to_stamp
 from excavator_interfaces.msg import LoadGoal
-from geometry_msgs.msg import PoseWithCovarianceStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan, PointCloud2, PointField
+from tf2_msgs.msg import TFMessage
 
 from .goal import GoalConfig, GoalPlanner
 from .laser import Beams, check_ranges, check_scan, scan_beams
@@ -70,6 +71,8 @@ class EstimatorNode(Node):
         super().__init__('truck_pose_estimator', **kwargs)
         p = declare(self, [
             Param('base_frame', 'base_link', "frame of the outputs (the machine's base)"),
+            Param('truck_frame', 'truck', 'child frame of the estimate on /tf (base_frame -> '
+                  'truck_frame)'),
             Param('use_lasers', True, 'use the planar lasers', read_only=True),
             Param('use_stereo', True, 'use the stereo camera', read_only=True),
             Param('scan_topics', ['scan/upper', 'scan/lower'], 'laser scan topics; each '
@@ -155,6 +158,7 @@ class EstimatorNode(Node):
         ])
         self.p = p
         self.base_frame = p['base_frame']
+        self.truck_frame = p['truck_frame']
         self.add_post_set_parameters_callback(self._on_params)
         if not (p['use_lasers'] or p['use_stereo']):
             raise ValueError('use_lasers and use_stereo are both false: nothing to estimate '
@@ -208,6 +212,8 @@ class EstimatorNode(Node):
         self._stats_t = time.monotonic()
 
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, 'truck/pose', LATCHED)
+        # The estimate as a transform too, on the one /tf (tf2's QoS: reliable, depth 100).
+        self.tf_pub = self.create_publisher(TFMessage, '/tf', reliable(100))
         self.goal_pub = self.create_publisher(LoadGoal, 'truck/load_goal', LATCHED)
         self.sensor_pubs = {
             'lasers': self.create_publisher(PoseWithCovarianceStamped, '~/lasers/pose',
@@ -512,6 +518,12 @@ class EstimatorNode(Node):
         """Publish the pose, and the load goal if one is reachable (_out_lock held)."""
         msg = self._pose_msg(est)
         self.pose_pub.publish(msg)
+        tf = TransformStamped(header=msg.header, child_frame_id=self.truck_frame)
+        p = msg.pose.pose
+        tf.transform.translation.x, tf.transform.translation.y = p.position.x, p.position.y
+        tf.transform.translation.z = p.position.z
+        tf.transform.rotation = p.orientation
+        self.tf_pub.publish(TFMessage(transforms=[tf]))
         wall_top = est.z + self.wall_top
         goal, why = self.goal_planner.plan(est.x, est.y, est.yaw, wall_top)
         if goal is None:
