@@ -58,6 +58,23 @@ else
   log 'venv up to date'
 fi
 
+# 2b. Foxglove's own JavaScript libraries (tools/foxglove: its live-bridge and bag checks), with
+#     npm ci from the lock file, again only when the lock file changes. Needs Node 20 or newer.
+FOX="$ROOT/tools/foxglove"
+node_ok='process.exit(parseInt(process.versions.node) < 20 ? 1 : 0)'
+if ! command -v npm >/dev/null 2>&1 || ! node -e "$node_ok"; then
+  log 'the Foxglove checks need Node.js 20 or newer, with npm, on PATH; install them first'
+  exit 1
+fi
+want="$(sha256sum < "$FOX/package-lock.json" | cut -c1-64)"
+if [ "$want" != "$(cat "$FOX/node_modules/.lock.sha256" 2>/dev/null || true)" ]; then
+  log 'npm ci (tools/foxglove: pinned Foxglove decoders and protocol client)'
+  (cd "$FOX" && npm ci --no-audit --no-fund --loglevel=error) | sed -u 's/^/  /'
+  echo "$want" > "$FOX/node_modules/.lock.sha256"
+else
+  log 'tools/foxglove node_modules up to date'
+fi
+
 # 3. The colcon workspace, rebuilt only when a source file changes.
 # shellcheck source=scripts/env.sh
 source "$ROOT/scripts/env.sh" --no-overlay

@@ -1,0 +1,1 @@
+"""The graph live in Foxglove (see bridge_node)."""
