@@ -8,7 +8,7 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 source "$ROOT/scripts/env.sh"
 cd "$ROOT"
 echo '[test] flake8 (ament_flake8 settings)'
-flake8 ros2_ws/src tests bench scripts
+flake8 ros2_ws/src tests bench scripts tools conftest.py
 echo '[test] bash -n scripts/*.sh'
 for f in scripts/*.sh scripts/lib/*.sh; do bash -n "$f"; done
 echo '[test] pytest: cores, then graph'
