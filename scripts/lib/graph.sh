@@ -1,4 +1,4 @@
-# Sourced by run_demo.sh and evaluate.sh (after env.sh and procs.sh): the autonomy graph as six
+# Sourced by run_demo.sh and evaluate.sh (after env.sh and procs.sh): the autonomy graph as seven
 # supervised processes, each from its own start script, ended on Ctrl-C, SIGTERM or failure.
 #   graph_start LIBRARY_DIR [start_sim.sh options ...]
 #   graph_wait_ready [wait_ready options ...]   exit 1, naming what is missing, if it times out
@@ -16,6 +16,7 @@ graph_start() {
   procs_start planner "$_GRAPH_HERE/start_planner.sh" --library "$library"
   procs_start control "$_GRAPH_HERE/start_control.sh"
   procs_start markers "$_GRAPH_HERE/start_markers.sh"
+  procs_start task "$_GRAPH_HERE/start_task.sh"
 }
 
 graph_wait_ready() {

@@ -3,7 +3,8 @@
     demo --out DIR [--primitive NAME] [--demo-left BAG] [--demo-right BAG] [--no-video]
 
 It expects the graph to be running (scripts/run_demo.sh starts it): the simulator, perception,
-the planner and control. It exits 0 only if the load succeeded by the thresholds in --help.
+the planner, control and the task node, to which it sends one LoadTruck goal of one pass. It
+exits 0 only if the load succeeded by the thresholds in --help.
 """
 import argparse
 import json
@@ -57,6 +58,13 @@ def summary_text(m, wall: float) -> str:
         f'clearance         bucket-truck {f(m.least_clearance, 1, " m", 3)}, arm-truck '
         f'{f(m.least_arm_clearance, 1, " m", 3)}, contacts {m.max_contacts}',
     ]
+    if m.task:
+        t = m.task
+        lines.append(
+            f'autonomy\'s own    passes {t["passes"]}, bed {f(t["bed_mass_kg"], 1, " kg", 0)} '
+            f'(estimate), tracking RMS {f(t["tracking_rms"], 100, " cm")}, max '
+            f'{f(t["tracking_max"], 100, " cm")}, final {f(t["final_error"], 100, " cm")} '
+            "(control's figures, /excavator/load_truck's result)")
     lines += [f'why               {r}' for r in m.reasons]
     return '\n'.join(lines)
 

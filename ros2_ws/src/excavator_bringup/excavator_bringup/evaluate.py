@@ -8,7 +8,7 @@ side: its centre 5.0 to 7.0 m to the side of the machine (|y|), -1.0 to 2.5 m al
 within +-20 deg of parallel to the machine. (Closer than about 4.9 m no dump goal exists: the
 bucket, which hangs up to 1.8 m below its pivot while it opens, must stay 0.3 m over the walls
 and 0.15 m over the cab's roof, and that high the boom cannot reach in so far.) Then one load
-runs as in the main job.
+runs as in the main job: a LoadTruck goal of one pass.
 """
 import argparse
 import json

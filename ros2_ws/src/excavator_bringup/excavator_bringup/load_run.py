@@ -4,7 +4,10 @@ The steps are the paper's (section 4.4): the library holds primitives learned fr
 demonstrations (learned here from the shipped bags when missing); perception finds the truck and
 publishes the dump goal; plan_load chooses the primitive by the truck's side, fits it to the
 goal, plans and hands it to control; control carries it out; then the return primitive brings
-the bucket back. This module only calls the graph's public services and listens to its topics.
+the bucket back. The autonomy does the load: this module sends one goal to the action
+/excavator/load_truck (excavator_task's load_truck node), prints its feedback phase by phase, and
+measures the load from what it hears on the wire, the simulator's ground truth included (the
+task node reads none of it). Besides, it only calls the graph's public services.
 """
 from dataclasses import dataclass
 import math
@@ -16,13 +19,13 @@ from typing import Callable, Dict, List, Optional
 from excavator_common.qos import LATCHED, reliable, SENSOR
 from excavator_common.timeutil import stamp_s
 from excavator_description.kinematics import ExcavatorKinematics, JOINT_NAMES
+from excavator_interfaces.action import LoadTruck
 from excavator_interfaces.msg import (Clearance, ControlStatus, LoadGoal, PayloadStatus,
                                       TaskTrajectory)
-from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad, SetTruckPose
+from excavator_interfaces.srv import LearnFromBag, ListPrimitives, SetTruckPose
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 import numpy as np
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
+from rclpy.action import ActionClient
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -35,27 +38,29 @@ RELIABLE = reliable(50)  # observations for the metrics: a deep queue, nothing l
 SIDES = ('left', 'right')
 
 
+# The action's phases (LoadTruck.Feedback's PHASE_ constants) as the log's tags.
+TAGS = {LoadTruck.Feedback.PHASE_PERCEIVE: 'perception', LoadTruck.Feedback.PHASE_LOAD: 'load',
+        LoadTruck.Feedback.PHASE_DUMP: 'dump', LoadTruck.Feedback.PHASE_RETURN: 'return',
+        LoadTruck.Feedback.PHASE_PASS_DONE: 'pass', LoadTruck.Feedback.PHASE_STOPPING: 'stop'}
+# Why a goal failed (LoadTruck.Result's ERROR_ constants) as the metrics' failed step.
+STEPS = {LoadTruck.Result.ERROR_INVALID_GOAL: 'task', LoadTruck.Result.ERROR_BUSY: 'task',
+         LoadTruck.Result.ERROR_PERCEPTION: 'perception',
+         LoadTruck.Result.ERROR_PLANNING: 'planning', LoadTruck.Result.ERROR_CONTROL: 'control',
+         LoadTruck.Result.ERROR_CANCELED: 'control'}
+
+
 @dataclass
 class RunConfig:
-    """Timeouts are sim time [s] unless they say wall."""
+    """Timeouts are sim time [s] unless they say wall. The load's own timings (the dump dwell,
+    the return's pace and pitch, payload_kg) are the task node's (excavator_task's
+    config/load_truck.yaml)."""
 
-    goal_timeout: float = 20.0        # wait for a fresh load goal
-    goal_fresh: float = 1.0           # a goal counts as fresh within this of now
-    goal_settle: float = 0.5          # and only from data this long after the load was asked
-    # for (after a reset and a truck move: the first goals may still see the truck where it was)
-    motion_timeout: float = 40.0      # a motion must be done within this
-    dump_wait: float = 2.0            # after the load motion: at most this long for the bucket
-    # to empty (the return starts as soon as /sim/payload counts none in it)
-    return_time_scale: float = 0.8    # the return's duration over its demonstration's: the bucket
-    # is empty, so the turret can swing faster (the planner slows it where the limits need it)
-    return_pitch: float = 2.2         # [rad] q at the end of the return: the bucket opened for
-    # the next cut (the pivot goes back to where the load started; the load starts curled)
+    goal_timeout: float = 20.0        # the task's wait for a fresh dump goal, and
+    motion_timeout: float = 40.0      # for each motion: bound the wait for the result (with 30 s
+    # more a pass); past it the goal is canceled
     settle_wait: float = 0.5          # after the return, before counting
-    service_timeout: float = 30.0     # [s wall] for each service call
+    service_timeout: float = 30.0     # [s wall] for each service call, and for the action server
     record_states: bool = True        # keep /mujoco_sim/state for the video
-    full_payload_kg: float = 1600.0   # [kg] control's feed-forward payload for the load; 0 after
-    # the dump (joint_controller's payload_kg), so that the return is planned and fed forward
-    # with an empty bucket
 
 
 class Observer:
@@ -161,6 +166,9 @@ class LoadRunner:
         self.kin = ExcavatorKinematics()
         self.obs = Observer(node, self.config.record_states)
         self._clients: Dict[str, object] = {}
+        self.action = ActionClient(node, LoadTruck, '/excavator/load_truck')
+        self._feedback: List = []  # LoadTruck.Feedback, from the executor's thread
+        self.result = None         # the last goal's LoadTruck.Result
 
     # --- plumbing ---------------------------------------------------------------------------
     def call(self, srv_type, name: str, request):
@@ -174,16 +182,6 @@ class LoadRunner:
             raise RuntimeError(f'service {name} did not answer in '
                                f'{self.config.service_timeout:.0f} s')
         return result
-
-    def set_payload(self, kg: float) -> None:
-        """Tell control's feed-forward what is in the bucket [kg] (joint_controller payload_kg)."""
-        req = SetParameters.Request(parameters=[Parameter(
-            name='payload_kg', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
-                                                    double_value=float(kg)))])
-        res = self.call(SetParameters, '/joint_controller/set_parameters', req)
-        if not res.results or not res.results[0].successful:
-            why = res.results[0].reason if res.results else 'no answer'
-            raise RuntimeError(f'control refused payload_kg {kg}: {why}')
 
     def sim_now(self) -> float:
         with self.obs.lock:
@@ -252,129 +250,116 @@ class LoadRunner:
             if not res.success:
                 raise RuntimeError(f'set_truck_pose refused: {res.message}')
 
-    # --- one load ---------------------------------------------------------------------------
-    def _wait_motion(self, traj_stamp, timeout: float) -> ControlStatus:
-        """Wait for control's final word on one trajectory."""
-        final = ('done', 'rejected', 'watchdog', 'estop')
-        result = {}
+    # --- one load: a LoadTruck goal ---------------------------------------------------------
+    def _on_feedback(self, msg) -> None:
+        with self.obs.lock:
+            self._feedback.append(msg.feedback)
 
-        def finished() -> bool:
-            with self.obs.lock:
-                st = self.obs.status
-            if st is not None and st.trajectory_stamp == traj_stamp and st.state in final:
-                result['status'] = st
-                return True
-            return False
-        self.wait_sim(finished, timeout)
-        return result.get('status')
+    @staticmethod
+    def _wait_future(future, wall_timeout: float) -> bool:
+        deadline = time.monotonic() + wall_timeout
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return future.done()
 
-    def _execute(self, label: str, request: PlanLoad.Request, metrics: LoadMetrics):
-        """plan_load with execute, then wait until control reports the motion done."""
-        res = self.call(PlanLoad, '/dmp_planner/plan_load', request)
-        if not res.success:
-            metrics.failed_step = metrics.failed_step or 'planning'
-            metrics.reasons.append(f'{label}: {res.message}')
-            return None
-        self.log(f'[{label}] {res.message}')
-        t0 = self.sim_now()
-        status = self._wait_motion(res.trajectory.header.stamp, self.config.motion_timeout)
-        if status is None or status.state != 'done':
-            metrics.failed_step = metrics.failed_step or 'control'
-            why = status.message if status else f'not done within {self.config.motion_timeout} s'
-            metrics.reasons.append(f'{label}: control: {why}')
-            return None
-        self.log(f'[{label}] done in {self.sim_now() - t0:.2f} s of sim time: {status.message}')
-        return res
-
-    def run(self, primitive: str = '') -> LoadMetrics:
-        """One load: perceive, plan, execute, dump, return; measure it."""
+    def run(self, primitive: str = '', passes: int = 1) -> LoadMetrics:
+        """One goal of `passes` passes (perceive, load, dump, return); measure it."""
         cfg = self.config
         m = LoadMetrics()
         obs = self.obs
-        self.log('[perception] waiting for a fresh load goal on /truck/load_goal')
-        asked = self.sim_now()
-
-        def fresh_goal() -> bool:
-            with obs.lock:
-                g, now = obs.goal, obs.now
-            if g is None:
-                return False
-            stamp = stamp_s(g.header.stamp)
-            # Stamps after now come from before a reset of the sim: not fresh. Stamps before
-            # asked + goal_settle may come from scans of the truck before it was moved.
-            return stamp >= asked + cfg.goal_settle and 0.0 <= now - stamp <= cfg.goal_fresh
-        if not self.wait_sim(fresh_goal, cfg.goal_timeout):
-            m.failed_step = 'perception'
-            m.reasons.append(f'no fresh load goal within {cfg.goal_timeout:.0f} s of sim time: '
-                             "is the truck in the lasers' view and within reach?")
+        self.result = None
+        if not self.action.wait_for_server(timeout_sec=cfg.service_timeout):
+            m.failed_step = 'task'
+            m.reasons.append('the action /excavator/load_truck is not available: is the task '
+                             'node running (scripts/start_task.sh)?')
             return self._finish(m)
         with obs.lock:
-            goal = obs.goal
-        m.side, m.goal = goal.side, list(goal.goal)
-        self.log(f'[perception] truck on the {goal.side}; dump goal '
-                 f'{np.round(goal.goal, 3).tolist()}')
-        joints_now = self._current_joints()
-        if joints_now is None:
-            m.failed_step = 'control'
-            m.reasons.append('no /joint_states within 10 s: is the simulator running?')
-            return self._finish(m)
-        home = self.kin.fk(joints_now)
-        self.set_payload(cfg.full_payload_kg)
+            self._feedback = []
         obs.start()
-        t_start = self.sim_now()
-        req = PlanLoad.Request(primitive=primitive, execute=True)
-        load = self._execute('load', req, m)
-        if load is None:
-            return self._finish(m, t_start)
-        if np.linalg.norm(np.asarray(load.goal[:3]) - np.asarray(goal.goal[:3])) > 0.1:
+        sent = self.action.send_goal_async(LoadTruck.Goal(passes=passes, primitive=primitive),
+                                           feedback_callback=self._on_feedback)
+        if not self._wait_future(sent, cfg.service_timeout) or not sent.result().accepted:
+            m.failed_step = 'task'
+            m.reasons.append('the action /excavator/load_truck did not accept the goal')
+            return self._finish(m)
+        handle = sent.result()
+        done = handle.get_result_async()
+        # Bounded in sim time by the task's own timeouts, and 30 s more a pass.
+        bound = cfg.goal_timeout + passes * (2.0 * cfg.motion_timeout + 30.0)
+        seen = {'perceived': None, 'load_end': None, 'text': None}
+        try:
+            finished = self.wait_sim(lambda: self._show(seen) or done.done(), bound)
+        except KeyboardInterrupt:
+            handle.cancel_goal_async()
+            raise
+        if not finished:
+            self.log(f'[task] no result within {bound:.0f} s of sim time: canceling the goal')
+            handle.cancel_goal_async()
+            self._wait_future(done, cfg.service_timeout)
+        self._show(seen)
+        if not done.done():
+            m.failed_step = 'task'
+            m.reasons.append(f'no result from /excavator/load_truck within {bound:.0f} s of sim '
+                             'time')
+            return self._finish(m)
+        res = self.result = done.result().result
+        m.task = {'success': bool(res.success), 'error_code': int(res.error_code),
+                  'message': res.message, 'passes': int(res.passes),
+                  'bed_mass_kg': float(res.bed_mass_kg),
+                  'cycle_times': [float(v) for v in res.cycle_times],
+                  'load_times': [float(v) for v in res.load_times],
+                  'tracking_rms': float(res.tracking_rms),
+                  'tracking_max': float(res.tracking_max), 'final_error': float(res.final_error)}
+        perceived = seen['perceived']
+        if perceived is not None:
+            m.side = perceived.side
+        if res.primitive:
+            m.primitive = res.primitive
+            m.goal = list(res.goal)
+        if res.load_times:
+            m.load_time = float(res.load_times[0])
+        if res.cycle_times:
+            m.cycle_time = float(res.cycle_times[0])
+        if seen['load_end'] is not None and m.primitive:
+            pivot = self.kin.fk(seen['load_end'])[:3]
+            m.final_error = float(np.linalg.norm(pivot - np.asarray(m.goal[:3])))
+        if not res.success:
+            m.failed_step = STEPS.get(res.error_code, 'task')
+            m.reasons.append(f'load_truck: {res.message}')
+        elif perceived is not None and \
+                np.linalg.norm(np.asarray(res.goal[:3]) - np.asarray(perceived.goal[:3])) > 0.1:
             # The planner planned to another goal than the one perceived here (it had an older
             # one): say so, it is a failure of the run, not of the motion.
-            m.reasons.append(f'the planner used the goal {np.round(load.goal, 3).tolist()}, not '
-                             f'the perceived {np.round(goal.goal, 3).tolist()}')
+            m.reasons.append(f'the planner used the goal {np.round(res.goal, 3).tolist()}, not '
+                             f'the perceived {np.round(perceived.goal, 3).tolist()}')
             m.failed_step = 'planning'
-
-        m.primitive = load.primitive
-        m.load_time = self.sim_now() - t_start
-        m.final_error = self._pivot_error(np.asarray(load.goal))
-        t_dump = self.sim_now()
-
-        def emptied() -> bool:
-            with obs.lock:
-                p = obs.payload
-            return p is not None and stamp_s(p.header.stamp) >= t_dump and p.in_bucket == 0
-        if self.wait_sim(emptied, cfg.dump_wait):
-            self.log(f'[dump] the bucket is empty {self.sim_now() - t_dump:.2f} s after the '
-                     'load motion')
-        else:
-            with obs.lock:
-                left = obs.payload.in_bucket if obs.payload is not None else -1
-            self.log(f'[dump] {left} particles still in the bucket after {cfg.dump_wait:.1f} s;'
-                     ' returning anyway')
-        self.set_payload(0.0)
-        side = load.primitive.rsplit('_', 1)[-1] if '_' in load.primitive else m.side
-        back_goal = np.asarray(home, dtype=float)
-        back_goal[3] = cfg.return_pitch
-        back = PlanLoad.Request(primitive=f'return_{side}', use_goal=True,
-                                goal=back_goal, execute=True,
-                                time_scale=cfg.return_time_scale, bucket_empty=True)
-        ret = self._execute('return', back, m)
-        if ret is not None:
-            m.cycle_time = self.sim_now() - t_start
+        self.log(f'[task] {"succeeded" if res.success else "failed"}: {res.message}')
         t_end = self.sim_now()
         self.wait_sim(lambda: self.sim_now() - t_end >= cfg.settle_wait, cfg.settle_wait + 5.0)
-        return self._finish(m, t_start)
+        return self._finish(m)
 
-    def _current_joints(self) -> Optional[np.ndarray]:
-        """The newest joint state, waiting up to 10 s of wall time for one (from the observer's
-        subscription: creating one here would race the executor's thread)."""
-        deadline = time.monotonic() + 10.0
-        while time.monotonic() < deadline:
-            with self.obs.lock:
-                latest = self.obs.latest_joints
-            if latest is not None and abs(latest[0] - self.sim_now()) < 0.5:
-                return latest[1]
-            time.sleep(0.01)
-        return None
+    def _show(self, seen: Dict) -> bool:
+        """Print the feedback that came, tagged by its phase (a line per new text), and keep
+        what the metrics need at the changes of phase. Returns False, for wait_sim."""
+        with self.obs.lock:
+            news, self._feedback = self._feedback, []
+            goal, payload = self.obs.goal, self.obs.payload
+            joints = self.obs.latest_joints
+        for fb in news:
+            if fb.text == seen['text']:
+                continue
+            seen['text'] = fb.text
+            self.log(f'[{TAGS.get(fb.phase, fb.phase_name)}] {fb.text}')
+            if fb.phase == LoadTruck.Feedback.PHASE_LOAD and seen['perceived'] is None:
+                seen['perceived'] = goal  # the dump goal perception gave the task
+            elif fb.phase == LoadTruck.Feedback.PHASE_DUMP and seen['load_end'] is None:
+                seen['load_end'] = joints[1] if joints is not None else None
+            elif fb.phase == LoadTruck.Feedback.PHASE_RETURN and fb.text.startswith('dumped') \
+                    and payload is not None:
+                left = payload.in_bucket
+                self.log('[dump] the bucket is empty (/sim/payload)' if left == 0 else
+                         f'[dump] {left} particles still in the bucket after the dwell')
+        return False
 
     def _pivot_error(self, goal: np.ndarray) -> float:
         with self.obs.lock:
@@ -383,7 +368,7 @@ class LoadRunner:
             return math.nan
         return float(np.linalg.norm(self.kin.fk(last)[:3] - goal[:3]))
 
-    def _finish(self, m: LoadMetrics, t_start: Optional[float] = None) -> LoadMetrics:
+    def _finish(self, m: LoadMetrics) -> LoadMetrics:
         obs = self.obs
         obs.stop()
         with obs.lock:
@@ -435,11 +420,11 @@ class LoadRunner:
     @staticmethod
     def _execution_start(traj: TaskTrajectory,
                          statuses: List[ControlStatus]) -> Optional[float]:
-        """Sim time when control started the trajectory, from its first 'executing' status;
+        """Sim time when control started the trajectory, from its first EXECUTING status;
         None if control never executed it."""
         duration = traj.time_from_start[-1] if len(traj.time_from_start) else 0.0
         for st in statuses:
-            if st.trajectory_stamp == traj.header.stamp and st.state == 'executing':
+            if st.trajectory_stamp == traj.header.stamp and st.code == ControlStatus.EXECUTING:
                 return stamp_s(st.header.stamp) - st.progress * duration
         return None
 

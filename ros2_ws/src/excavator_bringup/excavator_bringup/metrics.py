@@ -43,6 +43,7 @@ class LoadMetrics:
     least_clearance: float = math.nan  # [m] bucket to truck
     least_arm_clearance: float = math.nan  # [m] boom or stick to truck
     max_contacts: int = 0
+    task: Dict = field(default_factory=dict)  # the LoadTruck result: the autonomy's own figures
 
     def to_dict(self) -> Dict:
         d = asdict(self)

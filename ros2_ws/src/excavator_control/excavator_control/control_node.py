@@ -3,11 +3,12 @@
     ros2_ws/install/excavator_control/lib/excavator_control/control_node --ros-args \
         --params-file .../share/excavator_control/config/control.yaml
 
-Only wiring is here: subscriptions, timers, the e-stop service, publishing, parameters and the
-worker thread that checks plans. Who commands the arm (plan, teleop, e-stop, watchdog, hold) is
-decided in supervisor.py, the checks of a plan are follower.py's, the control law pid.py's.
-docs/CONTROL.md explains the design: the two nodes, the states, the order of who has the arm,
-the faults and the limits. The parameters' values are in config/control.yaml (defaults.py).
+Only wiring is here: subscriptions, timers, the e-stop and stop services, publishing, parameters
+and the worker thread that checks plans. Who commands the arm (plan, teleop, e-stop, stop,
+watchdog, hold) is decided in supervisor.py, the checks of a plan are follower.py's, the control
+law pid.py's. docs/CONTROL.md explains the design: the two nodes, the states, the order of who
+has the arm, the faults and the limits. The parameters' values are in config/control.yaml
+(defaults.py).
 """
 import dataclasses
 import queue
@@ -25,12 +26,12 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from std_srvs.srv import SetBool
+from std_srvs.srv import SetBool, Trigger
 
 from .defaults import Defaults
 from .follower import FollowerConfig, validate, Validation
 from .pid import FeedForward, gain_problem, PidGains
-from .supervisor import Note, Output, Status, Supervisor, SupervisorConfig
+from .supervisor import Note, Output, STATES, Status, Supervisor, SupervisorConfig
 from .teleop_reference import TeleopConfig
 
 
@@ -53,6 +54,8 @@ TELEOP_PARAMS = {  # parameter name: TeleopConfig field
     'teleop_limit_margin': 'limit_margin', 'teleop_max_lead': 'max_lead'}
 SUPERVISOR_PARAMS = ('watchdog_timeout', 'estop_stop_time', 'estop_rest_speed')
 GAINS = ('kp', 'ki', 'kd', 'i_limit')
+# The supervisor's states as ControlStatus constants (the same names, in capitals).
+STATE_CODES = {state: getattr(ControlStatus, state.upper()) for state in STATES}
 
 
 def log_notes(logger, notes: List[Note]) -> None:
@@ -131,6 +134,7 @@ class JointControllerNode(Node):
                                              RELIABLE)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, NEWEST)
         self.create_service(SetBool, 'control/emergency_stop', self._on_estop)
+        self.create_service(Trigger, 'control/stop', self._on_stop)
         self.create_subscription(TeleopCommand, 'teleop/command', self._on_teleop, RELIABLE)
         self.create_timer(0.02, self._check_watchdog)  # 50 Hz of sim time
         if not self.get_parameter('use_sim_time').value:
@@ -237,6 +241,18 @@ class JointControllerNode(Node):
             self.get_logger().error(response.message)
         return response
 
+    def _on_stop(self, request, response):
+        try:
+            out = self.supervisor.stop(self.now())
+            self.apply(out)
+            response.success = True
+            response.message = out.answer
+        except Exception as exc:  # noqa: BLE001
+            response.success = False
+            response.message = f'stop request failed: {exc!r}'
+            self.get_logger().error(response.message)
+        return response
+
 
 class TrajectoryFollowerNode(Node):
     """Validates TaskTrajectory plans, hands the verdicts to the supervisor, publishes status."""
@@ -319,11 +335,14 @@ class TrajectoryFollowerNode(Node):
             msg = ControlStatus()
             msg.header.stamp = self.get_clock().now().to_msg()
             msg.header.frame_id = self.frame_id
+            msg.code = STATE_CODES[status.state]
             msg.state = status.state
             msg.message = status.message
             msg.trajectory_stamp = status.plan_stamp if status.plan_stamp is not None else Time()
             msg.progress = float(min(max(status.progress, 0.0), 1.0))
             msg.tracking_error = [float(v) for v in status.tracking_error]
+            msg.tracking_rms = float(status.tracking_rms)
+            msg.tracking_max = float(status.tracking_max)
             self.status_pub.publish(msg)
         except Exception as exc:  # noqa: BLE001
             self.get_logger().error(f'status not published: {exc!r}', throttle_duration_sec=2.0)

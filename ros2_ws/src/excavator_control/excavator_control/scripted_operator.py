@@ -44,7 +44,8 @@ from .sim_time import prefer_sim_time
 
 MARKER_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
-READY_STATES = ('holding', 'done', 'rejected', 'teleop')
+READY_STATES = (ControlStatus.HOLDING, ControlStatus.DONE, ControlStatus.REJECTED,
+                ControlStatus.TELEOP, ControlStatus.STOPPED)
 
 
 class ScriptedOperator(Node):
@@ -63,6 +64,7 @@ class ScriptedOperator(Node):
         self.subscribers = subscribers
         self.marker_seen = not wait_marker
         self.control_state = ''
+        self.control_code: Optional[int] = None  # ControlStatus's constant
         self.t0: Optional[float] = None        # [s] sim time of the profile's t = 0
         self.phase = ''
         self.finished = False
@@ -108,7 +110,9 @@ class ScriptedOperator(Node):
 
     def _on_status(self, msg: ControlStatus) -> None:
         self.control_state = msg.state
-        if self.t0 is not None and msg.state in ('estop', 'watchdog') and not self.failure:
+        self.control_code = msg.code
+        if self.t0 is not None and msg.code in (ControlStatus.ESTOP, ControlStatus.WATCHDOG) \
+                and not self.failure:
             self.failure = f'control reports {msg.state}: {msg.message}'
             self.get_logger().error(f'stopping: {self.failure}')
             self._end(1)
@@ -130,7 +134,7 @@ class ScriptedOperator(Node):
         t = stamp_s(msg.header.stamp)
         q = np.array([msg.position[i] for i in self._index])
         if self.t0 is None:
-            if self.marker_seen and self.control_state in READY_STATES and \
+            if self.marker_seen and self.control_code in READY_STATES and \
                     self.pub.get_subscription_count() >= self.subscribers:
                 self.t0 = t + self.settle
                 self.get_logger().info(f'ready at t = {t:.2f} s; first move after '

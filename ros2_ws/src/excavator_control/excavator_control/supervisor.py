@@ -10,6 +10,9 @@ time `now` [s] at which they arrive:
   plan's verdict from follower.validate (a JointPlan or a refusal), or a refusal made before;
 - `teleop_command(mode, velocity, stamp, now)`: an operator's rates, stamped in sim time;
 - `emergency_stop(engage, now)`: engage (True) or release (False);
+- `stop(now)`: control/stop: abort the plan or teleop, bring the arm to rest as the e-stop does,
+  then command nothing (the brakes hold) until the next accepted plan (not latching: plans are
+  taken, teleop may take over);
 - `check_watchdog(now)`: the periodic check of the measurement's age.
 
 Each returns an Output: the efforts to send (None: send nothing, so that the simulator's brakes
@@ -18,7 +21,9 @@ a person), the lines to log, and for the e-stop the answer to the request. `stat
 current status for the periodic heartbeat.
 
 States: idle (no joint state yet), holding, executing, done (holding the plan's last point),
-rejected (the last plan was refused; holding), teleop, watchdog, estop.
+rejected (the last plan was refused; holding), teleop, watchdog, estop, stopped (control/stop:
+brought to rest, then nothing commanded). The node publishes each with its ControlStatus
+constant (the same name in capitals).
 """
 from __future__ import annotations
 
@@ -34,7 +39,8 @@ from .teleop_reference import command_problem, TeleopConfig, TeleopReference
 
 # A step longer than this [s] between joint states does not integrate (a stall, not a period).
 MAX_DT = 0.1
-STATES = ('idle', 'holding', 'executing', 'done', 'rejected', 'teleop', 'watchdog', 'estop')
+STATES = ('idle', 'holding', 'executing', 'done', 'rejected', 'teleop', 'watchdog', 'estop',
+          'stopped')
 
 
 @dataclass
@@ -56,6 +62,8 @@ class Status:
     plan_stamp: Any = None
     progress: float = 0.0                                     # [0, 1]
     tracking_error: np.ndarray = field(default_factory=lambda: np.zeros(4))  # [m, m, m, rad]
+    tracking_rms: float = 0.0   # [m] pivot error RMS over the plan, once it is done (else 0)
+    tracking_max: float = 0.0   # [m] largest pivot error over the plan, once it is done
 
 
 @dataclass
@@ -74,7 +82,7 @@ class Output:
     command: Optional[np.ndarray] = None   # [N*m] efforts in joint order; None: send nothing
     statuses: List[Status] = field(default_factory=list)
     notes: List[Note] = field(default_factory=list)
-    answer: str = ''                       # the reply to a request (the e-stop)
+    answer: str = ''                       # the reply to a request (the e-stop, the stop)
 
 
 def _cm(metres: float) -> str:
@@ -122,6 +130,9 @@ class Supervisor:
         self.estop = False
         self.estop_commanding = False
         self.estop_time = 0.0
+        self.stopped = False        # control/stop: no commands (once at rest) until a plan
+        self.stop_commanding = False
+        self.stop_time = 0.0
         self._ignored_teleop = ''  # why teleop commands are ignored (said once per reason)
         self._teleop_key = None    # what the teleop status last said
         self._out = Output()
@@ -144,7 +155,8 @@ class Supervisor:
 
     def _snapshot(self) -> Status:
         s = self.status
-        return Status(s.state, s.message, s.plan_stamp, s.progress, s.tracking_error.copy())
+        return Status(s.state, s.message, s.plan_stamp, s.progress, s.tracking_error.copy(),
+                      s.tracking_rms, s.tracking_max)
 
     def _set_state(self, state: str, message: str, plan_stamp: Any = None) -> None:
         self.status.state = state
@@ -200,7 +212,7 @@ class Supervisor:
         if self.status.state in ('holding', 'done', 'rejected'):
             self._set_state('rejected', text, stamp)
             return
-        # Executing, or in a fault: say it once, then go on reporting what control does.
+        # Executing, stopped, or in a fault: say it once, then go on reporting what control does.
         saved = self._snapshot()
         self._set_state('rejected', text, stamp)
         self.status = saved
@@ -235,11 +247,15 @@ class Supervisor:
         replaced = self.plan is not None
         if self.teleop.active:
             self.teleop.stop()
+        stopped = self.stopped
+        self.stopped = self.stop_commanding = False
         self.plan = plan
         self.plan_start = start
         self.status.progress = 0.0
+        self.status.tracking_rms = self.status.tracking_max = 0.0
         self._stats = {'n': 0, 'sq': 0.0, 'max': 0.0, 'pitch': 0.0}
-        what = 'replacing the one in progress' if replaced else 'from the held pose'
+        what = 'replacing the one in progress' if replaced else \
+            'from the stopped arm' if stopped else 'from the held pose'
         self._set_state('executing', f'executing a {plan.end - plan.start:.2f} s trajectory '
                         f'({plan.points} points) starting at t = {start:.3f} s, {what}', stamp)
 
@@ -249,6 +265,7 @@ class Supervisor:
         self.status.progress = 1.0
         s = self._stats
         rms = math.sqrt(s['sq'] / s['n']) if s['n'] else float('nan')
+        self.status.tracking_rms, self.status.tracking_max = rms, s['max']
         text = (f'trajectory done: tracking error RMS {_cm(rms)}, max {_cm(s["max"])}, final '
                 f'{_cm(float(np.linalg.norm(err[:3])))}; bucket pitch max '
                 f'{math.degrees(s["pitch"]):.2f} deg; holding its last point')
@@ -281,6 +298,7 @@ class Supervisor:
             self.last_stamp = None
             self.hold_q = q.copy()
             self.control.pid.reset()
+            self.stopped = self.stop_commanding = False  # a new world: hold it
             if not self.estop:
                 self._set_state('holding', 'sim time jumped back (simulator reset?): holding '
                                 f'the measured pose{note}')
@@ -291,10 +309,14 @@ class Supervisor:
         if self.watchdog_tripped:
             self.watchdog_tripped = False
             self.hold_q = q.copy()
-            if not self.estop:
+            if self.stopped and not self.estop:  # the stop stays: the brakes go on holding
+                self._set_state('stopped', 'joint states are back; still stopped (control/'
+                                'stop): nothing is commanded until the next plan')
+            elif not self.estop:
                 self._set_state('holding', 'joint states are back: holding the pose where the '
                                 'brakes stopped the arm')
-            self._say('info', 'joint states are back; holding the measured pose')
+            self._say('info', 'joint states are back' + (
+                '; still stopped' if self.stopped else '; holding the measured pose'))
             dt = 0.0
         if self.hold_q is None:
             self.hold_q = q.copy()
@@ -304,6 +326,8 @@ class Supervisor:
             dt = 0.0
         if self.estop:
             self._estop_step(q, qd, t)
+        elif self.stopped:
+            self._stop_step(q, qd, t)
         elif self.teleop.active:
             self._teleop_step(q, qd, t, dt)
         else:
@@ -339,16 +363,29 @@ class Supervisor:
 
     def _estop_step(self, q: np.ndarray, qd: np.ndarray, t: float) -> None:
         """Damp the arm to rest at the measured pose, then stop commanding (brakes)."""
-        if not self.estop_commanding:
-            return
+        if self.estop_commanding:
+            self.estop_commanding = self._rest_step(q, qd, t, self.estop_time, 'emergency stop')
+
+    def _stop_step(self, q: np.ndarray, qd: np.ndarray, t: float) -> None:
+        """control/stop: as the e-stop, then nothing until the next plan."""
+        self.hold_q = q  # where an operator's teleop would start from
+        if self.stop_commanding:
+            self.stop_commanding = self._rest_step(q, qd, t, self.stop_time, 'stop')
+
+    def _rest_step(self, q: np.ndarray, qd: np.ndarray, t: float, since: float,
+                   what: str) -> bool:
+        """Command the arm to rest at the measured pose (zero velocity reference), begun at sim
+        time `since` [s]. Returns False once it is at rest or estop_stop_time has passed: then
+        this was the last command, and the brakes hold after the simulator's timeout."""
         at_rest = bool(np.all(np.abs(qd) <= self.config.estop_rest_speed))
-        if at_rest or t - self.estop_time >= self.config.estop_stop_time:
-            self.estop_commanding = False
-            self._say('info', f'emergency stop: arm {"at rest" if at_rest else "still moving"} '
-                      f'after {t - self.estop_time:.2f} s; no more commands, the brakes hold')
+        going_on = not (at_rest or t - since >= self.config.estop_stop_time)
+        if not going_on:
+            self._say('info', f'{what}: arm {"at rest" if at_rest else "still moving"} '
+                      f'after {t - since:.2f} s; no more commands, the brakes hold')
         zero = np.zeros(4)
         # The last command holds gravity at rest; the simulator keeps it until its brakes engage.
         self._out.command = self.control.command(q, zero, zero, q, qd, 0.0).tau
+        return going_on
 
     # --- teleoperation --------------------------------------------------------------------------
     def _ignore_teleop(self, key: str, text: str) -> None:
@@ -393,6 +430,9 @@ class Supervisor:
             note = note.replace('; the trajectory was aborted', ', aborting the trajectory')
         else:
             q0, qd0, note = self.hold_q, zero, ''
+        if self.stopped:  # an operator takes the stopped arm from where it is
+            self.stopped = self.stop_commanding = False
+            q0 = self.q.copy()
         self.teleop.start(q0, qd0, self.last_stamp)
         self.teleop.command(mode, velocity, now)
         self._teleop_key = None
@@ -444,6 +484,7 @@ class Supervisor:
         if age <= limit:
             return self._out
         self.watchdog_tripped = True
+        self.stop_commanding = False  # a stop in progress: the brakes have the arm now
         note = self._abort('watchdog')
         text = (f'watchdog: the newest joint state is {age:.3f} s old (limit {limit:g} s of sim '
                 f'time): no commands, the brakes hold{note}; fresh joint states bring back '
@@ -478,6 +519,7 @@ class Supervisor:
             return out
         self.estop = False
         self.estop_commanding = False
+        self.stopped = self.stop_commanding = False  # the release holds, as it says
         self.hold_q = self.q.copy() if self.q is not None else None
         if self.watchdog_tripped or self.q is None:
             out.answer = ('emergency stop released; no fresh joint states, so nothing is '
@@ -488,4 +530,37 @@ class Supervisor:
                           'arm is in')
             self._set_state('holding', out.answer)
         self._say('info', out.answer)
+        return out
+
+    def stop(self, now: float) -> Output:
+        """control/stop at sim time now [s]: abort the plan or the teleop session, bring the arm
+        to rest at the measured pose as the e-stop does, then command nothing, so that the
+        brakes hold, until the next accepted plan (or an operator's teleop). Unlike the e-stop
+        it does not latch: plans are not refused. The answer is in the output's `answer`.
+        """
+        out = self._begin()
+        if self.estop:
+            out.answer = ('the emergency stop is engaged: the arm is stopped already (nothing is '
+                          'commanded once it is at rest)')
+            return out
+        if self.q is None:
+            out.answer = 'no joint states yet: nothing is commanded, nothing to stop'
+            return out
+        if self.stopped:
+            out.answer = ('already stopped: nothing is commanded once the arm is at rest, the '
+                          'brakes hold until the next plan')
+            return out
+        self.stopped = True
+        self.stop_commanding = not self.watchdog_tripped and self.fresh(now)
+        self.stop_time = self.last_stamp if self.last_stamp is not None else now
+        note = self._abort('stop (control/stop)')
+        if self.watchdog_tripped:
+            out.answer = (f'stopped at t = {now:.3f} s: no fresh joint states, so nothing is '
+                          'commanded; it stays stopped when they come back, until the next plan')
+            self._say('warning', out.answer)
+            return out  # the watchdog's state stays on the wire: the fault comes first
+        out.answer = (f'stopped at t = {now:.3f} s: the arm is brought to rest, then commands '
+                      f'stop and the brakes hold{note}; the next accepted plan moves it again')
+        self._say('warning', out.answer)
+        self._set_state('stopped', out.answer)
         return out

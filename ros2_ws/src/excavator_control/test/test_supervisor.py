@@ -22,6 +22,12 @@ Transitions covered (from -> to: the test):
     teleop -> estop: test_emergency_stop_ends_teleop_and_ignores_commands
     watchdog -> estop -> watchdog: test_emergency_stop_during_a_watchdog
     executing, teleop -> holding: test_sim_time_jumping_back_drops_the_plan_and_holds
+    executing -> stopped -> executing: test_stop_brings_to_rest_then_stops_commanding_until_a_plan
+    stopped -> (rejected once) -> stopped: the same
+    holding, teleop -> stopped -> teleop: test_stop_from_holding_and_teleop_then_teleop_takes_over
+    stopped -> watchdog -> stopped: test_a_stop_survives_a_watchdog
+    stopped -> estop -> holding: test_stop_during_and_before_an_emergency_stop
+    stopped -> holding: test_sim_time_jumping_back_drops_the_plan_and_holds (stopped)
 """
 import math
 
@@ -183,10 +189,16 @@ def test_a_plan_executes_and_ends_done_holding_its_last_point(arm, kin):
     assert 'trajectory done' in done.message and done.progress == 1.0
     assert done.plan_stamp == 'stamp-7'
     assert sup.plan is None and sup.hold_q == pytest.approx(verdict.plan.final_q)
+    # Control's own figures of the plan, for control/status, as its message says them (the arm
+    # follows one joint state late here).
+    assert 0.0 < done.tracking_rms <= done.tracking_max < 0.01
+    assert f'RMS {done.tracking_rms * 100:.1f} cm, max {done.tracking_max * 100:.1f} cm' in \
+        done.message
     # Done holds the plan's last point.
     out = arm.tick()[0]
     assert out.command is not None and sup.state == 'done'
     assert kin.fk(sup.hold_q)[2] == pytest.approx(kin.fk(Q0)[2] + 0.2, abs=1e-5)
+    assert start_plan(arm, kin)[1].statuses[0].tracking_rms == 0.0  # reset for the next plan
 
 
 def test_a_plan_starting_in_the_past_or_unstamped_starts_now(arm, kin):
@@ -480,7 +492,7 @@ def test_emergency_stop_during_a_watchdog(arm):
     assert not sup.watchdog_tripped and sup.state == 'estop'
 
 
-@pytest.mark.parametrize('during', ['executing', 'teleop', 'estop'])
+@pytest.mark.parametrize('during', ['executing', 'teleop', 'estop', 'stopped'])
 def test_sim_time_jumping_back_drops_the_plan_and_holds(arm, kin, during):
     sup = arm.sup
     if during == 'executing':
@@ -488,6 +500,9 @@ def test_sim_time_jumping_back_drops_the_plan_and_holds(arm, kin, during):
         arm.tick(30, follow=True)
     elif during == 'teleop':
         arm.drive(10)
+    elif during == 'stopped':
+        sup.stop(arm.t)
+        arm.tick(3)
     else:
         sup.emergency_stop(True, arm.t)
     sup.control.pid.i_term[:] = 1.0
@@ -503,8 +518,10 @@ def test_sim_time_jumping_back_drops_the_plan_and_holds(arm, kin, during):
     assert states([out]) == ['holding'] and 'jumped back' in out.statuses[0].message
     if during == 'executing':
         assert 'the trajectory was aborted at 30 %' in out.statuses[0].message
-    else:
+    elif during == 'teleop':
         assert '; teleop ended' in out.statuses[0].message
+    else:
+        assert not sup.stopped  # a reset is a new world: it is held
     assert sup.hold_q == pytest.approx(arm.q)
     assert out.command == pytest.approx(sup.control.feed_forward.gravity(arm.q), rel=1e-6)
 
@@ -519,3 +536,99 @@ def test_a_long_gap_between_joint_states_does_not_integrate(arm):
     assert sup.control.pid.i_term == pytest.approx(i_before)
     arm.tick()
     assert sup.control.pid.i_term[1] != pytest.approx(i_before[1])
+
+
+# --- control/stop --------------------------------------------------------------------------------
+def test_stop_brings_to_rest_then_stops_commanding_until_a_plan(arm, kin):
+    sup = arm.sup
+    start_plan(arm, kin)
+    arm.tick(40, follow=True)
+    out = sup.stop(arm.t + 0.005)
+    assert states([out]) == ['stopped'] and out.answer.startswith('stopped at t')
+    assert 'the trajectory was aborted at 40 %' in out.answer and sup.plan is None
+    assert out.statuses[0].message == out.answer and sup.stop_time == arm.t
+    assert sup.stop(arm.t).answer.startswith('already stopped')
+    # Damped to rest at the measured pose, as the e-stop does, for at most estop_stop_time ...
+    arm.qd = np.array([0.0, 0.0, 0.2, 0.0])
+    outs = arm.tick(60)
+    sent = [o.command is not None for o in outs]
+    last = sent.index(False)
+    assert last in (50, 51) and not any(sent[last:]) and 'stop: arm still moving' in notes(outs)
+    assert outs[20].command[2] < sup.control.feed_forward.gravity(arm.q)[2]  # braking torque
+    # ... then nothing (the brakes hold), with no new status, also on the watchdog's checks.
+    arm.qd = ZERO
+    outs = arm.tick(100)
+    assert all(o.command is None for o in outs) and not states(outs)
+    assert sup.state == 'stopped' and sup.plan_refusal(arm.t) is None  # it does not latch
+    # A refused plan: said once, then still stopped, nothing commanded.
+    out = sup.offer_plan('bad', arm.t, Validation(False, 'too fast'), arm.t)
+    assert states([out]) == ['rejected'] and sup.state == 'stopped'
+    assert arm.tick()[0].command is None
+    # The next accepted plan moves the arm again: stopped -> executing -> done.
+    verdict = make_plan(kin, arm.q)
+    out = sup.offer_plan('next', arm.t, verdict, arm.t)
+    assert states([out]) == ['executing'] and 'from the stopped arm' in out.statuses[0].message
+    assert not sup.stopped
+    outs = arm.tick(110, follow=True)
+    assert all(o.command is not None for o in outs) and states(outs) == ['done']
+
+
+def test_stop_at_rest_stops_commanding_at_once(arm):
+    sup = arm.sup
+    out = sup.stop(arm.t)
+    assert states([out]) == ['stopped'] and '; the trajectory' not in out.answer
+    outs = arm.tick(3)
+    assert [o.command is not None for o in outs] == [True, False, False]
+    assert 'stop: arm at rest after 0.01 s' in notes(outs)
+
+
+def test_stop_from_holding_and_teleop_then_teleop_takes_over(arm):
+    sup = arm.sup
+    arm.drive(10)
+    out = sup.stop(arm.t)
+    assert states([out]) == ['stopped'] and '; teleop ended' in out.answer
+    assert not sup.teleop.active
+    arm.qd = ZERO
+    arm.tick(3)
+    arm.q = arm.q + np.array([0.0, 0.005, 0.0, 0.0])  # where the brakes stopped it
+    assert arm.tick()[0].command is None
+    # An operator takes the stopped arm from where it is measured, at rest.
+    out = arm.teleop(SWING)
+    assert states([out]) == ['teleop'] and not sup.stopped
+    assert sup.teleop.q == pytest.approx(arm.q) and sup.teleop.qd == pytest.approx(ZERO)
+    assert arm.tick(follow=True)[0].command is not None
+
+
+def test_a_stop_survives_a_watchdog(arm, kin):
+    sup = arm.sup
+    start_plan(arm, kin)
+    arm.tick(20, follow=True)
+    sup.stop(arm.t)
+    out = sup.check_watchdog(arm.t + 0.2)
+    assert states([out]) == ['watchdog']
+    arm.t += 0.2
+    out = arm.tick()[0]
+    assert states([out]) == ['stopped'] and 'still stopped' in out.statuses[0].message
+    assert out.command is None and all(o.command is None for o in arm.tick(5))
+    # Stopped while the watchdog is tripped: the fault stays on the wire; stopped after it.
+    sup.check_watchdog(arm.t + 0.2)
+    sup.stopped = False
+    out = sup.stop(arm.t + 0.2)
+    assert not out.statuses and 'no fresh joint states' in out.answer and sup.stopped
+    arm.t += 0.2
+    assert states(arm.tick()) == ['stopped']
+
+
+def test_stop_during_and_before_an_emergency_stop(sup):
+    assert 'nothing to stop' in sup.stop(T0).answer and sup.state == 'idle' and not sup.stopped
+    arm = Arm(sup)
+    arm.tick()
+    sup.stop(arm.t)
+    arm.tick(3)
+    out = sup.emergency_stop(True, arm.t)
+    assert states([out]) == ['estop']
+    assert 'emergency stop is engaged' in sup.stop(arm.t).answer and sup.state == 'estop'
+    # The release holds the pose, as it says: the stop is over.
+    out = sup.emergency_stop(False, arm.t)
+    assert states([out]) == ['holding'] and not sup.stopped
+    assert arm.tick()[0].command is not None

@@ -214,7 +214,8 @@ class PlannerNode(Node):
             while time.monotonic() < deadline:
                 st = self._status
                 if st is not None and st.trajectory_stamp == traj.header.stamp:
-                    if st.state in ('rejected', 'estop', 'watchdog'):
+                    if st.code in (ControlStatus.REJECTED, ControlStatus.ESTOP,
+                                   ControlStatus.WATCHDOG):
                         return False, f'control refused it ({st.state}): {st.message}'
                     return True, f'control accepted it ({st.state})'
                 self._status_cv.wait(0.05)

@@ -1,0 +1,307 @@
+"""The `load_truck` node: the action excavator/load_truck (excavator_interfaces/LoadTruck).
+
+    ros2_ws/install/excavator_task/lib/excavator_task/load_truck --ros-args \
+        --params-file .../share/excavator_task/config/load_truck.yaml
+
+Only wiring: the phases and every decision are sequence.py's. This node gives a LoadSequence
+what it hears (truck/load_goal from perception, control/status, sim time) and the answers of
+the services it calls for it (dmp_planner/plan_load with execute, the joint_controller's
+payload_kg through its set_parameters service, control/stop), and publishes its feedback, on
+every change of phase and at feedback_rate [Hz of sim time]. It reads nothing of the simulator's
+ground truth (/sim/*).
+
+One goal at a time. A goal is refused with a reason in its result (accepted, then aborted at
+once with error_code INVALID_GOAL or BUSY and a message), because the action protocol's own
+refusal carries none: passes and target_mass_kg both 0, too many passes, an unknown primitive,
+or another goal running. Canceling stops the arm through control/stop (brought to rest, then the
+brakes hold until the next plan); the goal ends canceled once control has answered.
+"""
+from typing import Any, List, Optional
+
+from action_msgs.msg import GoalStatus
+from excavator_common.diagnostics import Diagnostics
+from excavator_common.params import declare, Param
+from excavator_common.qos import LATCHED, latched
+from excavator_common.spin import spin
+from excavator_common.timeutil import now_s, stamp_s
+from excavator_interfaces.action import LoadTruck
+from excavator_interfaces.msg import ControlStatus, LoadGoal
+from excavator_interfaces.srv import ListPrimitives, PlanLoad
+import numpy as np
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.node import Node
+from rclpy.task import Future
+from std_srvs.srv import Trigger
+
+from . import sequence as seq
+
+# ControlStatus's constants by the supervisor's names of the states (the message's `code` is
+# what is compared; its `state` string is for people).
+CONTROL_STATES = {getattr(ControlStatus, name.upper()): name for name in (
+    'idle', 'holding', 'executing', 'done', 'rejected', 'teleop', 'watchdog', 'estop',
+    'stopped')}
+TERMINAL = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED, GoalStatus.STATUS_CANCELED)
+
+
+class LoadTruckNode(Node):
+    """Serves excavator/load_truck with a LoadSequence per goal."""
+
+    def __init__(self):
+        super().__init__('load_truck')
+        d = seq.TaskConfig()
+        p = declare(self, [
+            Param('full_bucket_kg', d.full_bucket_kg, "a full bucket's nominal mass: control's "
+                  "payload_kg during the load, and what each dump adds to the bed's estimate",
+                  'kg', 1.0, 20000.0),
+            Param('max_passes', d.max_passes, 'goals asking for more passes are refused', '',
+                  1, 1000),
+            Param('goal_timeout', d.goal_timeout, 'sim time to wait for a fresh dump goal', 's',
+                  0.1, 600.0),
+            Param('goal_fresh', d.goal_fresh, 'a dump goal counts as fresh within this of now',
+                  's', 0.01, 10.0),
+            Param('goal_settle', d.goal_settle, 'and only when stamped this long after the pass '
+                  'began', 's', 0.0, 10.0),
+            Param('service_timeout', d.service_timeout, 'sim time for control to answer a '
+                  'payload_kg change or the stop', 's', 0.1, 600.0),
+            Param('motion_timeout', d.motion_timeout, 'sim time from plan_load to control '
+                  'reporting the motion done', 's', 1.0, 600.0),
+            Param('dump_dwell', d.dump_dwell, 'sim time after the load motion for the bucket to '
+                  'empty over the bed', 's', 0.0, 30.0),
+            Param('return_time_scale', d.return_time_scale, "the return's duration over its "
+                  "demonstration's (the bucket is empty: it may swing faster)", '', 0.2, 5.0),
+            Param('return_pitch', d.return_pitch, 'bucket pitch q at the end of the return: the '
+                  'bucket opened for the next cut', 'rad', 0.0, 6.3),
+            Param('feedback_rate', 5.0, 'feedback between the changes of phase, in sim time',
+                  'Hz', 0.1, 100.0, read_only=True),
+        ])
+        self.config = seq.TaskConfig(**{k: p[k] for k in (
+            'full_bucket_kg', 'max_passes', 'goal_timeout', 'goal_fresh', 'goal_settle',
+            'service_timeout', 'motion_timeout', 'dump_dwell', 'return_time_scale',
+            'return_pitch')})
+        self.add_post_set_parameters_callback(self._on_params_applied)
+        self.run: Optional[seq.LoadSequence] = None   # the goal being executed
+        self._handle = None
+        self._done: Optional[Future] = None
+        self._goal_msg: Optional[LoadGoal] = None
+        self._status: Optional[ControlStatus] = None
+        self._last_feedback = -1.0
+
+        self.plan_client = self.create_client(PlanLoad, 'dmp_planner/plan_load')
+        self.list_client = self.create_client(ListPrimitives, 'dmp_planner/list_primitives')
+        self.param_client = self.create_client(SetParameters, 'joint_controller/set_parameters')
+        self.stop_client = self.create_client(Trigger, 'control/stop')
+        self.create_subscription(LoadGoal, 'truck/load_goal', self._on_load_goal, LATCHED)
+        self.create_subscription(ControlStatus, 'control/status', self._on_status, latched(10))
+        self.diag = Diagnostics(self)
+        self.status_rate = self.diag.rate('control/status rate', expected_hz=10.0)
+        self.refused = self.diag.drops('goals refused', warn=1000000)
+        # Wakes the executor when a goal ends, so that its coroutine returns at once.
+        self._wake = self.create_guard_condition(lambda: None)
+        self.feedback_period = 1.0 / p['feedback_rate']
+        self.create_timer(0.02, self._tick)  # 50 Hz of sim time: dwell, timeouts, feedback
+        self.server = ActionServer(self, LoadTruck, 'excavator/load_truck',
+                                   execute_callback=self._execute,
+                                   goal_callback=lambda _: GoalResponse.ACCEPT,
+                                   cancel_callback=self._on_cancel)
+        self.get_logger().info(
+            f'load_truck: action excavator/load_truck; full bucket {p["full_bucket_kg"]:g} kg, '
+            f'dump dwell {p["dump_dwell"]:g} s, return time scale {p["return_time_scale"]:g}')
+
+    def _on_params_applied(self, changes) -> None:
+        for change in changes:
+            if hasattr(self.config, change.name):
+                setattr(self.config, change.name, type(getattr(self.config, change.name))(
+                    change.value))
+
+    def now(self) -> float:
+        return now_s(self.get_clock())
+
+    # --- the action ---------------------------------------------------------------------------
+    async def _execute(self, handle) -> LoadTruck.Result:
+        goal = handle.request
+        passes, why = seq.passes_for(int(goal.passes), float(goal.target_mass_kg), self.config)
+        code = seq.ERROR_INVALID_GOAL
+        if why is None and self.run is not None:
+            why, code = ('another load_truck goal is running (pass '
+                         f'{self.run.feedback.pass_number} of {self.run.feedback.passes_goal});'
+                         ' cancel it first, or wait for its result'), seq.ERROR_BUSY
+        if why is None and goal.primitive:
+            why = await self._primitive_problem(goal.primitive)
+        if why is not None or self.run is not None:
+            return self._refuse(handle, passes, code, why or 'another goal started meanwhile')
+        self.run = seq.LoadSequence(passes, goal.primitive, self.config)
+        self._handle = handle
+        self._done = Future()
+        self.get_logger().info(f'goal accepted: {seq.plural(passes)}, primitive '
+                               f'{goal.primitive or "by the side"}')
+        self._feed(self.run.start(self.now()))
+        if self._goal_msg is not None:
+            g = self._goal_msg
+            self._feed(self.run.load_goal(stamp_s(g.header.stamp), g.side, g.goal, self.now()))
+        if self._status is not None:
+            self._on_status(self._status, rate=False)
+        await self._done
+        run, self.run, self._handle = self.run, None, None
+        result = self._result(run.result)
+        if run.result.success:
+            handle.succeed()
+        elif handle.is_cancel_requested:
+            handle.canceled()
+        else:
+            handle.abort()
+        if run.result.success:  # one call site per severity (rclpy wants that)
+            self.get_logger().info(f'goal ended: {run.result.message}')
+        else:
+            self.get_logger().warning(f'goal ended: {run.result.message}')
+        return result
+
+    async def _primitive_problem(self, primitive: str) -> Optional[str]:
+        if not self.list_client.service_is_ready():
+            return ('the planner is not available (dmp_planner/list_primitives): cannot check '
+                    f'the primitive {primitive!r}')
+        answer = await self.list_client.call_async(ListPrimitives.Request())
+        return seq.primitive_problem(primitive, list(answer.names))
+
+    def _refuse(self, handle, passes: int, code: int, why: str) -> LoadTruck.Result:
+        self.refused.add(why)
+        self.get_logger().warning(f'goal refused: {why}')
+        r = seq.Result(False, code, f'goal refused, nothing moved: {why}', passes_goal=passes)
+        handle.abort()
+        return self._result(r)
+
+    def _on_cancel(self, handle) -> CancelResponse:
+        if self.run is not None and handle is self._handle:
+            self.get_logger().info('cancel requested: stopping the arm')
+            self._feed(self.run.cancel(self.now()))
+        return CancelResponse.ACCEPT
+
+    # --- the sequence's inputs -------------------------------------------------------------------
+    def _tick(self) -> None:
+        if self.run is None:
+            return
+        now = self.now()
+        self._feed(self.run.tick(now))
+        if self.run is not None and now - self._last_feedback >= self.feedback_period:
+            self._publish_feedback(now, self.run.feedback)
+
+    def _on_load_goal(self, msg: LoadGoal) -> None:
+        self._goal_msg = msg
+        if self.run is not None:
+            self._feed(self.run.load_goal(stamp_s(msg.header.stamp), msg.side, msg.goal,
+                                          self.now()))
+
+    def _on_status(self, msg: ControlStatus, rate: bool = True) -> None:
+        self._status = msg
+        if rate:
+            self.status_rate.tick(stamp_s(msg.header.stamp))
+        if self.run is None:
+            return
+        state = CONTROL_STATES.get(msg.code, f'unknown ({msg.code})')
+        self._feed(self.run.control(state, stamp_s(msg.trajectory_stamp), msg.message,
+                                    msg.tracking_error, msg.progress, msg.tracking_rms,
+                                    msg.tracking_max, self.now()))
+
+    # --- the sequence's requests ---------------------------------------------------------------
+    def _feed(self, requests: List[Any]) -> None:
+        """Carry out the sequence's requests; publish its feedback; end the goal when it is."""
+        run = self.run
+        if run is None:
+            return
+        for request in requests:
+            if isinstance(request, seq.SetPayload):
+                self._set_payload(run, request.kg)
+            elif isinstance(request, seq.Plan):
+                self._plan(run, request)
+            elif isinstance(request, seq.Stop):
+                self._stop(run)
+        if run is not self.run:
+            return
+        while run.emitted:
+            self._publish_feedback(self.now(), run.emitted.pop(0))
+        if run.finished and self._done is not None and not self._done.done():
+            self._done.set_result(True)
+            self._wake.trigger()
+
+    def _call(self, client, request, name: str, run, answer) -> None:
+        """Call a service; hand its answer (or why there is none) to answer(response, why)."""
+        if not client.service_is_ready():
+            answer(None, f'the service {name} is not available')
+            return
+
+        def done(future) -> None:
+            if run is not self.run:
+                return  # the goal ended meanwhile
+            try:
+                answer(future.result(), '')
+            except Exception as exc:  # noqa: BLE001 - said to the sequence
+                answer(None, f'{name} failed: {exc!r}')
+        client.call_async(request).add_done_callback(done)
+
+    def _set_payload(self, run, kg: float) -> None:
+        req = SetParameters.Request(parameters=[Parameter(
+            name='payload_kg', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                    double_value=float(kg)))])
+
+        def answer(res, why: str) -> None:
+            ok = res is not None and bool(res.results) and res.results[0].successful
+            if res is not None and not ok:
+                why = res.results[0].reason if res.results else 'no answer'
+            self._feed(run.payload_set(ok, why, self.now()))
+        self._call(self.param_client, req, 'joint_controller/set_parameters', run, answer)
+
+    def _plan(self, run, plan: seq.Plan) -> None:
+        req = PlanLoad.Request(primitive=plan.primitive, use_goal=plan.use_goal,
+                               goal=[float(v) for v in plan.goal], execute=True,
+                               time_scale=float(plan.time_scale),
+                               bucket_empty=plan.bucket_empty)
+
+        def answer(res, why: str) -> None:
+            if res is None:
+                self._feed(run.planned(False, why, '', [], None, [], 0.0, self.now()))
+                return
+            traj = res.trajectory
+            n = len(traj.time_from_start)
+            dims = max(len(traj.dims), 1)
+            start = list(traj.positions[:dims]) if n else []
+            duration = float(traj.time_from_start[-1]) if n else 0.0
+            self._feed(run.planned(res.success, res.message, res.primitive, res.goal,
+                                   stamp_s(traj.header.stamp), start, duration, self.now()))
+        self._call(self.plan_client, req, 'dmp_planner/plan_load', run, answer)
+
+    def _stop(self, run) -> None:
+        def answer(res, why: str) -> None:
+            self._feed(run.stopped(res is not None and res.success,
+                                   res.message if res is not None else why, self.now()))
+        self._call(self.stop_client, Trigger.Request(), 'control/stop', run, answer)
+
+    def _publish_feedback(self, now: float, fb: seq.Feedback) -> None:
+        if self._handle is None:
+            return
+        self._last_feedback = now
+        self._handle.publish_feedback(LoadTruck.Feedback(
+            phase=fb.phase, phase_name=fb.phase_name, text=fb.text, pass_number=fb.pass_number,
+            passes_goal=fb.passes_goal, bed_mass_kg=float(fb.bed_mass_kg),
+            tracking_error=float(fb.tracking_error), pitch_error=float(fb.pitch_error),
+            progress=float(min(max(fb.progress, 0.0), 1.0))))
+
+    @staticmethod
+    def _result(r: seq.Result) -> LoadTruck.Result:
+        def num(v: float) -> float:
+            return float(v) if np.isfinite(v) else float('nan')
+        return LoadTruck.Result(
+            success=r.success, error_code=r.error_code, message=r.message,
+            passes_goal=r.passes_goal, passes=r.passes, primitive=r.primitive,
+            goal=[num(v) for v in (list(r.goal) + [float('nan')] * 4)[:4]],
+            bed_mass_kg=float(r.bed_mass_kg), cycle_times=[float(v) for v in r.cycle_times],
+            load_times=[float(v) for v in r.load_times], tracking_rms=num(r.tracking_rms),
+            tracking_max=num(r.tracking_max), final_error=num(r.final_error))
+
+
+def main(args=None) -> None:
+    spin(lambda: [LoadTruckNode()], args=args, name='load_truck')
+
+
+if __name__ == '__main__':
+    main()

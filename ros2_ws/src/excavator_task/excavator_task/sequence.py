@@ -1,0 +1,460 @@
+"""The phases of loading a truck, pass by pass, as a state machine (no rclpy).
+
+The load_truck node (load_truck_node.py) turns messages and service answers into calls of a
+LoadSequence, and the Requests it returns into service calls; every decision is made here. One
+pass, as excavator_bringup's load_run did it before the action existed:
+
+    perceive  wait for a fresh dump goal on truck/load_goal (stamped at least goal_settle after
+              the pass began, at most goal_fresh old)
+    load      control's payload_kg := full_bucket_kg (the feed-forward of a full bucket), then
+              plan_load with execute (the primitive of the goal, or by the truck's side); wait
+              for control's `done` about that plan
+    dump      the dump dwell: dump_dwell [s] of sim time for the bucket to empty over the bed;
+              the bed's estimate grows by full_bucket_kg
+    return    payload_kg := 0, then plan_load with execute of return_<side> to where the load
+              started, its pitch return_pitch (the bucket opened for the next cut), time_scale
+              return_time_scale, bucket_empty; wait for control's `done`
+    pass_done the pass is over; the next one begins, or the goal succeeds
+
+Inputs, each with the sim time `now` [s]: start, tick (the clock), load_goal (perception),
+payload_set and planned (service answers), control (control/status), cancel and stopped (the
+control/stop answer). Each returns the Requests for the node to carry out, in order. `feedback`
+is what the action's feedback says now, and `emitted` the feedback to publish (each change of
+phase or text, in order; the node empties it); `result`, once `finished`, its result.
+
+It knows only what the autonomy knows: perception's goal, the plans, control/status and sim
+time. The mass in the bed is an estimate (full_bucket_kg per pass dumped), not a measurement.
+Cancel: control/stop (the arm brought to rest, then the brakes hold), asked again if a plan
+that was being planned starts meanwhile; the goal ends once control has answered.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+import math
+from typing import Any, List, Optional, Sequence
+
+import numpy as np
+
+# The phases, in the order of LoadTruck.Feedback's PHASE_ constants.
+PHASES = ('perceive', 'load', 'dump', 'return', 'pass_done', 'stopping')
+PERCEIVE, LOAD, DUMP, RETURN, PASS_DONE, STOPPING = range(len(PHASES))
+# LoadTruck.Result's ERROR_ constants.
+ERROR_NONE, ERROR_INVALID_GOAL, ERROR_BUSY, ERROR_PERCEPTION, ERROR_PLANNING, ERROR_CONTROL, \
+    ERROR_CANCELED = range(7)
+# Control's states (ControlStatus's constants, by the supervisor's names). About the plan
+# awaited, any state but these ends it as a failure (rejected, stopped, estop, watchdog, teleop;
+# holding: dropped, e.g. by a reset of the sim).
+EXECUTING, DONE_STATE = 'executing', 'done'
+SIDES = ('left', 'right')
+
+
+@dataclass
+class TaskConfig:
+    """Times are sim time [s]; units in brackets."""
+
+    full_bucket_kg: float = 1600.0   # [kg] a full bucket: control's payload_kg for the load, and
+    # what each dump adds to the bed's estimate
+    max_passes: int = 20             # [-] goals asking for more are refused
+    goal_timeout: float = 20.0       # [s] for a fresh dump goal
+    goal_fresh: float = 1.0          # [s] a goal counts as fresh within this of now
+    goal_settle: float = 0.5         # [s] and only from data this long after the pass began
+    service_timeout: float = 10.0    # [s] for control to answer payload_kg or the stop
+    motion_timeout: float = 40.0     # [s] from plan_load's call to control's `done`
+    dump_dwell: float = 0.8          # [s] after the load motion, for the bucket to empty
+    return_time_scale: float = 0.8   # [-] the return's duration over its demonstration's
+    return_pitch: float = 2.2        # [rad] q at the end of the return: the bucket opened
+
+
+@dataclass
+class SetPayload:
+    """Set control's payload_kg [kg] (joint_controller's parameter); answer with payload_set."""
+
+    kg: float
+
+
+@dataclass
+class Plan:
+    """Call plan_load with execute; answer with planned. label: 'load' or 'return'."""
+
+    label: str
+    primitive: str = ''
+    use_goal: bool = False
+    goal: Sequence[float] = (0.0, 0.0, 0.0, 0.0)   # x, y, z [m], q [rad]
+    time_scale: float = 0.0
+    bucket_empty: bool = False
+
+
+@dataclass
+class Stop:
+    """Call control/stop; answer with stopped."""
+
+
+@dataclass
+class Feedback:
+    phase: int = PERCEIVE
+    text: str = ''
+    pass_number: int = 0
+    passes_goal: int = 0
+    bed_mass_kg: float = 0.0        # [kg] estimate
+    tracking_error: float = 0.0     # [m] from control/status
+    pitch_error: float = 0.0        # [rad]
+    progress: float = 0.0           # [0, 1]
+
+    @property
+    def phase_name(self) -> str:
+        return PHASES[self.phase]
+
+
+@dataclass
+class Result:
+    success: bool = False
+    error_code: int = ERROR_NONE
+    message: str = ''
+    passes_goal: int = 0
+    passes: int = 0
+    primitive: str = ''
+    goal: List[float] = field(default_factory=lambda: [math.nan] * 4)
+    bed_mass_kg: float = 0.0        # [kg] estimate
+    cycle_times: List[float] = field(default_factory=list)   # [s]
+    load_times: List[float] = field(default_factory=list)    # [s]
+    tracking_rms: float = math.nan  # [m]
+    tracking_max: float = math.nan  # [m]
+    final_error: float = math.nan   # [m]
+
+
+def plural(n: int, word: str = 'pass') -> str:
+    return f'{n} {word}' + ('' if n == 1 else 'es' if word.endswith('s') else 's')
+
+
+def passes_for(passes: int, target_mass_kg: float, config: TaskConfig):
+    """(passes, None) for a goal, or (0, why it is refused). passes > 0 wins over the mass."""
+    if passes < 0:
+        return 0, f'passes must be >= 0, got {passes}'
+    if passes == 0:
+        if not math.isfinite(target_mass_kg) or target_mass_kg <= 0.0:
+            return 0, ('give passes > 0, or target_mass_kg > 0 [kg] with passes 0 (passes wins '
+                       f'when both are given); got passes 0 and target_mass_kg '
+                       f'{target_mass_kg:g}')
+        passes = math.ceil(target_mass_kg / config.full_bucket_kg - 1e-9)
+        how = (f'{target_mass_kg:g} kg at {config.full_bucket_kg:g} kg a bucket (full_bucket_kg) '
+               f'needs {passes} passes')
+    else:
+        how = f'{passes} passes'
+    if passes > config.max_passes:
+        return 0, f'{how}; at most max_passes {config.max_passes} are allowed'
+    return passes, None
+
+
+def return_side(primitive: str, side: str) -> str:
+    """The return's side: the load primitive's suffix (load_left -> left), else the truck's."""
+    suffix = primitive.rsplit('_', 1)[-1] if '_' in primitive else ''
+    return suffix if suffix in SIDES else side
+
+
+def primitive_problem(primitive: str, names: Sequence[str]) -> Optional[str]:
+    """Why the library (its entries' names) cannot serve a goal's primitive, or None."""
+    if not primitive:
+        return None
+    if primitive not in names:
+        return (f'unknown primitive {primitive!r}: the library has {sorted(names)}; leave it '
+                "empty to choose by the truck's side")
+    side = return_side(primitive, '')
+    if side and f'return_{side}' not in names:
+        return f'the library has no return_{side} for {primitive!r}'
+    return None
+
+
+class LoadSequence:
+    """One LoadTruck goal: passes of perceive, load, dump, return."""
+
+    def __init__(self, passes: int, primitive: str = '', config: Optional[TaskConfig] = None):
+        self.config = config or TaskConfig()
+        self.primitive = primitive
+        self.feedback = Feedback(passes_goal=passes)
+        self.result = Result(passes_goal=passes, primitive=primitive)
+        self.finished = False
+        self.emitted: List[Feedback] = []   # to publish, in order
+        self._step = ''               # what is awaited within the phase
+        self._deadline = math.inf     # [s] sim time
+        self._asked = 0.0             # [s] when the pass began
+        self._goal = None             # the newest dump goal: (stamp [s], side, goal)
+        self._used = None             # the pass's: (side, goal)
+        self._plan_stamp = None       # the trajectory stamp of the motion awaited
+        self._plan_pending = False    # a plan_load call has not answered yet
+        self._status = None           # the newest control status: a dict
+        self._t_pass = 0.0            # [s] when the pass's load was planned
+        self._t_motion = 0.0          # [s] when the motion was asked for
+        self._home = None             # task pose where the pass's load started
+        self._motions: List[tuple] = []  # (duration [s], rms [m], max [m])
+        self._duration = 0.0          # [s] of the motion awaited
+        self._after_stop = ERROR_CANCELED  # how the goal ends once the arm is stopped
+        self._why = ''                # and why (a timeout)
+        self._stop_answer = None      # control/stop's answer, once it came
+        self._phase_before_stop = PERCEIVE
+        self._out: List[Any] = []
+
+    # --- helpers ------------------------------------------------------------------------------
+    def _enter(self, phase: int, text: str) -> None:
+        self.feedback.phase = phase
+        self._say(text)
+
+    def _say(self, text: str) -> None:
+        self.feedback.text = text
+        self.emitted.append(replace(self.feedback))
+
+    def _finish(self, success: bool, code: int, message: str) -> List[Any]:
+        r = self.result
+        r.success, r.error_code, r.message = success, code, message
+        r.bed_mass_kg = self.feedback.bed_mass_kg
+        motions = [m for m in self._motions if all(math.isfinite(v) for v in m)]
+        total = sum(d for d, _, _ in motions)
+        if total > 0.0:
+            r.tracking_rms = math.sqrt(sum(d * rms * rms for d, rms, _ in motions) / total)
+            r.tracking_max = max(m for _, _, m in motions)
+        self.finished = True
+        self._deadline = math.inf
+        self._step = ''
+        return self._out
+
+    def _fail(self, code: int, why: str) -> List[Any]:
+        p = self.feedback.pass_number
+        return self._finish(False, code, f'pass {p} of {self.feedback.passes_goal}: {why}; '
+                            f'{plural(self.result.passes)} done')
+
+    def _begin(self) -> List[Any]:
+        self._out = []
+        return self._out
+
+    # --- inputs -------------------------------------------------------------------------------
+    def start(self, now: float) -> List[Any]:
+        """The goal was accepted at sim time now [s]: the first pass begins."""
+        self._begin()
+        self._next_pass(now)
+        return self._out
+
+    def _next_pass(self, now: float) -> None:
+        fb = self.feedback
+        fb.pass_number += 1
+        self._asked = now
+        self._used = None
+        self._step = 'goal'
+        self._deadline = now + self.config.goal_timeout
+        self._enter(PERCEIVE, f'pass {fb.pass_number} of {fb.passes_goal}: waiting for a fresh '
+                    'dump goal on truck/load_goal')
+        self._check_goal(now)
+
+    def tick(self, now: float) -> List[Any]:
+        """Sim time advanced to now [s]: fresh goals, the dwell, timeouts."""
+        self._begin()
+        if self.finished:
+            return self._out
+        if self._step == 'goal':
+            self._check_goal(now)
+        elif self._step == 'dwell' and now >= self._deadline:
+            self._dumped(now)
+        if not self.finished and now > self._deadline and self._step not in ('dwell', ''):
+            self._timeout(now)
+        return self._out
+
+    def _timeout(self, now: float) -> None:
+        cfg = self.config
+        if self._step == 'goal':
+            self._fail(ERROR_PERCEPTION, f'no fresh dump goal within {cfg.goal_timeout:g} s of '
+                       "sim time: is the truck in the lasers' view and within reach?")
+        elif self._step == 'stop':
+            self._finish(False, ERROR_CANCELED, 'canceled, but control did not answer the stop '
+                         f'within {cfg.service_timeout:g} s of sim time: use the emergency '
+                         'stop (control/emergency_stop)')
+        elif self._step == 'payload':
+            self._fail(ERROR_PLANNING, 'control did not answer the payload_kg change within '
+                       f'{cfg.service_timeout:g} s of sim time')
+        else:  # a motion: stop the arm, then fail
+            label = 'load' if self.feedback.phase == LOAD else 'return'
+            self._why = (f'the {label} motion was not done within {cfg.motion_timeout:g} s of '
+                         'sim time; the arm was stopped')
+            self._stop(now, after=ERROR_CONTROL)
+
+    def load_goal(self, stamp: float, side: str, goal: Sequence[float], now: float) -> List[Any]:
+        """truck/load_goal: perception's dump goal, stamped stamp [s], the truck's side."""
+        self._begin()
+        self._goal = (stamp, side, [float(v) for v in goal])
+        if self._step == 'goal' and not self.finished:
+            self._check_goal(now)
+        return self._out
+
+    def _check_goal(self, now: float) -> None:
+        cfg = self.config
+        if self._goal is None:
+            return
+        stamp, side, goal = self._goal
+        # Stamps after now come from before a reset of the sim; stamps before the pass began
+        # (+ goal_settle) may see the truck where it was before it was moved.
+        if not (stamp >= self._asked + cfg.goal_settle and 0.0 <= now - stamp <= cfg.goal_fresh):
+            return
+        self._used = (side, goal)
+        self.result.goal = list(goal)
+        self._step = 'payload'
+        self._deadline = now + cfg.service_timeout
+        self._enter(LOAD, f'truck on the {side}; dump goal {np.round(goal, 3).tolist()}; '
+                    f'payload_kg {cfg.full_bucket_kg:g} kg (a full bucket)')
+        self._out.append(SetPayload(cfg.full_bucket_kg))
+
+    def payload_set(self, ok: bool, why: str, now: float) -> List[Any]:
+        """control's answer to SetPayload (why: its reason when it refused)."""
+        self._begin()
+        if self.finished or self._step != 'payload':
+            return self._out
+        if not ok:
+            return self._fail(ERROR_PLANNING, f'control refused payload_kg: {why}')
+        self._step = 'plan'
+        self._plan_pending = True
+        self._t_motion = now
+        self._deadline = now + self.config.motion_timeout
+        if self.feedback.phase == LOAD:
+            self._t_pass = now
+            self._say(f'planning the load ({self.primitive or "primitive by the side"})')
+            self._out.append(Plan('load', primitive=self.primitive))
+        else:
+            side = return_side(self.result.primitive, self._used[0])
+            goal = [float(v) for v in self._home[:3]] + [self.config.return_pitch]
+            self._say(f'planning the return (return_{side})')
+            self._out.append(Plan('return', primitive=f'return_{side}', use_goal=True, goal=goal,
+                                  time_scale=self.config.return_time_scale, bucket_empty=True))
+        return self._out
+
+    def planned(self, ok: bool, message: str, primitive: str, goal: Sequence[float],
+                stamp: Any, start: Sequence[float], duration: float, now: float) -> List[Any]:
+        """plan_load's answer: the entry and goal used, the trajectory's stamp, its first point
+        (x, y, z [m], q [rad]) and duration [s]."""
+        self._begin()
+        self._plan_pending = False
+        if self.finished:
+            return self._out
+        if self._step == 'stop':  # canceled meanwhile: a plan that started must stop too
+            if ok:
+                self._stop_answer = None
+                self._out.append(Stop())
+            elif self._stop_answer is not None:
+                self._end_stop()
+            return self._out
+        if self._step != 'plan':
+            return self._out
+        label = 'load' if self.feedback.phase == LOAD else 'return'
+        if not ok:
+            return self._fail(ERROR_PLANNING, f'plan_load ({label}): {message}')
+        if label == 'load':
+            self.result.primitive = primitive
+            self.result.goal = [float(v) for v in goal]
+            self._home = [float(v) for v in start]
+        self._plan_stamp = stamp
+        self._duration = float(duration)
+        self.feedback.progress = 0.0
+        self._step = 'motion'
+        self._say(f'{label}: {message}')
+        if self._status is not None:
+            self._check_motion(now)
+        return self._out
+
+    def control(self, state: str, stamp: Any, message: str, tracking_error: Sequence[float],
+                progress: float, tracking_rms: float, tracking_max: float,
+                now: float) -> List[Any]:
+        """control/status: its state (the supervisor's name of the ControlStatus constant), the
+        trajectory stamp it is about, and its figures."""
+        self._begin()
+        err = np.asarray(tracking_error, dtype=float)
+        self._status = dict(state=state, stamp=stamp, message=message, error=err,
+                            progress=progress, rms=tracking_rms, max=tracking_max)
+        fb = self.feedback
+        fb.tracking_error = float(np.linalg.norm(err[:3]))
+        fb.pitch_error = float(err[3])
+        if self._step == 'motion' and stamp == self._plan_stamp:
+            fb.progress = float(progress)
+        if not self.finished and self._step == 'motion':
+            self._check_motion(now)
+        return self._out
+
+    def _check_motion(self, now: float) -> None:
+        st = self._status
+        if st['stamp'] != self._plan_stamp:
+            return
+        label = 'load' if self.feedback.phase == LOAD else 'return'
+        if st['state'] == EXECUTING:
+            return
+        if st['state'] != DONE_STATE:
+            self._fail(ERROR_CONTROL, f'control did not finish the {label} ({st["state"]}): '
+                       f'{st["message"]}')
+            return
+        self._motions.append((self._duration, st['rms'], st['max']))
+        self.feedback.progress = 1.0
+        r = self.result
+        if label == 'load':
+            r.load_times.append(now - self._t_pass)
+            r.final_error = float(np.linalg.norm(st['error'][:3]))
+            self._step = 'dwell'
+            self._deadline = now + self.config.dump_dwell
+            self._enter(DUMP, f'load done in {now - self._t_pass:.2f} s of sim time (control: '
+                        f'{st["message"]}); dumping for {self.config.dump_dwell:g} s')
+            return
+        r.cycle_times.append(now - self._t_pass)
+        r.passes += 1
+        fb = self.feedback
+        self._enter(PASS_DONE, f'pass {fb.pass_number} of {fb.passes_goal} done in '
+                    f'{now - self._t_pass:.2f} s of sim time (return, control: {st["message"]}); '
+                    f'about {fb.bed_mass_kg:g} kg in the bed (estimate)')
+        if r.passes >= fb.passes_goal:
+            self._finish(True, ERROR_NONE, f'{plural(r.passes)} done, about {fb.bed_mass_kg:g} kg '
+                         'in the bed (the estimate: full_bucket_kg a pass); cycle '
+                         + ', '.join(f'{c:.2f}' for c in r.cycle_times) + ' s of sim time')
+        else:
+            self._next_pass(now)
+
+    def _dumped(self, now: float) -> None:
+        self.feedback.bed_mass_kg += self.config.full_bucket_kg
+        self._step = 'payload'
+        self._deadline = now + self.config.service_timeout
+        self._enter(RETURN, f'dumped (about {self.feedback.bed_mass_kg:g} kg in the bed); '
+                    'payload_kg 0')
+        self._out.append(SetPayload(0.0))
+
+    # --- cancel -------------------------------------------------------------------------------
+    def cancel(self, now: float) -> List[Any]:
+        """The client canceled: stop the arm (control/stop), whatever the phase."""
+        self._begin()
+        if self.finished or self._step == 'stop':
+            return self._out
+        self._why = ''
+        self._stop(now, after=ERROR_CANCELED)
+        return self._out
+
+    def _stop(self, now: float, after: int) -> None:
+        self._after_stop = after
+        self._stop_answer = None
+        self._step = 'stop'
+        self._deadline = now + self.config.service_timeout
+        self._phase_before_stop = self.feedback.phase
+        self._enter(STOPPING, 'stopping the arm (control/stop): it comes to rest, then the '
+                    'brakes hold')
+        self._out.append(Stop())
+
+    def stopped(self, ok: bool, message: str, now: float) -> List[Any]:
+        """control/stop's answer. The goal ends unless a plan_load call is still out (whose
+        plan, if it starts, is stopped as well)."""
+        self._begin()
+        if self.finished or self._step != 'stop':
+            return self._out
+        if not ok:
+            return self._finish(False, self._after_stop, f'the stop failed: {message}; use the '
+                                'emergency stop (control/emergency_stop)')
+        self._stop_answer = message
+        if self._plan_pending:
+            return self._out  # planned() asks for another stop if that plan started
+        self._end_stop()
+        return self._out
+
+    def _end_stop(self) -> None:
+        if self._after_stop == ERROR_CANCELED:
+            self._finish(False, ERROR_CANCELED, f'canceled in pass {self.feedback.pass_number} '
+                         f'({PHASES[self._phase_before_stop]}): {self._stop_answer}; '
+                         f'{plural(self.result.passes)} done')
+        else:
+            self._fail(self._after_stop, self._why)

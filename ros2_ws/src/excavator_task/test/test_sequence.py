@@ -1,0 +1,375 @@
+"""Tests of the load sequence: every phase and transition, in sim time (no ROS).
+
+A fake world answers the sequence's requests as the graph would: perception's goal, control's
+payload_kg, plan_load (a plan stamped with the sim time of the call), control/status, the stop.
+
+Transitions covered (from -> to: the test):
+    perceive -> load -> dump -> return -> pass_done -> perceive ... -> succeeded:
+        test_passes_run_every_phase_in_order
+    perceive -> failed (no fresh goal): test_a_stale_or_early_goal_is_not_used
+    load -> failed (payload refused, plan refused, control refused): test_failures_end_the_goal
+    load, return -> stopping -> failed (motion timeout): test_a_motion_that_never_ends_is_stopped
+    perceive, load, dump, return -> stopping -> canceled: test_cancel_in_every_phase_stops_the_arm
+    stopping (a plan still out) -> stopping -> canceled: test_cancel_while_planning_stops_its_plan
+    stopping -> canceled (the stop failed or was not answered): test_a_failed_stop_says_so
+"""
+import math
+
+from excavator_task import sequence as seq
+import pytest
+
+GOAL = [1.0, 5.0, 3.5, 0.6]
+HOME = [5.5, 0.0, 1.0, 3.0]
+CFG = seq.TaskConfig(dump_dwell=1.0, goal_settle=0.5, goal_fresh=1.0, goal_timeout=20.0,
+                     motion_timeout=40.0, service_timeout=10.0)
+
+
+class World:
+    """The graph, as seen by the sequence: answers its requests, advances sim time."""
+
+    def __init__(self, run: seq.LoadSequence, t: float = 10.0):
+        self.run = run
+        self.t = t
+        self.requests = []   # every request, in order
+        self.phases = []     # every phase the feedback went through, in order
+        self.plans = []      # the Plan requests
+        self.stamp = None    # of the newest plan that control runs
+
+    def take(self, requests):
+        self.requests += requests
+        for fb in self.run.emitted:
+            if not self.phases or self.phases[-1] != fb.phase_name:
+                self.phases.append(fb.phase_name)
+        self.run.emitted.clear()
+        return requests
+
+    def last(self, kind):
+        found = [r for r in self.requests if isinstance(r, kind)]
+        return found[-1] if found else None
+
+    def advance(self, dt: float, step: float = 0.05):
+        end = self.t + dt
+        while self.t < end - 1e-9 and not self.run.finished:
+            self.t = round(self.t + step, 9)
+            self.take(self.run.tick(self.t))
+
+    def goal(self, age: float = 0.1, side: str = 'left'):
+        return self.take(self.run.load_goal(self.t - age, side, GOAL, self.t))
+
+    def payload(self, ok: bool = True):
+        return self.take(self.run.payload_set(ok, '' if ok else 'out of range', self.t))
+
+    def planned(self, ok: bool = True, primitive: str = 'load_left', duration: float = 6.0):
+        self.stamp = self.t
+        plan = self.last(seq.Plan)
+        self.plans.append(plan)
+        goal = GOAL if plan.label == 'load' else plan.goal
+        return self.take(self.run.planned(ok, 'planned' if ok else 'no such goal',
+                                          primitive if plan.label == 'load' else plan.primitive,
+                                          goal, self.stamp, HOME, duration, self.t))
+
+    def status(self, state: str, progress: float = 0.0, stamp='plan', err=0.01, rms=0.02,
+               mx=0.04):
+        stamp = self.stamp if stamp == 'plan' else stamp
+        return self.take(self.run.control(state, stamp, f'control {state}', [err, 0.0, 0.0, 0.1],
+                                          progress, rms, mx, self.t))
+
+    def motion(self, duration: float = 6.0):
+        """control executes the newest plan for duration [s], then says done."""
+        self.status('executing')
+        self.advance(duration / 2)
+        self.status('executing', 0.5)
+        assert self.run.feedback.progress == 0.5
+        self.advance(duration / 2)
+        return self.status('done', 1.0)
+
+    def one_pass(self, duration: float = 6.0):
+        self.advance(0.7)      # the goal must be stamped goal_settle after the pass began
+        self.goal()
+        self.payload()
+        self.planned(duration=duration)
+        self.motion(duration)
+        self.advance(CFG.dump_dwell)
+        self.payload()
+        self.planned(duration=duration)
+        return self.motion(duration)
+
+
+def start(passes: int = 1, primitive: str = '', t: float = 10.0) -> World:
+    world = World(seq.LoadSequence(passes, primitive, CFG), t)
+    world.take(world.run.start(world.t))
+    return world
+
+
+# --- goals -------------------------------------------------------------------------------------
+def test_passes_win_over_the_target_mass():
+    assert seq.passes_for(2, 9999.0, CFG) == (2, None)
+    assert seq.passes_for(0, 3200.0, CFG) == (2, None)
+    assert seq.passes_for(0, 3201.0, CFG) == (3, None)
+    assert seq.passes_for(0, 100.0, CFG) == (1, None)
+    n, why = seq.passes_for(0, 0.0, CFG)
+    assert n == 0 and 'give passes > 0, or target_mass_kg > 0' in why
+    assert 'target_mass_kg nan' in seq.passes_for(0, math.nan, CFG)[1]
+    assert 'at most max_passes 20' in seq.passes_for(21, 0.0, CFG)[1]
+    assert 'needs 32 passes' in seq.passes_for(0, 50000.0, CFG)[1]
+
+
+def test_primitives_are_checked_against_the_library():
+    names = ['load_left', 'return_left', 'load_right']
+    assert seq.primitive_problem('', names) is None
+    assert seq.primitive_problem('load_left', names) is None
+    assert 'unknown primitive' in seq.primitive_problem('load_up', names)
+    assert 'no return_right' in seq.primitive_problem('load_right', names)
+    assert seq.return_side('load_left', 'right') == 'left'
+    assert seq.return_side('my_dump', 'right') == 'right'
+
+
+# --- a whole goal ------------------------------------------------------------------------------
+def test_passes_run_every_phase_in_order():
+    w = start(passes=2)
+    fb = w.run.feedback
+    assert w.phases == ['perceive'] and fb.pass_number == 1 and fb.passes_goal == 2
+    assert not w.requests  # nothing moves before a fresh goal
+    # perceive -> load: payload_kg of a full bucket, then plan_load (execute) of the load.
+    w.advance(0.7)
+    w.goal()
+    assert w.phases[-1] == 'load' and w.requests == [seq.SetPayload(1600.0)]
+    w.payload()
+    plan = w.last(seq.Plan)
+    assert plan == seq.Plan('load', primitive='')
+    w.planned()
+    assert fb.phase_name == 'load' and w.run.result.primitive == 'load_left'
+    # Statuses about other plans change nothing but the feedback's error.
+    w.status('done', stamp=-1.0, err=0.03)
+    assert fb.phase_name == 'load' and fb.tracking_error == pytest.approx(0.03)
+    t_load = w.t
+    w.motion()
+    # load -> dump: the dwell, in sim time; nothing asked meanwhile.
+    assert fb.phase_name == 'dump' and len(w.requests) == 2
+    assert w.run.result.final_error == pytest.approx(0.01)
+    assert w.run.result.load_times[0] == pytest.approx(w.t - t_load + 0.0, abs=1e-6)
+    w.advance(CFG.dump_dwell - 0.1)
+    assert fb.phase_name == 'dump' and fb.bed_mass_kg == 0.0
+    w.advance(0.1)
+    # dump -> return: the estimate grows by a bucket; payload 0; the return to where the load
+    # started, the bucket opened, faster, checked with an empty bucket.
+    assert fb.phase_name == 'return' and fb.bed_mass_kg == 1600.0
+    assert w.last(seq.SetPayload) == seq.SetPayload(0.0)
+    w.payload()
+    ret = w.last(seq.Plan)
+    assert ret == seq.Plan('return', primitive='return_left', use_goal=True,
+                           goal=HOME[:3] + [2.2], time_scale=0.8, bucket_empty=True)
+    w.planned()
+    w.motion()
+    # return -> pass_done -> perceive (pass 2).
+    assert w.phases == ['perceive', 'load', 'dump', 'return', 'pass_done', 'perceive']
+    assert fb.pass_number == 2 and w.run.result.passes == 1 and not w.run.finished
+    cycle = w.run.result.cycle_times[0]
+    assert cycle == pytest.approx(6.0 + 1.0 + 6.0, abs=0.2)
+    w.one_pass()
+    r = w.run.result
+    assert w.run.finished and r.success and r.error_code == seq.ERROR_NONE
+    assert r.passes == 2 and r.passes_goal == 2 and r.bed_mass_kg == 3200.0
+    assert len(r.cycle_times) == 2 and len(r.load_times) == 2
+    assert r.tracking_rms == pytest.approx(0.02) and r.tracking_max == pytest.approx(0.04)
+    assert r.goal == GOAL and r.primitive == 'load_left'
+    assert '2 passes done, about 3200 kg in the bed' in r.message
+    assert w.phases[-1] == 'pass_done'
+    assert not w.take(w.run.tick(w.t + 100.0))  # finished: nothing more
+
+
+def test_the_goal_s_primitive_and_the_truck_side_choose_the_return():
+    w = start(primitive='load_right')
+    w.advance(0.7)
+    w.goal(side='left')
+    w.payload()
+    assert w.last(seq.Plan).primitive == 'load_right'
+    w.planned(primitive='load_right')
+    w.motion()
+    w.advance(1.0)
+    w.payload()
+    assert w.last(seq.Plan).primitive == 'return_right'
+
+
+def test_tracking_figures_are_weighted_by_duration():
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    w.planned(duration=6.0)
+    w.status('done', rms=0.03, mx=0.05)
+    w.advance(1.0)
+    w.payload()
+    w.planned(duration=2.0)
+    w.status('done', rms=0.01, mx=0.02)
+    r = w.run.result
+    assert r.success and r.tracking_max == pytest.approx(0.05)
+    assert r.tracking_rms == pytest.approx(math.sqrt((6 * 0.03**2 + 2 * 0.01**2) / 8))
+
+
+def test_a_status_before_the_plan_s_answer_counts():
+    """Control may say done about a short plan before plan_load's answer is in."""
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    w.stamp = w.t
+    w.status('done')
+    w.planned()
+    assert w.run.feedback.phase_name == 'dump'
+
+
+# --- perception ---------------------------------------------------------------------------------
+def test_a_stale_or_early_goal_is_not_used():
+    w = start()
+    w.goal(age=0.0)          # stamped when the pass began: may show the truck before it moved
+    w.advance(0.3)
+    assert w.run.feedback.phase_name == 'perceive'
+    w.goal(age=-5.0)         # from the future: from before a reset of the sim
+    w.advance(0.3)
+    w.goal(age=0.05)         # fresh now ...
+    assert w.run.feedback.phase_name == 'load'
+    w2 = start()
+    w2.advance(1.0)
+    w2.goal(age=0.2)
+    w2.advance(2.0)
+    assert w2.run.feedback.phase_name == 'load'  # a goal fresh on arrival is taken at once
+    w3 = start()
+    w3.advance(3.0)
+    w3.take(w3.run.load_goal(w3.t - 1.5, 'left', GOAL, w3.t))  # too old
+    w3.advance(CFG.goal_timeout)
+    r = w3.run.result
+    assert w3.run.finished and not r.success and r.error_code == seq.ERROR_PERCEPTION
+    assert 'no fresh dump goal within 20 s' in r.message and not w3.requests
+
+
+# --- failures -----------------------------------------------------------------------------------
+@pytest.mark.parametrize('where', ['payload', 'plan', 'rejected', 'estop', 'holding', 'return'])
+def test_failures_end_the_goal(where):
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    if where == 'payload':
+        w.payload(ok=False)
+        assert w.run.result.error_code == seq.ERROR_PLANNING
+        assert 'control refused payload_kg: out of range' in w.run.result.message
+        return
+    w.payload()
+    if where == 'plan':
+        w.planned(ok=False)
+        assert w.run.result.error_code == seq.ERROR_PLANNING
+        assert 'plan_load (load): no such goal' in w.run.result.message
+        return
+    w.planned()
+    if where == 'return':
+        w.motion()
+        w.advance(1.0)
+        w.payload()
+        w.planned(ok=False)
+        assert w.run.result.error_code == seq.ERROR_PLANNING
+        assert 'plan_load (return)' in w.run.result.message
+        assert w.run.result.passes == 0 and w.run.result.bed_mass_kg == 1600.0
+        return
+    w.status('executing')
+    w.status(where)
+    r = w.run.result
+    assert w.run.finished and r.error_code == seq.ERROR_CONTROL and not r.success
+    assert f'control did not finish the load ({where}): control {where}' in r.message
+    assert not any(isinstance(q, seq.Stop) for q in w.requests)
+
+
+@pytest.mark.parametrize('label', ['load', 'return'])
+def test_a_motion_that_never_ends_is_stopped(label):
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    w.planned()
+    if label == 'return':
+        w.motion()
+        w.advance(1.0)
+        w.payload()
+        w.planned()
+    w.status('executing')
+    w.advance(CFG.motion_timeout + 0.1)
+    assert w.run.feedback.phase_name == 'stopping' and w.last(seq.Stop) is not None
+    assert not w.run.finished
+    w.take(w.run.stopped(True, 'stopped at t = 1', w.t))
+    r = w.run.result
+    assert r.error_code == seq.ERROR_CONTROL and not r.success
+    assert f'the {label} motion was not done within 40 s' in r.message
+
+
+def test_an_unanswered_payload_change_fails():
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.advance(CFG.service_timeout + 0.1)
+    assert w.run.result.error_code == seq.ERROR_PLANNING
+    assert 'did not answer the payload_kg change' in w.run.result.message
+
+
+# --- cancel -------------------------------------------------------------------------------------
+@pytest.mark.parametrize('phase', ['perceive', 'load', 'dump', 'return'])
+def test_cancel_in_every_phase_stops_the_arm(phase):
+    w = start()
+    if phase != 'perceive':
+        w.advance(0.7)
+        w.goal()
+        w.payload()
+        w.planned()
+        w.status('executing')
+    if phase in ('dump', 'return'):
+        w.status('done')
+    if phase == 'return':
+        w.advance(1.0)
+        w.payload()
+        w.planned()
+    assert w.run.feedback.phase_name == phase
+    n = len(w.requests)
+    w.take(w.run.cancel(w.t))
+    assert w.requests[n:] == [seq.Stop()] and w.phases[-1] == 'stopping'
+    assert not w.take(w.run.cancel(w.t))  # asked once
+    assert not w.run.finished
+    w.status('stopped')  # control's status about the stopped plan is no failure here
+    assert not w.run.finished
+    w.take(w.run.stopped(True, 'stopped at t = 12.000 s: the arm is brought to rest', w.t))
+    r = w.run.result
+    assert w.run.finished and not r.success and r.error_code == seq.ERROR_CANCELED
+    assert r.message.startswith(f'canceled in pass 1 ({phase}): stopped at t = 12.000 s')
+
+
+def test_cancel_while_planning_stops_its_plan():
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()          # plan_load is out
+    w.take(w.run.cancel(w.t))
+    w.take(w.run.stopped(True, 'stopped', w.t))
+    assert not w.run.finished  # the plan's answer is still out
+    w.planned()          # it was executed: stop again
+    assert [type(q) for q in w.requests].count(seq.Stop) == 2 and not w.run.finished
+    w.take(w.run.stopped(True, 'stopped again', w.t))
+    assert w.run.finished and w.run.result.error_code == seq.ERROR_CANCELED
+    # A plan that failed needs no second stop.
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    w.take(w.run.cancel(w.t))
+    w.take(w.run.stopped(True, 'stopped', w.t))
+    w.planned(ok=False)
+    assert w.run.finished and [type(q) for q in w.requests].count(seq.Stop) == 1
+
+
+def test_a_failed_stop_says_so():
+    w = start()
+    w.take(w.run.cancel(w.t))
+    w.take(w.run.stopped(False, 'the service control/stop is not available', w.t))
+    r = w.run.result
+    assert r.error_code == seq.ERROR_CANCELED and 'the stop failed' in r.message
+    assert 'control/emergency_stop' in r.message
+    w = start()
+    w.take(w.run.cancel(w.t))
+    w.advance(CFG.service_timeout + 0.1)
+    assert w.run.finished and 'did not answer the stop' in w.run.result.message
