@@ -5,16 +5,13 @@
 set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$HERE/env.sh"
-args=()
-while [ $# -gt 0 ]; do
+NODE_HELP_LINES=4
+source "$HERE/lib/node.sh"
+node_option() {
   case "$1" in
-    --library) args+=(-p "library_dir:=$(realpath -m "$2")"); shift ;;
-    -p) args+=(-p "$2"); shift ;;
-    -h|--help) sed -n '2,4p' "$0"; exit 0 ;;
-    *) echo "start_planner.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
+    --library) [ $# -ge 2 ] || return 0
+               NODE_ARGS+=(-p "library_dir:=$(realpath -m "$2")"); NODE_SHIFT=2 ;;
   esac
-  shift
-done
-PKG="$HERE/../ros2_ws/install/excavator_dmp_planner"
-exec "$PKG/lib/excavator_dmp_planner/planner_node" --ros-args \
-  --params-file "$PKG/share/excavator_dmp_planner/config/planner.yaml" ${args[@]+"${args[@]}"}
+}
+node_args "$@"
+node_exec excavator_dmp_planner planner_node planner.yaml

@@ -6,17 +6,13 @@
 set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$HERE/env.sh"
-args=()
-while [ $# -gt 0 ]; do
+NODE_HELP_LINES=5
+source "$HERE/lib/node.sh"
+node_option() {
   case "$1" in
-    --model) args+=(-p "model:=$(realpath -m "$2")"); shift ;;
-    -p) args+=(-p "$2"); shift ;;
-    -h|--help) sed -n '2,5p' "$0"; exit 0 ;;
-    *) echo "start_state_publisher.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
+    --model) [ $# -ge 2 ] || return 0
+             NODE_ARGS+=(-p "model:=$(realpath -m "$2")"); NODE_SHIFT=2 ;;
   esac
-  shift
-done
-PKG="$HERE/../ros2_ws/install/excavator_state_publisher"
-exec "$PKG/lib/excavator_state_publisher/state_publisher" --ros-args \
-  --params-file "$PKG/share/excavator_state_publisher/config/state_publisher.yaml" \
-  ${args[@]+"${args[@]}"}
+}
+node_args "$@"
+node_exec excavator_state_publisher state_publisher state_publisher.yaml

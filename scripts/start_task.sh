@@ -8,16 +8,7 @@
 set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$HERE/env.sh"
-args=()
-while [ $# -gt 0 ]; do
-  case "$1" in
-    -p) [ $# -ge 2 ] || { echo "start_task.sh: -p needs a value (see --help)" >&2; exit 2; }
-        args+=(-p "$2"); shift ;;
-    -h|--help) sed -n '2,7p' "$0"; exit 0 ;;
-    *) echo "start_task.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
-  esac
-  shift
-done
-PKG="$HERE/../ros2_ws/install/excavator_task"
-exec "$PKG/lib/excavator_task/load_truck" --ros-args \
-  --params-file "$PKG/share/excavator_task/config/load_truck.yaml" ${args[@]+"${args[@]}"}
+NODE_HELP_LINES=7
+source "$HERE/lib/node.sh"
+node_args "$@"
+node_exec excavator_task load_truck load_truck.yaml
