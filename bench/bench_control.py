@@ -31,35 +31,19 @@ from excavator_description.kinematics import ExcavatorKinematics
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / 'tests'))
+from plans import cylindrical_plan  # noqa: E402, I100 - tests/plans.py, after the path
 Q0 = np.array([0.0, -0.6, 1.5, 2.2])
-
-
-def _moves(t, start, moves):
-    p, v, a = np.full_like(t, start), np.zeros_like(t), np.zeros_like(t)
-    value = start
-    for t0, dur, target in moves:
-        s = np.clip((t - t0) / dur, 0.0, 1.0)
-        d = target - value
-        p = p + d * (10 * s**3 - 15 * s**4 + 6 * s**5)
-        v = v + d * (30 * s**2 - 60 * s**3 + 30 * s**4) / dur
-        a = a + d * (60 * s - 180 * s**2 + 120 * s**3) / dur**2
-        value = target
-    return p, v, a
 
 
 def plan_1000(kin):
     """1000 points, 10 ms apart: lift and pull in, swing 90 deg left, lower q to dump."""
     start = kin.fk(Q0)
     t = np.arange(1000) * 0.01
-    r, rd, rdd = _moves(t, math.hypot(start[0], start[1]), [(0.0, 3.0, 5.5)])
-    f, fd, fdd = _moves(t, 0.0, [(1.5, 5.0, math.pi / 2)])
-    z, zd, zdd = _moves(t, start[2], [(0.0, 3.0, 4.5)])
-    q, qd, qdd = _moves(t, start[3], [(0.0, 3.0, 3.0), (6.0, 3.9, 0.6)])
-    c, s = np.cos(f), np.sin(f)
-    pos = np.stack([r * c, r * s, z, q], 1)
-    vel = np.stack([rd * c - r * s * fd, rd * s + r * c * fd, zd, qd], 1)
-    acc = np.stack([rdd * c - 2 * rd * s * fd - r * c * fd**2 - r * s * fdd,
-                    rdd * s + 2 * rd * c * fd - r * s * fd**2 + r * c * fdd, zdd, qdd], 1)
+    pos, vel, acc = cylindrical_plan(t, start, r_moves=[(0.0, 3.0, 5.5)],
+                                     phi_moves=[(1.5, 5.0, math.pi / 2)],
+                                     z_moves=[(0.0, 3.0, 4.5)],
+                                     q_moves=[(0.0, 3.0, 3.0), (6.0, 3.9, 0.6)])
     return t, pos, vel, acc
 
 
@@ -117,24 +101,20 @@ def _proc_cpu(root: int) -> float:
 
 
 def bench_graph(seconds, stereo):
-    sys.path.insert(0, str(ROOT / 'tests'))
-    from graph import fresh_domain, ros_env, Script, stamp_s  # noqa: I100 - after the path
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
+    from excavator_common.timeutil import stamp_s
+    from graph import fresh_domain, Listener, ros_env, Script
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
 
     domain = fresh_domain()
     env = ros_env(domain)
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
     logs = Path(os.environ.get('TMPDIR', '/tmp'))
     sim = Script(['start_sim.sh'] + ([] if stereo else ['--no-stereo']), env,
                  logs / f'bench_control_sim_{os.getpid()}.log')
     control = Script(['start_control.sh'], env, logs / f'bench_control_{os.getpid()}.log')
-    rclpy.init()
-    node = Node('bench_control')
+    listener = Listener('bench_control', domain)  # its own context on that domain
+    node = listener.node
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      history=HistoryPolicy.KEEP_LAST)
     clock = [math.nan]
@@ -149,10 +129,6 @@ def bench_graph(seconds, stereo):
             arrivals.append((time.monotonic(), clock[0]))
     node.create_subscription(Clock, '/clock', on_clock, qos)
     node.create_subscription(Float64MultiArray, '/effort_controller/commands', on_command, qos)
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    spin = threading.Thread(target=executor.spin, daemon=True)
-    spin.start()
     try:
         deadline = time.monotonic() + 90.0
         while time.monotonic() < deadline and len(arrivals) < 200:
@@ -169,10 +145,7 @@ def bench_graph(seconds, stereo):
         with lock:
             got = np.array(arrivals)
     finally:
-        executor.shutdown()
-        spin.join(timeout=2.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
+        listener.close()
         control.stop(signal.SIGTERM)
         sim.stop(signal.SIGTERM)
     wall = np.diff(got[:, 0]) * 1e3

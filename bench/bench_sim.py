@@ -17,7 +17,6 @@ import platform
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 from excavator_sim.scene import Scene, SceneConfig
@@ -25,6 +24,7 @@ from excavator_sim.sensors import PlanarLaser, StereoRig
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / 'tests'))  # tests/graph.py: fresh_domain, ros_env
 
 
 def rtf_core(n_particles: int, seconds: float, swing: bool) -> float:
@@ -65,27 +65,23 @@ def sensor_costs(repeats: int = 50):
 
 def rtf_graph(fast: bool, wall_seconds: float):
     """Start start_sim.sh, listen to /clock and the stereo stamps from this process."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from excavator_common.timeutil import stamp_s
+    from graph import fresh_domain, Listener, ros_env
     from rclpy.qos import qos_profile_sensor_data
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import CameraInfo
-    env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50))
-    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    domain = fresh_domain()
+    env = ros_env(domain)
     args = [str(ROOT / 'scripts' / 'start_sim.sh')] + (['--fast'] if fast else [])
     proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                             start_new_session=True)
-    rclpy.init()
-    node = rclpy.create_node('bench_listener')
+    listener = Listener('bench_listener', domain)  # its own context on that domain
+    node = listener.node
     clocks, pairs = [], []
     node.create_subscription(Clock, '/clock', lambda m: clocks.append(
-        (time.monotonic(), m.clock.sec + m.clock.nanosec * 1e-9)), 100)
+        (time.monotonic(), stamp_s(m.clock))), 100)
     node.create_subscription(CameraInfo, '/stereo/right/camera_info', lambda m: pairs.append(
-        m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), qos_profile_sensor_data)
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    th = threading.Thread(target=ex.spin, daemon=True)
-    th.start()
+        stamp_s(m.header.stamp)), qos_profile_sensor_data)
     try:
         deadline = time.monotonic() + 60
         while not pairs and time.monotonic() < deadline:
@@ -97,10 +93,7 @@ def rtf_graph(fast: bool, wall_seconds: float):
         stereo_hz = (len(pairs) - n0) / (s1 - s0)
         return (s1 - s0) / (w1 - w0), stereo_hz
     finally:
-        ex.shutdown()
-        th.join(2)
-        node.destroy_node()
-        rclpy.try_shutdown()
+        listener.close()
         proc.send_signal(signal.SIGTERM)
         proc.wait(30)
 

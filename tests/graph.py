@@ -1,27 +1,56 @@
 """Helpers for integration tests: start the project's scripts, listen on the wire.
 
 Tests start the real processes through the same scripts a user runs, each test module on a
-ROS_DOMAIN_ID of its own, and listen from this pytest process over DDS.
+ROS domain of its own, and listen from this pytest process over DDS. The domain is passed
+explicitly: to the scripts in their environment (ros_env), to this process's nodes in their
+rclpy Context (Listener); this process's own os.environ is never changed.
 """
+import fcntl
+import math
 import os
 from pathlib import Path
 import signal
 import subprocess
+import tempfile
 import threading
 import time
 from typing import Callable, Dict, List, Optional
 
+from excavator_common.timeutil import stamp_s
+import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 ROOT = Path(__file__).resolve().parent.parent
+DOMAINS = range(1, 102)  # Linux: ids above 101 reach into the ephemeral ports (Fast DDS)
+_LOCKS = Path(tempfile.gettempdir()) / 'excavator_test_domains'
+_held: Dict[int, object] = {}
 
 
 def fresh_domain() -> int:
-    """A ROS domain id of this test run's own (pid-based, within 1..101)."""
-    return 1 + (os.getpid() * 7 + int(time.time() * 1000)) % 101
+    """A ROS domain id that no other test process on this machine holds, for this process.
+
+    Each id is reserved with an exclusive lock on a file in /tmp that is held until this
+    process ends, so that test runs side by side (and the modules of one run) never share a
+    graph. Starts from a pid-based id so that a free one is usually found at once.
+    """
+    _LOCKS.mkdir(exist_ok=True)
+    first = (os.getpid() * 7) % len(DOMAINS)
+    for k in range(len(DOMAINS)):
+        domain = DOMAINS[(first + k) % len(DOMAINS)]
+        if domain in _held:
+            continue
+        f = open(_LOCKS / f'{domain}.lock', 'w')
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _held[domain] = f
+        return domain
+    raise RuntimeError(f'every ROS domain in {DOMAINS} is held by a test process')
 
 
 class Script:
@@ -51,16 +80,22 @@ class Script:
         self._log.close()
         return self.proc.returncode
 
-    def leftovers(self) -> List[str]:
-        """Processes still alive in the script's process group or below it."""
-        out = subprocess.run(['ps', '-eo', 'pid,pgid,args'], capture_output=True, text=True)
-        left = []
-        for line in out.stdout.splitlines()[1:]:
-            parts = line.split(None, 2)
-            if len(parts) == 3 and str(ROOT) in parts[2] and 'pytest' not in parts[2] \
-                    and os.environ.get('ROS_DOMAIN_ID', '') and parts[0] != str(os.getpid()):
-                left.append(line.strip())
-        return left
+
+def processes_on(domain: int) -> List[int]:
+    """The pids of the processes that run on a ROS domain (ROS_DOMAIN_ID in their environment):
+    with a domain of this test's own (fresh_domain), exactly the processes it started."""
+    mine = f'ROS_DOMAIN_ID={domain}'.encode()
+    pids = []
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            environ = (entry / 'environ').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        if mine in environ:
+            pids.append(int(entry.name))
+    return pids
 
 
 def ros_env(domain: int) -> Dict[str, str]:
@@ -73,13 +108,11 @@ def ros_env(domain: int) -> Dict[str, str]:
 class Listener:
     """An rclpy node on a domain and context of its own, spinning in a background thread.
 
-    Each Listener has its own rclpy Context, so that test modules in one pytest process, each
-    on its own ROS_DOMAIN_ID, do not hear each other's graphs.
+    Each Listener has its own rclpy Context on the domain it is given, so that test modules in
+    one pytest process, each on its own domain, do not hear each other's graphs.
     """
 
-    def __init__(self, name: str = 'test_listener', domain: Optional[int] = None):
-        if domain is None:
-            domain = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+    def __init__(self, name: str, domain: int):
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = Node(name, context=self.context)
@@ -89,17 +122,27 @@ class Listener:
         self.thread.start()
         self.lock = threading.Lock()
         self.messages: Dict[str, list] = {}
+        self.subscriptions: Dict[str, object] = {}
 
-    def record(self, msg_type, topic: str, qos, keep: Optional[int] = None) -> None:
-        """Keep every message of a topic (or the last `keep`)."""
+    def record(self, msg_type, topic: str, qos, keep: Optional[int] = None,
+               raw: bool = False) -> None:
+        """Keep every message of a topic (or the last `keep`); `raw`: the serialized bytes."""
         def callback(msg) -> None:
             with self.lock:
                 box = self.messages.setdefault(topic, [])
-                box.append(msg)
+                box.append(bytes(msg) if raw else msg)
                 if keep and len(box) > keep:
                     del box[0]
         self.messages.setdefault(topic, [])
-        self.node.create_subscription(msg_type, topic, callback, qos)
+        self.forget(topic)
+        self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, callback, qos,
+                                                                  raw=raw)
+
+    def forget(self, topic: str) -> None:
+        """Stop recording a topic (what was kept stays until clear())."""
+        sub = self.subscriptions.pop(topic, None)
+        if sub is not None:
+            self.node.destroy_subscription(sub)
 
     def get(self, topic: str) -> list:
         with self.lock:
@@ -118,7 +161,27 @@ class Listener:
             time.sleep(0.05)
         raise AssertionError(f'timed out after {timeout:.0f} s waiting for {what}')
 
-    def call(self, srv_type, name: str, request, timeout: float = 10.0):
+    def sim_now(self) -> float:
+        """Sim time [s]: the newest /clock recorded (record(Clock, '/clock', ...)); 0 before."""
+        clocks = self.get('/clock')
+        return stamp_s(clocks[-1].clock) if clocks else 0.0
+
+    def wait_sim(self, sim_t: float, what: str) -> None:
+        """Wait until sim time reaches `sim_t` [s]. The wall-time bound only ends a hung test:
+        twenty times the sim time still to go, and 60 s more."""
+        span = max(sim_t - self.sim_now(), 0.0)
+        self.wait_for(lambda: self.sim_now() >= sim_t, 20.0 * span + 60.0,
+                      f'sim time {sim_t:.2f} s ({what})')
+
+    def joints(self, t0: float, t1: float = math.inf):
+        """(stamps [s], positions, velocities) of the recorded /joint_states with stamps in
+        [t0, t1], as arrays (N,), (N, 4), (N, 4)."""
+        msgs = [m for m in self.get('/joint_states') if t0 <= stamp_s(m.header.stamp) <= t1]
+        return (np.array([stamp_s(m.header.stamp) for m in msgs]),
+                np.array([m.position for m in msgs]).reshape(-1, 4),
+                np.array([m.velocity for m in msgs]).reshape(-1, 4))
+
+    def call(self, srv_type, name: str, request, timeout: float = 30.0):
         client = self.node.create_client(srv_type, name)
         if not client.wait_for_service(timeout_sec=timeout):
             raise AssertionError(f'service {name} is not available after {timeout:.0f} s')
@@ -133,7 +196,3 @@ class Listener:
         self.thread.join(timeout=2.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-
-
-def stamp_s(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9

@@ -7,21 +7,16 @@ recorder wrote. Playback goes to a ROS domain of its own, so that it does not mi
 import os
 from pathlib import Path
 import signal
-import threading
 import time
 from typing import Dict, List
 
-from excavator_interfaces.msg import PayloadStatus
 from excavator_bags.bagio import BagWriter, open_bag
 from excavator_bags.recorder import clock_stamp_ns
-from graph import fresh_domain, ros_env, Script
+from excavator_interfaces.msg import PayloadStatus
+from graph import fresh_domain, Listener, ros_env, Script
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
@@ -34,49 +29,12 @@ DEEP = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 RECORDED = ['/clock', '/joint_states', '/sim/payload', '/demo/marker']
 
 
-class RawListener:
-    """Raw subscriptions on a domain of their own (own rclpy Context), spun in a thread."""
-
-    def __init__(self, domain: int, name: str):
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = Node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.lock = threading.Lock()
-        self.got: Dict[str, List[bytes]] = {}
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
-
-    def raw(self, topic: str, msg_type, qos=DEEP) -> None:
-        def callback(data: bytes) -> None:
-            with self.lock:
-                self.got[topic].append(bytes(data))
-        self.got[topic] = []
-        self.node.create_subscription(msg_type, topic, callback, qos, raw=True)
-
-    def get(self, topic: str) -> List[bytes]:
-        with self.lock:
-            return list(self.got[topic])
-
-    def clear(self) -> None:
-        with self.lock:
-            for box in self.got.values():
-                box.clear()
-
-    def wait_for(self, predicate, timeout: float, what: str) -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return
-            time.sleep(0.02)
-        raise AssertionError(f'timed out after {timeout:.0f} s waiting for {what}')
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.thread.join(timeout=2.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+def raw_listener(domain: int, name: str, topics) -> Listener:
+    """Raw subscriptions (the serialized bytes) to (topic, type) pairs on a domain."""
+    listener = Listener(name, domain)
+    for topic, msg_type in topics:
+        listener.record(msg_type, topic, DEEP, raw=True)
+    return listener
 
 
 def _padded(got: bytes, sent: bytes) -> bool:
@@ -103,13 +61,12 @@ def sim(tmp_path_factory):
     env = ros_env(domain)
     logs = tmp_path_factory.mktemp('bag_graph')
     script = Script(['start_sim.sh', '--no-stereo', '--fast'], env, logs / 'start_sim.log')
-    listener = RawListener(domain, 'bag_test_listener')
-    listener.raw('/clock', Clock)
-    listener.raw('/joint_states', JointState)
+    listener = raw_listener(domain, 'bag_test_listener',
+                            [('/clock', Clock), ('/joint_states', JointState)])
     try:
         listener.wait_for(lambda: len(listener.get('/joint_states')) > 10, 90.0,
                           'joint states from the simulator\n' + script.output()[-3000:])
-        yield env, listener, logs, domain
+        yield env, listener, logs
     finally:
         listener.close()
         rc = script.stop(signal.SIGTERM)
@@ -121,9 +78,19 @@ def _sim_now(listener) -> int:
     return clock_stamp_ns(clocks[-1]) if clocks else 0
 
 
-def _record(sim, name: str, sim_seconds: float, sig: int, during=None):
-    """Start record_demo.sh, let it record `sim_seconds` of sim time, stop it with `sig`."""
-    env, listener, logs, _ = sim
+def _wait_sim_ns(listener, t_ns: int, what: str) -> None:
+    listener.wait_for(lambda: _sim_now(listener) >= t_ns, 120.0, what)
+
+
+def _record(sim, name: str, sim_seconds: float, sig: int, during=None, stall: float = 0.0):
+    """Start record_demo.sh, let it record `sim_seconds` of sim time, stop it with `sig`.
+
+    `stall` [s]: in the middle, the recorder process is stopped (SIGSTOP) for that much sim
+    time, as a busy machine may hold it up, and then continued. Returns the bag, the script,
+    its exit status, the newest joint state's stamp [ns] at the stop, and the sim time [ns]
+    at which the stall began (None without one).
+    """
+    env, listener, logs = sim
     out = logs / name
     rec = Script(['record_demo.sh', str(out)], env, logs / f'{name}.log')
     listener.wait_for(lambda: all(f'recording {t} ' in rec.output() for t in RECORDED), 30.0,
@@ -133,11 +100,19 @@ def _record(sim, name: str, sim_seconds: float, sig: int, during=None):
     listener.clear()
     listener.wait_for(lambda: listener.get('/clock'), 10.0, '/clock')
     start = _sim_now(listener)
-    listener.wait_for(lambda: _sim_now(listener) - start >= sim_seconds * 1e9, 60.0,
-                      f'{sim_seconds} s of sim time')
+    held = None
+    if stall:
+        held = start + int((sim_seconds - stall) / 2 * 1e9)
+        _wait_sim_ns(listener, held, 'the stall')
+        rec.proc.send_signal(signal.SIGSTOP)  # record_demo.sh execs the recorder: its pid
+        try:
+            _wait_sim_ns(listener, held + int(stall * 1e9), f'{stall} s of sim time stalled')
+        finally:
+            rec.proc.send_signal(signal.SIGCONT)
+    _wait_sim_ns(listener, start + int(sim_seconds * 1e9), f'{sim_seconds} s of sim time')
     at_stop = max(_stamp_ns(m) for m in listener.get('/joint_states'))
     rc = rec.stop(sig)
-    return out, rec, rc, at_stop
+    return out, rec, rc, at_stop, held
 
 
 def _table(output: str) -> Dict[str, Dict[str, int]]:
@@ -165,7 +140,7 @@ def _contiguous(stamps: List[int]) -> None:
 @pytest.fixture(scope='module')
 def recorded(sim):
     """A bag recorded with SIGINT, and what the listener got meanwhile."""
-    _, listener, _, _ = sim
+    _, listener, _ = sim
     late = [Float64MultiArray(data=[float(i), 0.5, -1.0, 2.0]) for i in range(5)]
 
     def publish_a_late_topic():
@@ -175,12 +150,15 @@ def recorded(sim):
                           'the recorder to subscribe to /teleop/command')
         for msg in late:
             pub.publish(msg)
-    out, rec, rc, _ = _record(sim, 'round_trip', 4.0, signal.SIGINT, publish_a_late_topic)
-    return out, rec, rc, listener.get('/joint_states'), [list(m.data) for m in late]
+    # 4 s of sim time stalled: about 840 messages held up, more than the transport buffers,
+    # so that only the publishers' history repairs them (a depth of 10 lost about 200 a topic).
+    out, rec, rc, _, held = _record(sim, 'round_trip', 8.0, signal.SIGINT, publish_a_late_topic,
+                                    stall=4.0)
+    return out, rec, rc, listener.get('/joint_states'), [list(m.data) for m in late], held
 
 
 def test_round_trip_matches_the_wire(recorded):
-    out, rec, rc, wire_joints, late = recorded
+    out, rec, rc, wire_joints, late, held = recorded
     log = _log(rec)
     assert rc == 0, log[-3000:]
     table = _table(log)
@@ -204,10 +182,11 @@ def test_round_trip_matches_the_wire(recorded):
     stamps = [_stamp_ns(m.data) for m in joints]
     _contiguous(stamps)
     # Timestamps are sim time: each /clock message is stamped with its own value, and a joint
-    # state is stamped with the sim time at which the recorder took it.
+    # state is stamped with the sim time at which the recorder took it (before the stall: what
+    # was held up in it was taken late, and is stamped so).
     assert all(m.timestamp == clock_stamp_ns(m.data) for m in clocks)
-    lag = sorted(abs(m.timestamp - s) for m, s in zip(joints, stamps))
-    assert lag[len(lag) // 2] < 100_000_000
+    lag = sorted(abs(m.timestamp - s) for m, s in zip(joints, stamps) if s < held)
+    assert len(lag) > 100 and lag[len(lag) // 2] < 100_000_000
     # Byte for byte what this process got over DDS, over the window both saw.
     wire = {_stamp_ns(m): m for m in wire_joints}
     lo, hi = max(min(wire), stamps[0]), min(max(wire), stamps[-1])
@@ -247,7 +226,7 @@ def test_the_mcap_package_agrees_with_metadata(recorded):
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM, signal.SIGKILL],
                          ids=['SIGINT', 'SIGTERM', 'SIGKILL'])
 def test_a_stopped_or_killed_recorder_leaves_a_readable_bag(sim, sig):
-    out, rec, rc, wire_last = _record(sim, f'stop_{sig.name}', 2.0, sig)
+    out, rec, rc, wire_last, _ = _record(sim, f'stop_{sig.name}', 2.0, sig)
     with open_bag(out) as bag:
         counts = {t: i.count for t, i in bag.topics.items()}
         stamps = [_stamp_ns(m.data) for m in bag.messages(['/joint_states'])]
@@ -273,15 +252,12 @@ def test_a_stopped_or_killed_recorder_leaves_a_readable_bag(sim, sig):
 
 def test_play_replays_bytes_order_and_clock(recorded, sim, tmp_path):
     out = recorded[0]
-    _, _, _, domain = sim
-    play_domain = domain % 101 + 1
+    play_domain = fresh_domain()
     env = ros_env(play_domain)
-    listener = RawListener(play_domain, 'bag_test_player_listener')
+    listener = raw_listener(play_domain, 'bag_test_player_listener', [
+        ('/clock', Clock), ('/joint_states', JointState), ('/sim/payload', PayloadStatus),
+        ('/demo/marker', String), ('/teleop/command', Float64MultiArray)])
     try:
-        for topic, msg_type in (('/clock', Clock), ('/joint_states', JointState),
-                                ('/sim/payload', PayloadStatus), ('/demo/marker', String),
-                                ('/teleop/command', Float64MultiArray)):
-            listener.raw(topic, msg_type)
         with open_bag(out) as bag:
             expected = {t: [m.data for m in bag.messages([t])] for t in bag.topics}
             duration = bag.duration_ns * 1e-9
@@ -311,12 +287,10 @@ def test_play_makes_a_clock_for_a_bag_without_one(sim, tmp_path):
         out.add_topic('/demo/marker', 'std_msgs/msg/String')
         out.write('/demo/marker', 10_000_000_000, marker[0])
         out.write('/demo/marker', 10_500_000_000, marker[1])
-    _, _, _, domain = sim
-    play_domain = (domain + 1) % 101 + 1
-    listener = RawListener(play_domain, 'bag_test_clock_listener')
+    play_domain = fresh_domain()
+    listener = raw_listener(play_domain, 'bag_test_clock_listener',
+                            [('/clock', Clock), ('/demo/marker', String)])
     try:
-        listener.raw('/clock', Clock)
-        listener.raw('/demo/marker', String)
         player = Script(['play_bag.sh', str(bag_dir), '--wait-for-subscribers', '20'],
                         ros_env(play_domain), tmp_path / 'play.log')
         assert player.proc.wait(60) == 0, _log(player)[-3000:]

@@ -14,16 +14,17 @@ bucket, then the swing-and-dump (which empties it), the emergency stop, and last
 which runs a control process of its own on relayed joint states.
 """
 import math
-import os
+import re
 import signal
 import subprocess
 import threading
 
-from builtin_interfaces.msg import Time
+from excavator_common.timeutil import stamp_s
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_interfaces.msg import ControlStatus, PayloadStatus, TaskTrajectory
-from graph import fresh_domain, Listener, ROOT, ros_env, Script, stamp_s
+from graph import fresh_domain, Listener, ROOT, ros_env, Script
 import numpy as np
+from plans import cylindrical_plan, plan_msg
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -43,40 +44,6 @@ KIN = ExcavatorKinematics()
 ESTOP_CLI = ROOT / 'ros2_ws/install/excavator_control/lib/excavator_control/estop'
 
 
-def to_time(seconds: float) -> Time:
-    ns = int(round(seconds * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-# --- plans: minimum-jerk moves of r, phi (about the swing axis), z and q -------------------------
-def _moves(t: np.ndarray, start: float, moves):
-    """Sum of minimum-jerk moves (t0 [s], duration [s], target) from start: p, v, a."""
-    p, v, a = np.full_like(t, start), np.zeros_like(t), np.zeros_like(t)
-    value = start
-    for t0, dur, target in moves:
-        s = np.clip((t - t0) / dur, 0.0, 1.0)
-        d = target - value
-        p = p + d * (10 * s**3 - 15 * s**4 + 6 * s**5)
-        v = v + d * (30 * s**2 - 60 * s**3 + 30 * s**4) / dur
-        a = a + d * (60 * s - 180 * s**2 + 120 * s**3) / dur**2
-        value = target
-    return p, v, a
-
-
-def cylindrical_plan(t, start, r_moves=(), phi_moves=(), z_moves=(), q_moves=()):
-    """Task points (x, y, z, q) with velocities and accelerations, (N, 4) each."""
-    r, rd, rdd = _moves(t, math.hypot(start[0], start[1]), r_moves)
-    f, fd, fdd = _moves(t, math.atan2(start[1], start[0]), phi_moves)
-    z, zd, zdd = _moves(t, start[2], z_moves)
-    q, qd, qdd = _moves(t, start[3], q_moves)
-    c, s = np.cos(f), np.sin(f)
-    pos = np.stack([r * c, r * s, z, q], 1)
-    vel = np.stack([rd * c - r * s * fd, rd * s + r * c * fd, zd, qd], 1)
-    acc = np.stack([rdd * c - 2 * rd * s * fd - r * c * fd**2 - r * s * fdd,
-                    rdd * s + 2 * rd * c * fd - r * s * fd**2 + r * c * fdd, zdd, qdd], 1)
-    return pos, vel, acc
-
-
 # Swing and dump: lift to dump height and pull in while q stays near pi (the load stays in),
 # swing 90 deg to the left over the truck (default pose: x 1 m, y 6 m), then lower q to dump.
 SWING_DUMP_S = 8.5
@@ -89,27 +56,15 @@ def swing_dump(start, t):
                             q_moves=[(0.0, 2.5, 3.0), (DUMP_START_S, 3.5, 0.6)])
 
 
-def plan_msg(t, pos, vel, acc, start_s: float) -> TaskTrajectory:
-    msg = TaskTrajectory()
-    msg.header.stamp = to_time(start_s)
-    msg.header.frame_id = 'base_link'
-    msg.dims = ['x', 'y', 'z', 'q']
-    msg.time_from_start = t.tolist()
-    msg.positions = pos.ravel().tolist()
-    msg.velocities = vel.ravel().tolist()
-    msg.accelerations = acc.ravel().tolist()
-    return msg
-
-
 # --- the graph -----------------------------------------------------------------------------------
 class Graph:
     """The simulator, control, and this process's listener with a few recorders of its own."""
 
-    def __init__(self, tmp, env):
-        self.tmp, self.env = tmp, env
-        self.sim = Script(SIM_ARGS, env, tmp / 'start_sim.log')
+    def __init__(self, tmp, domain: int):
+        self.tmp, self.env = tmp, ros_env(domain)
+        self.sim = Script(SIM_ARGS, self.env, tmp / 'start_sim.log')
         self.controls = []
-        self.listener = Listener('control_test')
+        self.listener = Listener('control_test', domain)
         lst = self.listener
         lst.record(Clock, '/clock', RELIABLE, keep=200)
         lst.record(JointState, '/joint_states', RELIABLE, keep=4000)
@@ -142,21 +97,17 @@ class Graph:
         return script
 
     def now(self) -> float:
-        clocks = self.listener.get('/clock')
-        return stamp_s(clocks[-1].clock) if clocks else 0.0
+        return self.listener.sim_now()
 
     def wait_until(self, sim_t: float, what: str) -> None:
-        span = max(sim_t - self.now(), 0.0)
-        self.listener.wait_for(lambda: self.now() >= sim_t, 3.0 * span + 20.0,
-                               f'sim time {sim_t:.2f} s ({what})')
+        """Until sim time is at sim_t and the joint states up to it are here too (/clock and
+        /joint_states reach this process separately)."""
+        self.listener.wait_sim(sim_t, what)
+        self.listener.wait_for(lambda: self.joints(sim_t - 0.011).size > 0, 30.0,
+                               f'the joint states up to {sim_t:.2f} s ({what})')
 
     def joints(self, t0: float, t1: float = math.inf):
-        """(stamps, positions, velocities) of the joint states with stamps in [t0, t1]."""
-        msgs = [m for m in self.listener.get('/joint_states')
-                if t0 <= stamp_s(m.header.stamp) <= t1]
-        return (np.array([stamp_s(m.header.stamp) for m in msgs]),
-                np.array([m.position for m in msgs]).reshape(-1, 4),
-                np.array([m.velocity for m in msgs]).reshape(-1, 4))
+        return self.listener.joints(t0, t1)
 
     def latest_q(self) -> np.ndarray:
         return np.array(self.listener.get('/joint_states')[-1].position)
@@ -193,8 +144,14 @@ class Graph:
         self.plan_pub.publish(plan_msg(t, pos, vel, acc, start))
         return start
 
-    def estop(self, engage: bool) -> SetBool.Response:
-        return self.listener.call(SetBool, '/control/emergency_stop', SetBool.Request(data=engage))
+    def started(self, stamp: float, timeout: float = 20.0) -> float:
+        """The sim time at which control started the plan of `stamp`, as its 'executing' status
+        says: the stamp, or later when the plan reached control after it (it then starts at
+        once); how long the plan took to arrive is the wall clock's, and is not assumed."""
+        status = self.wait_status('executing', timeout, stamp=stamp)
+        found = re.search(r'starting at t = ([0-9.]+) s', status.message)
+        assert found, f'no start time in the executing status: {status.message!r}'
+        return float(found.group(1))
 
     def logs(self) -> str:
         text = ''
@@ -214,10 +171,7 @@ def drift(positions: np.ndarray) -> float:
 
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
-    domain = fresh_domain()
-    env = ros_env(domain)
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    g = Graph(tmp_path_factory.mktemp('control'), env)
+    g = Graph(tmp_path_factory.mktemp('control'), fresh_domain())
     try:
         g.listener.wait_for(lambda: len(g.listener.get('/joint_states')) > 0, 90.0,
                             'the first joint state (is the simulator starting?)' + g.logs())
@@ -319,23 +273,23 @@ def test_tracks_a_swing_and_dump_with_a_full_bucket(graph):
     t = np.linspace(0.0, SWING_DUMP_S, int(SWING_DUMP_S * 100) + 1)
     pos, vel, acc = swing_dump(start, t)
     stamp = graph.send(t, pos, vel, acc)
-    graph.wait_status('executing', 20.0, stamp=stamp)
-    done = graph.wait_status('done', 3.0 * SWING_DUMP_S + 30.0, stamp=stamp)
-    graph.wait_until(stamp + SWING_DUMP_S + 1.0, 'settling after the plan')
+    began = graph.started(stamp)
+    done = graph.wait_status('done', 10.0 * SWING_DUMP_S + 30.0, stamp=stamp)
+    graph.wait_until(began + SWING_DUMP_S + 1.0, 'settling after the plan')
 
-    stamps, q, _ = graph.joints(stamp, stamp + SWING_DUMP_S)
+    stamps, q, _ = graph.joints(began, began + SWING_DUMP_S)
     assert len(stamps) >= 0.95 * SWING_DUMP_S * 100
-    ref, _, _ = swing_dump(start, stamps - stamp)
+    ref, _, _ = swing_dump(start, stamps - began)
     got = KIN.fk_batch(q)
     err = np.linalg.norm(got[:, :3] - ref[:, :3], axis=1)
     pitch = np.degrees(np.abs(got[:, 3] - ref[:, 3]))
     rms = float(np.sqrt(np.mean(err**2)))
     final = float(err[-1])
-    later, q_later, _ = graph.joints(stamp + SWING_DUMP_S, stamp + SWING_DUMP_S + 1.0)
+    later, q_later, _ = graph.joints(began + SWING_DUMP_S, began + SWING_DUMP_S + 1.0)
     settled = float(np.linalg.norm(KIN.fk_batch(q_later)[-1, :3] - pos[-1, :3]))
-    counts = [m for m in graph.listener.get('/sim/payload') if stamp_s(m.header.stamp) >= stamp]
+    counts = [m for m in graph.listener.get('/sim/payload') if stamp_s(m.header.stamp) >= began]
     before_dump = [m.in_bucket for m in counts
-                   if stamp_s(m.header.stamp) <= stamp + DUMP_START_S]
+                   if stamp_s(m.header.stamp) <= began + DUMP_START_S]
     print(f'\nswing and dump, {SWING_DUMP_S} s, bucket full: RMS {rms * 100:.2f} cm, max '
           f'{err.max() * 100:.2f} cm, final {final * 100:.2f} cm (1 s later {settled * 100:.2f}'
           f' cm), pitch max {pitch.max():.2f} deg; payload in bucket {before_dump[-1]} before '
@@ -344,7 +298,7 @@ def test_tracks_a_swing_and_dump_with_a_full_bucket(graph):
     assert rms <= 0.05
     assert final <= 0.02
     assert pitch.max() <= 2.0
-    _, q_all, _ = graph.joints(stamp, stamp + SWING_DUMP_S + 1.0)
+    _, q_all, _ = graph.joints(began, began + SWING_DUMP_S + 1.0)
     for j in (1, 2, 3):
         assert KIN.lower[j] <= q_all[:, j].min() and q_all[:, j].max() <= KIN.upper[j], \
             KIN.joint_names[j]
@@ -353,30 +307,45 @@ def test_tracks_a_swing_and_dump_with_a_full_bucket(graph):
     assert counts[-1].in_bucket <= 0.5 * payload.total
 
 
+ESTOP_AT = 0.08  # [rad/s] the swing speed at which the test engages the emergency stop
+
+
 def test_emergency_stop_stops_refuses_plans_and_releases(graph):
+    """Engaged from this process once the arm is seen swinging fast; released by the user's
+    command (estop off). When the stop engages is decided by what /joint_states shows, in sim
+    time, never by how fast a process starts."""
     start = KIN.fk(graph.latest_q())
-    # 12 s: the stop comes from a new process (estop on), which takes seconds of wall time to
-    # start on a loaded machine; the arm must still be swinging then.
+    # 0.6 rad in 12 s: the swing passes ESTOP_AT at 4.3 s (peak 0.094 rad/s at 6 s) and stays
+    # over 0.05 rad/s until 9.1 s, so the stop may take 4.8 s of sim time to engage.
     t = np.linspace(0.0, 12.0, 1201)
     phi = math.atan2(start[1], start[0])
     pos, vel, acc = cylindrical_plan(t, start, phi_moves=[(0.0, 12.0, phi - 0.6)])
+    client = graph.listener.node.create_client(SetBool, '/control/emergency_stop')
+    assert client.wait_for_service(timeout_sec=30.0), 'no /control/emergency_stop' + graph.logs()
     stamp = graph.send(t, pos, vel, acc, lead=0.3)
-    graph.wait_status('executing', 20.0, stamp=stamp)
-    graph.wait_until(stamp + 1.5, 'the arm starting to swing')
+    began = graph.started(stamp)
 
-    # Engage from a script, as a person or a supervisor would; release through the service.
-    before = graph.now()
-    cli = subprocess.run([str(ESTOP_CLI), 'on'], env=graph.env, capture_output=True,
-                         text=True, timeout=60)
-    assert cli.returncode == 0 and 'engaged' in cli.stdout, cli.stdout + cli.stderr
-    engaged = stamp_s(graph.wait_status('estop', 10.0, since=before).header.stamp)
+    def swinging_fast() -> bool:
+        js = graph.listener.get('/joint_states')
+        return bool(js) and stamp_s(js[-1].header.stamp) > began \
+            and abs(js[-1].velocity[0]) >= ESTOP_AT
+    graph.listener.wait_for(swinging_fast, 60.0, f'the swing to reach {ESTOP_AT} rad/s')
+    seen = graph.now()
+    answer = client.call(SetBool.Request(data=True), timeout_sec=10.0)
+    graph.listener.node.destroy_client(client)
+    assert answer is not None and answer.success and 'engaged' in answer.message, answer
+    engaged = stamp_s(graph.wait_status('estop', 10.0, since=began).header.stamp)
+    graph.wait_until(engaged, 'the joint states up to the stop')
     moving = graph.joints(engaged - 0.1, engaged)[2]
+    print(f'\nemergency stop: {ESTOP_AT} rad/s seen at {seen - began:.2f} s of the plan, '
+          f'engaged {engaged - seen:.3f} s of sim time later at '
+          f'{np.abs(moving[:, 0]).max():.3f} rad/s')
     assert np.abs(moving[:, 0]).max() > 0.05, 'the arm was not moving when the stop engaged'
     graph.wait_until(engaged + 2.0, 'the stop')
     _, q_stop, qd_stop = graph.joints(engaged + 0.8, engaged + 2.0)
     late = graph.command_times(engaged + 0.7)
     stop_distance = np.linalg.norm(pivots(q_stop[:1]) - pivots(graph.joints(engaged)[1][:1]))
-    print(f'\nemergency stop: stopped within {stop_distance * 100:.1f} cm; {len(late)} '
+    print(f'stopped within {stop_distance * 100:.1f} cm; {len(late)} '
           f'commands after 0.7 s; under the brakes: drift {drift(q_stop) * 100:.2f} cm, joint '
           f'speeds up to {np.abs(qd_stop).max():.4f} rad/s')
     assert len(late) == 0, 'commands still flow after the emergency stop'
@@ -391,10 +360,12 @@ def test_emergency_stop_stops_refuses_plans_and_releases(graph):
     graph.wait_until(refused + 0.5, 'after the refused plan')
     assert len(graph.command_times(engaged + 0.7)) == 0
 
-    answer = graph.estop(False)
-    released = graph.now()
-    assert answer.success and 'released' in answer.message
-    graph.wait_status('holding', 10.0, since=released - 0.05)
+    # Released from a script, as a person or a supervisor would.
+    before = graph.now()
+    cli = subprocess.run([str(ESTOP_CLI), 'off'], env=graph.env, capture_output=True,
+                         text=True, timeout=60)
+    assert cli.returncode == 0 and 'released' in cli.stdout, cli.stdout + cli.stderr
+    released = stamp_s(graph.wait_status('holding', 10.0, since=before).header.stamp)
     graph.wait_until(released + 1.5, 'holding after the release')
     _, q_held, _ = graph.joints(released, released + 1.5)
     commands = graph.command_times(released + 0.2, released + 1.5)
@@ -418,8 +389,7 @@ def test_watchdog_stops_the_motion_when_joint_states_stop(graph):
     phi = math.atan2(start[1], start[0])
     pos, vel, acc = cylindrical_plan(t, start, phi_moves=[(0.0, 5.0, phi + 0.5)])
     stamp = graph.send(t, pos, vel, acc, lead=0.3)
-    graph.wait_status('executing', 20.0, stamp=stamp)
-    graph.wait_until(stamp + 1.5, 'the arm swinging')
+    graph.wait_until(graph.started(stamp) + 1.5, 'the arm swinging')
 
     graph.relay_on = False
     cut = graph.now()

@@ -10,17 +10,16 @@ plan with a demonstration's own start and goal reproduces it within 1 cm.
 """
 import json
 import math
-import os
 import re
 import signal
 import subprocess
 
+from excavator_bags.bagio import open_bag
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_dmp_planner.demo import preprocess
 from excavator_dmp_planner.demo_bag import read_demo
 from excavator_dmp_planner.planner import PlannerConfig
 from excavator_interfaces.srv import LearnFromBag, PlanLoad
-from excavator_bags.bagio import open_bag
 from graph import fresh_domain, Listener, ROOT, ros_env, Script
 import numpy as np
 import pytest
@@ -107,6 +106,7 @@ def test_the_operator_drove_in_task_space_within_the_machine_limits(demo):
     commands = _messages(demo, '/teleop/command')
     assert {m.mode for _, m in commands} == {'task'}
     for t, m in commands:
+        # (a bagio message, not an rclpy one: excavator_common.timeutil.stamp_s refuses it)
         stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
         assert abs(stamp - t) < 0.1, 'commands are stamped with sim time'
         assert np.all(np.isfinite(m.velocity))
@@ -128,12 +128,11 @@ def test_the_operator_drove_in_task_space_within_the_machine_limits(demo):
 def planner(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('demo_bags')
     domain = fresh_domain()
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
     env = ros_env(domain)
     sim = Script(['start_sim.sh', '--no-stereo', '--no-lasers'], env, tmp / 'sim.log')
     plan = Script(['start_planner.sh', '--library', str(tmp / 'library')], env,
                   tmp / 'planner.log')
-    listener = Listener('demo_bags_test')
+    listener = Listener('demo_bags_test', domain)
     listener.record(JointState, '/joint_states',
                     QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE), keep=5)
     try:

@@ -7,29 +7,35 @@ and no process left over. The distribution over random trucks is scripts/evaluat
 (docs/EVALUATION.md).
 """
 import json
+import os
+from pathlib import Path
+import signal
 import subprocess
 import time
 
 from excavator_bringup.metrics import Thresholds
-from graph import fresh_domain, ROOT, ros_env
-
-
-def _ours() -> set:
-    out = subprocess.run(['ps', '-eo', 'pid,args'], capture_output=True, text=True).stdout
-    names = ('sim_node', 'stereo_node', 'control_node', 'planner_node', 'estimator_node',
-             'record_demo', 'truck_pose_estimator')
-    return {line.split(None, 1)[0] for line in out.splitlines()[1:]
-            if any(n in line for n in names)}
+from graph import fresh_domain, processes_on, ROOT, ros_env
 
 
 def test_run_demo_runs_one_load_and_cleans_up(tmp_path):
-    before = _ours()
-    env = ros_env(fresh_domain())
+    domain = fresh_domain()
+    env = ros_env(domain)
     out = tmp_path / 'demo'
     wall0 = time.monotonic()
-    proc = subprocess.run([str(ROOT / 'scripts' / 'run_demo.sh'), '--out', str(out),
-                           '--library', str(tmp_path / 'library')],
-                          env=env, capture_output=True, text=True, timeout=600)
+    # The timeout only ends a hung job: on a busy machine sim time waits for the stereo renders
+    # and the controller (lockstep), and the job takes as much wall time as that needs.
+    try:
+        proc = subprocess.run([str(ROOT / 'scripts' / 'run_demo.sh'), '--out', str(out),
+                               '--library', str(tmp_path / 'library')],
+                              env=env, capture_output=True, text=True, timeout=1800)
+    finally:
+        # Every process on the job's own domain is the job's: what outlives it is left over.
+        left = [(pid, _cmdline(pid)) for pid in processes_on(domain)]
+        for pid, _ in left:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
     wall = time.monotonic() - wall0
     log = proc.stdout + proc.stderr
     for phase in ('[demo] graph ready', '[perception]', '[library] learned load_left',
@@ -47,13 +53,20 @@ def test_run_demo_runs_one_load_and_cleans_up(tmp_path):
     assert summary['max_contacts'] <= th.max_contacts
     assert summary['final_error'] <= th.max_final_error
     assert summary['primitive'] == 'load_left' and summary['side'] == 'left'
-    # The whole cycle ran (load and return) in sim time, and the job in little wall time.
+    # The whole cycle ran (load and return) in sim time. The job's wall time depends on the
+    # machine and its load: it is printed here, and timed in bench/, never asserted.
+    print(f'the main job took {wall:.0f} s of wall time')
     assert 5.0 < summary['cycle_time'] < 20.0
-    assert wall < 180.0, f'the main job took {wall:.0f} s'
     for name in ('summary.txt', 'paths.png', 'run.gif', 'bag/metadata.yaml'):
         assert (out / name).is_file(), f'{name} missing'
     assert 'result' in (out / 'summary.txt').read_text()
-    left = _ours() - before
     assert not left, f'processes left over: {left}'
     assert (tmp_path / 'library' / 'load_left.json').is_file()
     assert (tmp_path / 'library' / 'return_left.json').is_file()
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f'/proc/{pid}/cmdline').read_bytes().replace(b'\0', b' ').decode()[:200]
+    except OSError:
+        return '?'

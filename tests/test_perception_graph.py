@@ -8,14 +8,13 @@ driver can get them wrong, published from this process; then the simulator start
 which is read here from the file for the comparison and never played.
 """
 import math
-import os
 from pathlib import Path
 import signal
 import time
 
+from excavator_bags.bagio import BagWriter, open_bag
 from excavator_interfaces.msg import LoadGoal
 from excavator_interfaces.srv import SetTruckPose
-from excavator_bags.bagio import BagWriter, open_bag
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from graph import fresh_domain, Listener, ROOT, ros_env, Script, stamp_s
 import numpy as np
@@ -38,10 +37,9 @@ NODE = 'truck_pose_estimator'
 def perception(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('perception')
     domain = fresh_domain()
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    env = ros_env(domain)
+    env = ros_env(domain)  # the scripts' domain; this process's environment is left alone
     script = Script(['start_perception.sh'], env, tmp / 'perception.log')
-    listener = Listener('perception_test')
+    listener = Listener('perception_test', domain=domain)
     listener.record(PoseWithCovarianceStamped, '/truck/pose', LATCHED)
     listener.record(LoadGoal, '/truck/load_goal', LATCHED)
     listener.record(PoseWithCovarianceStamped, f'/{NODE}/lasers/pose', LATCHED)
@@ -60,9 +58,16 @@ def perception(tmp_path_factory):
 
 
 def _play(ctx, bag: Path, name: str) -> None:
-    """Play a bag (its /clock, joint states and scans) to the end."""
-    player = Script(['play_bag.sh', str(bag), '--wait-for-subscribers', '10', '--delay', '0.3',
-                     '--topics'] + PLAYED, ctx['env'], ctx['tmp'] / f'play_{name}.log')
+    """Play a bag (its /clock, joint states and scans) to the end, at a quarter of its speed.
+
+    The bags test what is found, not how fast: every check is in the bag's sim time, and the
+    live test below checks the rate. The slow replay leaves a busy machine's estimator the wall
+    time to fit enough of the scans (it drops those it has no time for, by design: a first fit
+    from scratch took 2 s on 2 cores at a load average of 15).
+    """
+    player = Script(['play_bag.sh', str(bag), '--rate', '0.25', '--wait-for-subscribers', '10',
+                     '--delay', '0.3', '--topics'] + PLAYED, ctx['env'],
+                    ctx['tmp'] / f'play_{name}.log')
     deadline = time.monotonic() + 60.0
     while player.proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.1)
@@ -70,13 +75,39 @@ def _play(ctx, bag: Path, name: str) -> None:
     assert rc == 0, f'play_bag.sh {bag.name} ended with {rc}:\n{player.output()[-2000:]}'
 
 
+def _bag_stamp_s(stamp) -> float:
+    """[s] a stamp read from a bag, as graph.stamp_s computes it for rclpy's messages (bagio's
+    message types are not rclpy's, so it is duck-typed)."""
+    return (stamp.sec * 1_000_000_000 + stamp.nanosec) * 1e-9
+
+
 def _truth(bag: Path):
     """The truck's pose (x, y, yaw) recorded in a bag's /sim/truck_pose, and its scan stamps."""
     with open_bag(bag) as b:
         truth = [b.deserialize(m) for m in b.messages(['/sim/truck_pose'])][-1].pose
-        scans = [stamp_s(b.deserialize(m).header.stamp) for m in b.messages(['/scan/upper'])]
+        scans = [_bag_stamp_s(b.deserialize(m).header.stamp)
+                 for m in b.messages(['/scan/upper'])]
     q = truth.orientation
     return (truth.position.x, truth.position.y, 2 * math.atan2(q.z, q.w)), scans
+
+
+def _since(listener, topic, t):
+    return [m for m in listener.get(topic) if stamp_s(m.header.stamp) >= t]
+
+
+def _wait_for_estimates(ctx, t0: float, n: int, timeout: float = 60.0) -> None:
+    """Wait until at least `n` poses stamped from `t0` [s] (sim time) have come, and the
+    newest of them has its load goal (published right after it)."""
+    listener = ctx['listener']
+
+    def done() -> bool:
+        poses = _since(listener, '/truck/pose', t0)
+        goals = _since(listener, '/truck/load_goal', t0)
+        return len(poses) >= n and bool(goals) and \
+            goals[-1].header.stamp == poses[-1].header.stamp
+
+    listener.wait_for(done, timeout, f'{n} estimates stamped from {t0:.3f} s with their goal:\n'
+                      + ctx['script'].output()[-2000:])
 
 
 def _xyyaw(msg):
@@ -91,8 +122,10 @@ def test_replayed_trucks_are_found_on_their_side(perception, bag, side):
     listener.clear()
     truth, scans = _truth(BAGS / bag)
     _play(perception, BAGS / bag, bag)
-    poses = [m for m in listener.get('/truck/pose') if stamp_s(m.header.stamp) >= scans[0]]
-    goals = [m for m in listener.get('/truck/load_goal') if stamp_s(m.header.stamp) >= scans[0]]
+    # Fits may still be running when the player ends: wait until the newest pose has its goal.
+    _wait_for_estimates(perception, scans[0], 10)
+    poses = _since(listener, '/truck/pose', scans[0])
+    goals = _since(listener, '/truck/load_goal', scans[0])
     assert len(poses) >= 10, f'{len(poses)} estimates from {len(scans)} scans'
     # Stamped with the scans they came from, in base_link.
     assert {stamp_s(m.header.stamp) for m in poses} <= set(scans)
@@ -119,10 +152,12 @@ def test_a_bag_without_a_truck_gives_no_estimate(perception):
     _, scans = _truth(BAGS / 'perception_no_truck')
     listener.clear()
     _play(perception, BAGS / 'perception_no_truck', 'no_truck')
-    assert not [m for m in listener.get('/truck/pose') if stamp_s(m.header.stamp) >= scans[0]]
-    assert not [m for m in listener.get('/truck/load_goal')
-                if stamp_s(m.header.stamp) >= scans[0]]
-    assert 'no truck estimate' in perception['script'].output()
+    script = perception['script']
+    # The reason is logged once a fit has failed, which may be after the player ended.
+    listener.wait_for(lambda: 'no truck estimate' in script.output(), 60.0,
+                      "the estimator's reason:\n" + script.output()[-2000:])
+    assert not _since(listener, '/truck/pose', scans[0])
+    assert not _since(listener, '/truck/load_goal', scans[0])
 
 
 def _scans_stop(src: Path, dst: Path, after: float) -> float:
@@ -146,23 +181,29 @@ def test_when_the_scans_stop_the_estimate_goes_stale(perception):
     _, scans = _truth(bag)
     listener.clear()
     _play(perception, bag, 'scans_stop')
-    poses = [m for m in listener.get('/truck/pose') if stamp_s(m.header.stamp) >= scans[0]]
-    goals = [m for m in listener.get('/truck/load_goal') if stamp_s(m.header.stamp) >= scans[0]]
-    assert poses and goals, 'no estimate while the scans came'
-    clock = stamp_s(listener.get('/clock')[-1].clock)
+    # Synchronise on what is observed, in sim time: the bag's clock has run on for more than
+    # 1 s past its last scan, and the estimates of the scans have come (a fit that began while
+    # the scans came may end after the player: on a busy machine a fit from scratch is slow).
+    listener.wait_sim(scans[-1] + 1.0, "the bag's clock 1 s past its last scan")
+    _wait_for_estimates(perception, scans[0], 1)
+    poses = _since(listener, '/truck/pose', scans[0])
+    goals = _since(listener, '/truck/load_goal', scans[0])
+    clock = listener.sim_now()
     last_pose, last_goal = stamp_s(poses[-1].header.stamp), stamp_s(goals[-1].header.stamp)
+    # Nothing is stamped after the last scan, although the clock ran on for 1.3 s without
+    # scans: what a planner sees is that old.
     assert last_pose <= scans[-1] + 1e-9 and last_goal <= scans[-1] + 1e-9
-    # The clock ran on for 1.3 s without scans: what a planner sees is that old.
     assert clock - last_goal > 1.0
 
 
-def _publish_bad(listener, topic, msg_type, msgs, qos=qos_profile_sensor_data):
-    pub = listener.node.create_publisher(msg_type, topic, qos)
-    listener.wait_for(lambda: pub.get_subscription_count() > 0, 10.0, f'a subscriber of {topic}')
-    for m in msgs:
-        pub.publish(m)
-        time.sleep(0.05)
-    return pub
+def _until_logged(script, words: str, send, timeout: float = 30.0) -> None:
+    """Call send() until `words` are in the estimator's log."""
+    deadline = time.monotonic() + timeout
+    while words not in script.output():
+        assert time.monotonic() < deadline, \
+            f'no {words!r} in the log after {timeout:.0f} s:\n{script.output()[-3000:]}'
+        send()
+        time.sleep(0.2)  # pacing only: what is waited for is the log line
 
 
 def _scan(t, ranges, n=None, frame='laser_upper'):
@@ -199,74 +240,88 @@ def _info(t, width=640, height=480, tx=0.0, side='left'):
 
 def test_bad_input_is_warned_about_once_and_survived(perception):
     listener, script = perception['listener'], perception['script']
-    t0 = 500.0
+    clock = iter(500.0 + 0.25 * k for k in range(100000))  # stamps [s], always later
     joints = JointState(name=['swing_joint', 'boom_joint', 'stick_joint', 'bucket_joint'],
                         position=[0.0, -0.6, 1.5, 2.2])
     jpub = listener.node.create_publisher(JointState, '/joint_states', RELIABLE)
     spub = listener.node.create_publisher(LaserScan, '/scan/upper', qos_profile_sensor_data)
     listener.wait_for(lambda: spub.get_subscription_count() > 0 and
                       jpub.get_subscription_count() > 0, 10.0, 'the scan subscriber')
-    time.sleep(0.5)
-    scans = [_scan(t0 + 0.1, [], None), _scan(t0 + 0.2, math.nan, 1081),
-             _scan(t0 + 0.3, math.inf, 1081), _scan(t0 + 0.4, 5.0, 500),
-             _scan(t0 + 0.5, 5.0, 1081, frame='laser_nowhere')]
-    # Then empty scans again: warned about once only (throttled).
-    scans += [_scan(t0 + 0.6 + 0.1 * i, [], None) for i in range(3)]
-    for scan in scans:
-        joints.header.stamp = scan.header.stamp  # as the simulator does: joints, then scans
-        jpub.publish(joints)
-        time.sleep(0.02)
-        spub.publish(scan)
-        time.sleep(0.1)
+
+    def scan(*args, **kwargs):
+        def send():
+            msg = _scan(next(clock), *args, **kwargs)
+            joints.header.stamp = msg.header.stamp  # as the simulator does: joints, then scans
+            jpub.publish(joints)
+            spub.publish(msg)
+        return send
+
+    # Each bad message is sent until its warning is seen: a best-effort message may be lost,
+    # and the estimator takes only the newest. Warned about once each (throttled for 5 s).
+    expected = ['scan/upper: scan ignored: the scan has no ranges']
+    _until_logged(script, expected[0], scan([], None))
+    # Then empty scans again, at once: not warned about again (throttled).
+    for _ in range(3):
+        scan([], None)()
+    for words, send in (('all 1081 ranges are NaN', scan(math.nan, 1081)),
+                        ('none of the 1081 ranges is finite', scan(math.inf, 1081)),
+                        ('the scan has 500 ranges', scan(5.0, 500)),
+                        ("frame_id 'laser_nowhere' is not a site",
+                         scan(5.0, 1081, frame='laser_nowhere'))):
+        _until_logged(script, words, send)
+        expected.append(words)
     # Small images (64x48): a best-effort 900 KB message from a fresh publisher may be lost in
     # fragments; the checks do not depend on the size. The live test below takes real ones.
     W, H = 64, 48
-    infos_l = _publish_bad(listener, '/stereo/left/camera_info', CameraInfo,
-                           [_info(t0 + 1.0, W, H)] * 3)
-    infos_r = _publish_bad(listener, '/stereo/right/camera_info', CameraInfo,
-                           [_info(t0 + 1.0, W, H, tx=+10.0, side='right')] * 3)  # baseline < 0
+    infos_l = listener.node.create_publisher(CameraInfo, '/stereo/left/camera_info',
+                                             qos_profile_sensor_data)
+    infos_r = listener.node.create_publisher(CameraInfo, '/stereo/right/camera_info',
+                                             qos_profile_sensor_data)
     left = listener.node.create_publisher(Image, '/stereo/left/image_raw',
                                           qos_profile_sensor_data)
     right = listener.node.create_publisher(Image, '/stereo/right/image_raw',
                                            qos_profile_sensor_data)
-    listener.wait_for(lambda: right.get_subscription_count() > 0 and
-                      left.get_subscription_count() > 0, 10.0, 'image subscribers')
-    time.sleep(0.5)
-    # Each bad pair three times; every kind is warned about once (throttled).
-    for t, kind in ((t0 + 1.0, 'contradicting P'), (t0 + 2.0, 'mono16'), (t0 + 3.0, 'short'),
-                    (t0 + 4.0, 'size')):
-        if kind == 'mono16':  # from now on the camera info is right
-            infos_r.publish(_info(t0 + 1.8, W, H, tx=-10.0, side='right'))
-        if kind == 'size':    # the camera info says 640x480
-            infos_l.publish(_info(t0 + 3.8))
-            infos_r.publish(_info(t0 + 3.8, tx=-160.0, side='right'))
-        for k in range(3):
-            ts = t + 0.25 * k
-            lmsg = _image(ts, W, H, encoding='mono16') if kind == 'mono16' else \
-                _image(ts, W, H, size=1000) if kind == 'short' else _image(ts, W, H)
+    pubs = (infos_l, infos_r, left, right)
+    listener.wait_for(lambda: all(p.get_subscription_count() > 0 for p in pubs), 10.0,
+                      'camera_info and image subscribers')
+
+    def pair(kind):
+        def send():
+            t = next(clock)
+            if kind == 'contradicting P':  # right P[3] > 0: a negative baseline
+                infos_l.publish(_info(t, W, H))
+                infos_r.publish(_info(t, W, H, tx=+10.0, side='right'))
+            elif kind == 'size':  # the camera info says 640x480
+                infos_l.publish(_info(t))
+                infos_r.publish(_info(t, tx=-160.0, side='right'))
+            else:  # the camera info is right
+                infos_l.publish(_info(t, W, H))
+                infos_r.publish(_info(t, W, H, tx=-10.0, side='right'))
+            lmsg = _image(t, W, H, encoding='mono16') if kind == 'mono16' else \
+                _image(t, W, H, size=1000) if kind == 'short' else _image(t, W, H)
             left.publish(lmsg)
-            right.publish(_image(ts, W, H, side='right'))
-            time.sleep(0.3)
-    expected = ['scan/upper: scan ignored: the scan has no ranges',
-                'all 1081 ranges are NaN', 'none of the 1081 ranges is finite',
-                'the scan has 500 ranges', "frame_id 'laser_nowhere' is not a site",
-                'stereo camera_info unusable: right P[3] = 10.0 gives a baseline',
-                "image encoding 'mono16' is not supported",
-                'image data has 1000 B',
-                'is 64x48 but camera_info says 640x480']
-    listener.wait_for(lambda: all(w in script.output() for w in expected), 15.0,
-                      'every warning:\n' + script.output()[-3000:])
+            right.publish(_image(t, W, H, side='right'))
+        return send
+
+    for words, kind in (('stereo camera_info unusable: right P[3] = 10.0 gives a baseline',
+                         'contradicting P'),
+                        ("image encoding 'mono16' is not supported", 'mono16'),
+                        ('image data has 1000 B', 'short'),
+                        ('is 64x48 but camera_info says 640x480', 'size')):
+        _until_logged(script, words, pair(kind))
+        expected.append(words)
     log = script.output()
     for words in expected:
         assert log.count(words) == 1, f'{words!r} warned {log.count(words)} times (throttled: 1)'
     assert 'Traceback' not in log
     assert script.proc.poll() is None, 'the estimator died'
-    for pub in (jpub, spub, infos_l, infos_r, left, right):
+    for pub in (jpub, spub) + pubs:
         listener.node.destroy_publisher(pub)
     # Still working: a good bag gives estimates again.
     listener.clear()
+    _, scans = _truth(BAGS / 'perception_left')
     _play(perception, BAGS / 'perception_left', 'after_bad_input')
-    assert len(listener.get('/truck/pose')) >= 5
+    _wait_for_estimates(perception, scans[0], 5)
 
 
 # --- live, with the simulator ----------------------------------------------------------------
@@ -285,17 +340,12 @@ def live(perception):
         assert rc in (0, 143), f'start_sim.sh ended with {rc}:\n{sim.output()[-3000:]}'
 
 
-def _since(listener, topic, t):
-    return [m for m in listener.get(topic) if stamp_s(m.header.stamp) >= t]
-
-
 def test_live_estimates_at_rate_and_latched_for_late_readers(live):
     listener = live['listener']
     listener.clear()
     listener.wait_for(lambda: listener.get('/clock'), 10.0, '/clock')
-    t0 = stamp_s(listener.get('/clock')[-1].clock)
-    listener.wait_for(lambda: stamp_s(listener.get('/clock')[-1].clock) > t0 + 4.0, 60.0,
-                      '4 s of sim time')
+    t0 = listener.sim_now()
+    listener.wait_sim(t0 + 4.0, '4 s of sim time')
     poses = _since(listener, '/truck/pose', t0 + 1.0)
     stamps = sorted(stamp_s(m.header.stamp) for m in poses)
     assert len(stamps) > 10
@@ -332,7 +382,7 @@ def test_live_stereo_sees_a_truck_in_front_and_publishes_points(live):
     request.pose.orientation.w, request.pose.orientation.z = math.cos(0.15), math.sin(0.15)
     answer = listener.call(SetTruckPose, '/mujoco_sim/set_truck_pose', request)
     assert answer.success, answer.message
-    t0 = stamp_s(listener.get('/clock')[-1].clock)
+    t0 = listener.sim_now()
     listener.wait_for(lambda: _since(listener, f'/{NODE}/stereo/pose', t0 + 0.5), 60.0,
                       'a stereo estimate of the moved truck:\n' + live['script'].output()[-2000:])
     m = _since(listener, f'/{NODE}/stereo/pose', t0 + 0.5)[-1]

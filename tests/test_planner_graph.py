@@ -5,18 +5,19 @@ user's own commands (scripts/learn.sh, scripts/plan_load.sh).
 """
 import json
 import math
-import os
+import re
 import signal
 import subprocess
 import time
 
+from excavator_common.timeutil import stamp_s, to_stamp
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_dmp_planner.demo import LOADING_GOAL, LOADING_START, preprocess
 from excavator_dmp_planner.demo_bag import read_demo
 from excavator_dmp_planner.synthetic_bag import demo_joints, write_bag
 from excavator_interfaces.msg import LoadGoal
 from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad
-from graph import fresh_domain, Listener, ROOT, ros_env, Script, stamp_s
+from graph import fresh_domain, Listener, ROOT, ros_env, Script
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -32,14 +33,13 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 def graph(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('planner')
     domain = fresh_domain()
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
     env = ros_env(domain)
     kin = ExcavatorKinematics()
     bag = ROOT / 'bags' / 'synthetic_load_left'  # shipped; see bags/README.md
     sim = Script(['start_sim.sh', '--no-stereo', '--no-lasers'], env, tmp / 'sim.log')
     planner = Script(['start_planner.sh', '--library', str(tmp / 'library')], env,
                      tmp / 'planner.log')
-    listener = Listener('planner_test')
+    listener = Listener('planner_test', domain)
     listener.record(Clock, '/clock', RELIABLE, keep=10)
     listener.record(JointState, '/joint_states', RELIABLE, keep=10)
     try:
@@ -121,42 +121,50 @@ def test_plan_from_the_current_joints(graph):
     assert np.allclose(pos0, graph['kin'].fk(joints), atol=1e-3)
 
 
+def _plan_on_goal(listener, pub, msg, age: float, shows, what: str) -> PlanLoad.Response:
+    """Publish the goal `msg` stamped `age` [s] of sim time before now and call plan_load on
+    the perceived goal, until the answer shows (`shows(res)`) that the planner planned on this
+    goal: the latched goal reaches the planner asynchronously. The stamp is renewed on each try,
+    so that how long a try takes in wall time does not age the goal."""
+    res = None
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
+        msg.header.stamp = to_stamp(listener.sim_now() - age)
+        pub.publish(msg)
+        res = _plan(listener, use_start=True, start=LOADING_START)
+        if shows(res):
+            return res
+    raise AssertionError(f'the planner never planned on {what}; last answer: {res.message}')
+
+
 def test_plan_to_the_perceived_goal_chooses_by_side(graph):
     listener = graph['listener']
     pub = listener.node.create_publisher(LoadGoal, '/truck/load_goal', LATCHED)
     # Sim time must be past 10 s to stamp a goal 10 s old.
-    listener.wait_for(lambda: stamp_s(listener.get('/clock')[-1].clock) > 11.0, 60.0, 't > 11 s')
-
-    def stamped(msg, t):
-        msg.header.stamp.sec = int(math.floor(t))
-        msg.header.stamp.nanosec = min(int(round((t - math.floor(t)) * 1e9)), 999999999)
-        return msg
-    now = stamp_s(listener.get('/clock')[-1].clock)
-    msg = LoadGoal(goal=np.array([1.5, 5.5, 4.4, 1.2]), side='left', bed_height=2.5)
-    msg.header.frame_id = 'base_link'
-    pub.publish(stamped(msg, now))
+    listener.wait_sim(11.0, 't > 11 s')
     listener.wait_for(lambda: pub.get_subscription_count() > 0, 10.0, 'the planner')
-    deadline_ok = None
-    for _ in range(40):  # the latched goal arrives asynchronously
-        res = _plan(listener, use_start=True, start=LOADING_START)
-        if res.success:
-            deadline_ok = res
-            break
-        time.sleep(0.05)
-    assert deadline_ok is not None, res.message
-    assert deadline_ok.primitive == 'load_left'
-    assert list(deadline_ok.goal) == pytest.approx([1.5, 5.5, 4.4, 1.2])
-    # An old goal is refused: stamp it 10 s in the past.
-    pub.publish(stamped(msg, now - 10.0))
-    time.sleep(0.3)
-    res = _plan(listener, use_start=True, start=LOADING_START)
-    assert not res.success and 'old' in res.message
+    left = [1.5, 5.5, 4.4, 1.2]
+    msg = LoadGoal(goal=np.array(left), side='left', bed_height=2.5)
+    msg.header.frame_id = 'base_link'
+    res = _plan_on_goal(listener, pub, msg, 0.0, lambda r: r.success, 'a fresh left goal')
+    assert res.primitive == 'load_left'
+    assert list(res.goal) == pytest.approx(left)
+    # An old goal is refused: stamped 10 s in the past. The answer gives the age, so the goal
+    # it was judged on is known: now minus the age is this goal's stamp, not the fresh one's.
+
+    def judged_this_old_goal(r) -> bool:
+        age = re.search(r'load goal is ([0-9.]+) s old', r.message)
+        return not r.success and age is not None and abs(
+            listener.sim_now() - float(age.group(1)) - stamp_s(msg.header.stamp)) < 1.0
+    res = _plan_on_goal(listener, pub, msg, 10.0, judged_this_old_goal, 'the goal 10 s old')
+    assert 'older than goal_max_age' in res.message
     # No primitive for the right side yet.
-    msg.side = 'right'
-    pub.publish(stamped(msg, stamp_s(listener.get('/clock')[-1].clock)))
-    time.sleep(0.3)
-    res = _plan(listener, use_start=True, start=LOADING_START)
-    assert not res.success and ('load_right' in res.message or 'old' in res.message)
+    right = [1.5, -5.5, 4.4, 1.2]
+    msg.side, msg.goal = 'right', np.array(right)
+    res = _plan_on_goal(listener, pub, msg, 0.0, lambda r: r.primitive == 'load_right',
+                        'the right goal')
+    assert not res.success and 'unknown primitive' in res.message, res.message
+    assert list(res.goal) == pytest.approx(right)
     listener.node.destroy_publisher(pub)
 
 

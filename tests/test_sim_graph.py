@@ -5,18 +5,21 @@ user gets); this pytest process listens from outside. Rates are measured in sim 
 """
 import math
 import os
+from pathlib import Path
 import signal
+import time
 
+from excavator_common.timeutil import stamp_s
 from excavator_interfaces.msg import Clearance, PayloadStatus
 from excavator_interfaces.srv import SetTruckPose
 from excavator_sim.scene import Scene, SceneConfig
 from excavator_sim.sensors import StereoRig
 from geometry_msgs.msg import PoseStamped
-from graph import fresh_domain, Listener, ros_env, Script, stamp_s
+from graph import fresh_domain, Listener, ros_env, Script
 import mujoco
 import numpy as np
 import pytest
-from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan
 from std_msgs.msg import Float64MultiArray
@@ -25,6 +28,9 @@ from std_srvs.srv import Trigger
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Best effort as the sensors publish, with a deep queue: this process keeps every message that
+# reaches it, so that rates are the simulator's, not how quickly this process takes them.
+SENSOR_DEEP = QoSProfile(depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
 TRUCK = (1.0, 6.0, 0.0)
 
 
@@ -32,25 +38,22 @@ TRUCK = (1.0, 6.0, 0.0)
 def sim(tmp_path_factory):
     domain = fresh_domain()
     env = ros_env(domain)
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
     log = tmp_path_factory.mktemp('sim') / 'start_sim.log'
     script = Script(['start_sim.sh', '-p', f'truck_pose:=[{TRUCK[0]}, {TRUCK[1]}, {TRUCK[2]}]'],
                     env, log)
-    listener = Listener()
+    listener = Listener('sim_test', domain)
     listener.record(Clock, '/clock', RELIABLE, keep=2000)
     listener.record(JointState, '/joint_states', RELIABLE, keep=4000)
-    listener.record(LaserScan, '/scan/upper', qos_profile_sensor_data, keep=800)
-    listener.record(LaserScan, '/scan/lower', qos_profile_sensor_data, keep=800)
-    listener.record(Image, '/stereo/left/image_raw', qos_profile_sensor_data, keep=4)
-    listener.record(Image, '/stereo/right/image_raw', qos_profile_sensor_data, keep=4)
-    listener.record(CameraInfo, '/stereo/left/camera_info', qos_profile_sensor_data, keep=200)
-    listener.record(CameraInfo, '/stereo/right/camera_info', qos_profile_sensor_data, keep=200)
+    listener.record(LaserScan, '/scan/upper', SENSOR_DEEP, keep=800)
+    listener.record(LaserScan, '/scan/lower', SENSOR_DEEP, keep=800)
+    listener.record(CameraInfo, '/stereo/left/camera_info', SENSOR_DEEP, keep=200)
+    listener.record(CameraInfo, '/stereo/right/camera_info', SENSOR_DEEP, keep=200)
     listener.record(PoseStamped, '/sim/truck_pose', LATCHED, keep=50)
     listener.record(PayloadStatus, '/sim/payload', RELIABLE, keep=50)
     listener.record(Clearance, '/sim/clearance', RELIABLE, keep=400)
     try:
-        listener.wait_for(lambda: len(listener.get('/stereo/right/image_raw')) > 0, 90.0,
-                          'the first stereo image (is the simulator starting?)\n'
+        listener.wait_for(lambda: len(listener.get('/stereo/right/camera_info')) > 0, 90.0,
+                          'the first stereo pair (is the simulator starting?)\n'
                           + script.output()[-3000:])
         yield script, listener
     finally:
@@ -59,19 +62,26 @@ def sim(tmp_path_factory):
         assert rc in (0, 143), f'start_sim.sh ended with {rc}:\n{script.output()[-3000:]}'
 
 
-def _sim_now(listener) -> float:
-    clocks = listener.get('/clock')
-    return stamp_s(clocks[-1].clock) if clocks else 0.0
-
-
 def _listen(listener, seconds: float) -> float:
     """Clear the buffers, then wait for `seconds` of sim time; return the start time."""
     listener.clear()
-    listener.wait_for(lambda: len(listener.get('/clock')) > 0, 10.0, '/clock')
-    start = _sim_now(listener)
-    listener.wait_for(lambda: _sim_now(listener) - start >= seconds, 10.0 * seconds + 30.0,
-                      f'{seconds} s of sim time')
+    # A hang guard: on a busy machine sim time waits for each stereo render (stereo_sync).
+    listener.wait_for(lambda: len(listener.get('/clock')) > 0, 60.0, '/clock')
+    start = listener.sim_now()
+    listener.wait_sim(start + seconds, f'{seconds} s of sim time')
     return start
+
+
+def _images(listener, on: bool) -> None:
+    """Record the stereo images, or stop. Only while a test needs them: 2 x 900 kB at 10 Hz
+    overflow this process's socket buffers on a busy machine, and camera_info, sent the same
+    way, would be lost with them (best effort), so rates are measured without them."""
+    for side in ('left', 'right'):
+        topic = f'/stereo/{side}/image_raw'
+        if on:
+            listener.record(Image, topic, SENSOR_DEEP, keep=4)
+        else:
+            listener.forget(topic)
 
 
 def _rate(msgs, stamp_of) -> float:
@@ -98,11 +108,19 @@ def test_topics_types_frames_and_rates(sim):
     for side in ('left', 'right'):
         infos = listener.get(f'/stereo/{side}/camera_info')
         rate = _rate(infos, header)
-        assert rate >= 5.0, f'{side} stereo at {rate:.1f} Hz of sim time'
+        # Every render state is rendered: sim time waits for the stereo process (stereo_sync).
+        assert rate == pytest.approx(10.0, rel=0.02), f'{side} stereo at {rate:.2f} Hz'
         assert infos[-1].header.frame_id == f'stereo_{side}_optical'
-        image = listener.get(f'/stereo/{side}/image_raw')[-1]
-        assert (image.width, image.height, image.encoding) == (640, 480, 'rgb8')
-        assert len(image.data) == 640 * 480 * 3
+    _images(listener, True)
+    try:
+        for side in ('left', 'right'):
+            listener.wait_for(lambda: listener.get(f'/stereo/{side}/image_raw'), 120.0,
+                              f'a {side} image')
+            image = listener.get(f'/stereo/{side}/image_raw')[-1]
+            assert (image.width, image.height, image.encoding) == (640, 480, 'rgb8')
+            assert len(image.data) == 640 * 480 * 3
+    finally:
+        _images(listener, False)
     truck = listener.get('/sim/truck_pose')[-1]
     assert truck.header.frame_id == 'base_link'
     assert (truck.pose.position.x, truck.pose.position.y) == pytest.approx(TRUCK[:2])
@@ -115,7 +133,7 @@ def test_topics_types_frames_and_rates(sim):
 def test_stamps_are_sim_time_and_consistent(sim):
     _, listener = sim
     _listen(listener, 1.0)
-    now = _sim_now(listener)
+    now = listener.sim_now()
     for topic in ('/joint_states', '/scan/upper', '/stereo/left/camera_info'):
         last = stamp_s(listener.get(topic)[-1].header.stamp)
         assert now - 1.0 < last <= now + 0.05, topic
@@ -184,7 +202,7 @@ def test_stereo_triangulates_a_truck_corner_where_the_truck_is(sim):
         math.sin(math.pi / 4)
     answer = listener.call(SetTruckPose, '/mujoco_sim/set_truck_pose', request)
     assert answer.success, answer.message
-    start = _sim_now(listener)
+    start = listener.sim_now()
 
     def pair():
         lefts = listener.get('/stereo/left/image_raw')
@@ -194,7 +212,12 @@ def test_stereo_triangulates_a_truck_corner_where_the_truck_is(sim):
             if t > start + 0.2 and t in rights:
                 return left, rights[t]
         return None
-    listener.wait_for(lambda: pair() is not None, 30.0, 'a stereo pair with the moved truck')
+    _images(listener, True)
+    try:
+        listener.wait_for(lambda: pair() is not None, 120.0,
+                          'a stereo pair with the moved truck')
+    finally:
+        _images(listener, False)
     left, right = pair()
     info_l = listener.get('/stereo/left/camera_info')[-1]
     info_r = listener.get('/stereo/right/camera_info')[-1]
@@ -273,3 +296,45 @@ def test_truck_poses_out_of_the_arena_are_refused(sim, x, y, z, words):
     _listen(listener, 0.3)
     truth = listener.get('/sim/truck_pose')[-1].pose.position
     assert (truth.x, truth.y) == pytest.approx(TRUCK[:2])
+
+
+def _child(script: Script, name: str) -> int:
+    """The pid of the script's child process whose command line holds `name` (from /proc)."""
+    pids = []
+    for entry in Path('/proc').iterdir():
+        try:
+            ppid = int((entry / 'stat').read_text().rsplit(')', 1)[1].split()[1])
+            cmdline = (entry / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == script.proc.pid and name in cmdline:
+            pids.append(int(entry.name))
+    assert len(pids) == 1, f'{name} among the children of start_sim.sh: {pids}'
+    return pids[0]
+
+
+def test_sim_time_waits_for_a_stalled_stereo_process_and_goes_on_with_it(sim):
+    """stereo_sync is a lockstep: while the stereo process is in the graph, sim time waits for
+    its render however long it takes. Here the renderer is stopped (SIGSTOP) for 4 s of wall
+    time, twice the 2 s after which the physics used to go on without it."""
+    script, listener = sim
+    stereo = _child(script, 'stereo_node')
+    listener.wait_sim(listener.sim_now() + 0.5, 'the stereo running')
+    os.kill(stereo, signal.SIGSTOP)
+    try:
+        stopped = listener.sim_now()
+        time.sleep(4.0)  # the wall time that the physics must wait through: what is tested
+        held = listener.sim_now()
+    finally:
+        os.kill(stereo, signal.SIGCONT)
+    listener.clear()
+    start = _listen(listener, 2.0)
+    infos = [m for m in listener.get('/stereo/left/camera_info')
+             if stamp_s(m.header.stamp) >= start]
+    print(f'\nstereo stopped for 4 s of wall time: sim time went on {held - stopped:.3f} s; '
+          f'then {len(infos)} stereo pairs in 2 s of sim time')
+    # At most the rest of one render period (0.1 s) passes before the physics waits, and what
+    # this process's /clock lagged behind when it stopped the renderer.
+    assert held - stopped <= 0.3
+    assert _rate(infos, lambda m: stamp_s(m.header.stamp)) == pytest.approx(10.0, rel=0.02)
+    assert 'going on without' not in script.output()

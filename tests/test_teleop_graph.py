@@ -12,12 +12,14 @@ import signal
 import subprocess
 import threading
 import time
+from typing import Callable
 
-from builtin_interfaces.msg import Time
+from excavator_common.timeutil import stamp_s
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_interfaces.msg import ControlStatus, TaskTrajectory
-from graph import fresh_domain, Listener, ROOT, ros_env, Script, stamp_s
+from graph import fresh_domain, Listener, ROOT, ros_env, Script
 import numpy as np
+from plans import cylindrical_plan, plan_msg
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -35,26 +37,9 @@ REPEAT = 0.04  # [s] auto-repeat period of a held key (25 Hz, a common terminal 
 def swing_plan(start, dphi: float, duration: float, stamp: float) -> TaskTrajectory:
     """A minimum-jerk swing by dphi [rad] about the swing axis from the pose start."""
     t = np.linspace(0.0, duration, int(duration * 50) + 1)
-    s = t / duration
-    f = 10 * s**3 - 15 * s**4 + 6 * s**5
-    fd = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration * dphi
-    fdd = (60 * s - 180 * s**2 + 120 * s**3) / duration**2 * dphi
-    r, phi = math.hypot(start[0], start[1]), math.atan2(start[1], start[0]) + dphi * f
-    c, sn = np.cos(phi), np.sin(phi)
-    zero, one = np.zeros_like(t), np.ones_like(t)
-    pos = np.stack([r * c, r * sn, start[2] * one, start[3] * one], 1)
-    vel = np.stack([-r * sn * fd, r * c * fd, zero, zero], 1)
-    acc = np.stack([-r * c * fd**2 - r * sn * fdd, -r * sn * fd**2 + r * c * fdd, zero, zero], 1)
-    msg = TaskTrajectory()
-    ns = int(round(stamp * 1e9))
-    msg.header.stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-    msg.header.frame_id = 'base_link'
-    msg.dims = ['x', 'y', 'z', 'q']
-    msg.time_from_start = t.tolist()
-    msg.positions = pos.ravel().tolist()
-    msg.velocities = vel.ravel().tolist()
-    msg.accelerations = acc.ravel().tolist()
-    return msg
+    phi = math.atan2(start[1], start[0])
+    pos, vel, acc = cylindrical_plan(t, start, phi_moves=[(0.0, duration, phi + dphi)])
+    return plan_msg(t, pos, vel, acc, stamp)
 
 
 class Terminal:
@@ -94,10 +79,15 @@ class Terminal:
     def type(self, keys: str) -> None:
         os.write(self.master, keys.encode())
 
-    def hold(self, key: str, seconds: float) -> None:
-        """Hold a key: the terminal repeats it every REPEAT seconds."""
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
+    def hold(self, key: str, until: Callable[[], bool], what: str,
+             timeout: float = 60.0) -> None:
+        """Hold a key until `until()`: the terminal repeats it every REPEAT s of wall time (a
+        terminal's auto-repeat runs on the wall clock); how long is decided by what the test
+        observes, never by the wall clock."""
+        deadline = time.monotonic() + timeout
+        while not until():
+            if time.monotonic() > deadline:
+                raise AssertionError(f'held {key!r} for {timeout:.0f} s without {what}')
             self.type(key)
             time.sleep(REPEAT)
 
@@ -125,12 +115,13 @@ class Terminal:
 
 
 class Graph:
-    def __init__(self, tmp, env):
-        self.env = env
+    def __init__(self, tmp, domain: int):
+        self.env = env = ros_env(domain)
         self.sim = Script(['start_sim.sh', '--no-stereo', '--no-lasers'], env,
                           tmp / 'start_sim.log')
         self.control = Script(['start_control.sh'], env, tmp / 'start_control.log')
-        self.listener = Listener('teleop_test')
+        self.term = None
+        self.listener = Listener('teleop_test', domain)
         lst = self.listener
         lst.record(Clock, '/clock', RELIABLE, keep=50)
         lst.record(JointState, '/joint_states', RELIABLE, keep=6000)
@@ -147,23 +138,22 @@ class Graph:
             self.commands.append(self.now())
 
     def now(self) -> float:
-        clocks = self.listener.get('/clock')
-        return stamp_s(clocks[-1].clock) if clocks else 0.0
+        return self.listener.sim_now()
 
     def joints(self, t0: float, t1: float = math.inf):
-        msgs = [m for m in self.listener.get('/joint_states')
-                if t0 <= stamp_s(m.header.stamp) <= t1]
-        return (np.array([stamp_s(m.header.stamp) for m in msgs]),
-                np.array([m.position for m in msgs]).reshape(-1, 4),
-                np.array([m.velocity for m in msgs]).reshape(-1, 4))
+        return self.listener.joints(t0, t1)
 
     def q(self) -> np.ndarray:
         return np.array(self.listener.get('/joint_states')[-1].position)
 
     def wait_sim(self, dt: float) -> None:
-        target = self.now() + dt
-        self.listener.wait_for(lambda: self.now() >= target, 3.0 * dt + 10.0,
-                               f'{dt:g} s of sim time')
+        self.listener.wait_sim(self.now() + dt, f'{dt:g} s of sim time')
+
+    def hold(self, key: str, sim_seconds: float) -> None:
+        """Hold a key on the terminal for `sim_seconds` of sim time."""
+        target = self.now() + sim_seconds
+        self.term.hold(key, lambda: self.now() >= target, f'{sim_seconds:g} s of sim time',
+                       timeout=10.0 * sim_seconds + 30.0)
 
     def states(self, since: float):
         return [m for m in self.listener.get('/control/status')
@@ -183,16 +173,13 @@ class Graph:
 
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
-    domain = fresh_domain()
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
-    env = ros_env(domain)
-    g = Graph(tmp_path_factory.mktemp('teleop'), env)
+    g = Graph(tmp_path_factory.mktemp('teleop'), fresh_domain())
     term = None
     try:
         g.listener.wait_for(lambda: g.listener.get('/joint_states'), 90.0,
                             'the first joint state' + g.logs())
         g.wait_state('holding', -1.0, 60.0)
-        term = Terminal(['--scale', '0.5'], env)
+        term = Terminal(['--scale', '0.5'], g.env)
         term.wait_for('control: holding', 60.0)
         term.wait_for('pivot', 30.0)
         g.term = term
@@ -222,7 +209,7 @@ def test_joint_keys_swing_and_the_deadman_holds(graph):
     # with the bucket this low would hit it at about 0.67 rad.
     t0 = graph.now()
     q0 = graph.q()
-    graph.term.hold('d', 1.5)                      # swing right, 0.5 x 1.0 rad/s
+    graph.hold('d', 1.5)                           # swing right, 0.5 x 1.0 rad/s
     graph.wait_state('teleop', t0)
     held = graph.wait_state('holding', t0 + 1.0)   # let go: the deadman, then at rest
     graph.wait_sim(0.5)
@@ -241,7 +228,7 @@ def test_task_keys_lift_the_pivot_straight_up(graph):
     graph.term.wait_for('task ', 5.0)
     t0 = graph.now()
     p0 = KIN.fk(graph.q())
-    graph.term.hold('w', 2.0)                      # z up, 0.5 x 1.0 m/s
+    graph.hold('w', 2.0)                           # z up, 0.5 x 1.0 m/s
     graph.wait_sim(1.5)
     p1 = KIN.fk(graph.q())
     print(f'\nz key for 2 s: pivot {np.round(p0[:3], 3)} -> {np.round(p1[:3], 3)} m, q '
@@ -256,12 +243,12 @@ def test_the_emergency_stop_key_holds_the_arm_against_more_keys(graph):
     graph.term.type('m')                           # joint mode
     graph.term.wait_for('joint ', 5.0)
     t0 = graph.now()
-    graph.term.hold('a', 1.5)                      # swing left (back towards 0)
+    graph.hold('a', 1.5)                           # swing left (back towards 0)
     _, _, qd = graph.joints(graph.now() - 0.3)
     assert np.abs(qd[:, 0]).max() > 0.05, 'the arm was not moving when the stop was pressed'
     graph.term.type('e')
     engaged = stamp_s(graph.wait_state('estop', t0, 10.0).header.stamp)
-    graph.term.hold('a', 2.5)                      # the person keeps pressing: nothing moves
+    graph.hold('a', 2.5)                           # the person keeps pressing: nothing moves
     graph.wait_sim(0.5)
     _, q, _ = graph.joints(engaged + 0.8)
     late = [t for t in graph.commands if t > engaged + 0.7]
@@ -277,14 +264,15 @@ def test_the_emergency_stop_key_holds_the_arm_against_more_keys(graph):
     graph.term.type('r')
     graph.wait_state('holding', engaged + 0.5, 10.0)
     q0 = graph.q()
-    graph.term.hold('a', 1.0)
+    graph.hold('a', 1.0)
     graph.wait_sim(0.5)
     assert graph.q()[0] - q0[0] > 0.05
 
 
 def test_plans_are_refused_while_the_operator_drives_and_the_operator_overrides_a_plan(graph):
-    # While a key is held, a plan from the current pose is refused.
-    held = threading.Thread(target=graph.term.hold, args=('d', 2.0))
+    # While a key is held (until the refusal is seen), a plan from the current pose is refused.
+    refusal = threading.Event()
+    held = threading.Thread(target=graph.term.hold, args=('d', refusal.is_set, 'the refusal'))
     held.start()
     try:
         graph.wait_sim(0.6)
@@ -293,6 +281,7 @@ def test_plans_are_refused_while_the_operator_drives_and_the_operator_overrides_
         refused = graph.wait_state('rejected', t0, 20.0)
         assert 'operator is driving' in refused.message, refused.message
     finally:
+        refusal.set()
         held.join()
     graph.wait_state('holding', graph.now(), 30.0)
     graph.wait_sim(0.5)
@@ -303,7 +292,8 @@ def test_plans_are_refused_while_the_operator_drives_and_the_operator_overrides_
     graph.wait_state('executing', t1, 20.0)
     graph.wait_sim(1.5)
     t2 = graph.now()
-    graph.term.hold('w', 0.5)                      # boom up
+    graph.term.hold('w', lambda: any(m.state == 'teleop' for m in graph.states(t2)),
+                    'control taking the keys')     # boom up, until control takes it over
     took = graph.wait_state('teleop', t2, 10.0)
     print(f'\noverride: {took.message}')
     assert 'aborting the trajectory' in took.message

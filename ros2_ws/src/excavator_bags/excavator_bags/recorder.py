@@ -22,7 +22,11 @@ Design (each point measured or checked in tests/test_bag_graph.py):
   --wall-time stamps with the system clock instead (for a graph without /clock).
 - QoS: each topic is subscribed to once it has a publisher, with the publishers' reliability
   (best effort if any publisher is) and durability (transient local only if all are), and a deep
-  queue (2000; 100 for images and point clouds) so that a busy moment loses nothing. The
+  queue (2000; 100 for images and point clouds) so that a busy moment loses nothing here. What
+  a reliable publisher's own history (its depth) cannot repair after a longer stall of this
+  process, DDS reports as lost: the table's `lost` column and a line under it say how many and
+  why (the simulator keeps 1000 for /clock, /joint_states and /sim/payload, 10 s at 100 Hz;
+  tests/test_bag_graph.py stalls the recorder 4 s of sim time and loses nothing). The
   publishers' profiles are written to offered_qos_profiles, which play_bag reads.
 - Markers: std_msgs/String on /demo/marker, reliable and volatile. The recorder publishes
   'start' once its own subscription matches and 'stop' on Ctrl-C/SIGTERM, and records both
@@ -244,8 +248,16 @@ class Recorder(Node):
                 return
             self.lost[topic] = self.lost.get(topic, 0) + info.total_count_change
             self._warn(f'lost {topic}', f'DDS reports {self.lost[topic]} messages of {topic} '
-                       'lost since the first one was recorded')
+                       f'lost since the first one was recorded: {self._why_lost()}')
         return callback
+
+    @staticmethod
+    def _why_lost() -> str:
+        """Why DDS could not deliver, in a sentence (discovery does not tell a subscriber the
+        publisher's history depth, so it cannot be named)."""
+        return ('the publisher keeps only its last few messages (its QoS history depth) for a '
+                'subscriber that falls behind, and this recorder was held up longer than that '
+                '(a busy machine?); a deeper publisher history keeps them')
 
     def _on_clock(self, data: bytes) -> None:
         try:
@@ -350,6 +362,11 @@ class Recorder(Node):
             lines.append(f'{topic:{width}s}  {self.types[topic]:{twidth}s}  '
                          f'{self.received[topic]:9d}  {self.written[topic]:9d}  '
                          f'{self.failed[topic]:6d}  {self.lost[topic]:5d}')
+        lost = {t: n for t, n in self.lost.items() if n}
+        if lost:
+            lines.append('lost: ' + ', '.join(f'{n} of {t}' for t, n in sorted(lost.items()))
+                         + ' were published but never delivered (DDS says so): '
+                         + self._why_lost())
         if self.backjumps:
             lines.append(f'sim time jumped back {self.backjumps} times (sim resets?): the '
                          'times in the bag jump back too')

@@ -13,10 +13,12 @@ mujoco_sim:
     ground_truth_rate: 10.0      # [Hz] /sim/truck_pose, /sim/payload
     clearance_rate: 50.0         # [Hz] /sim/clearance
     state_rate: 10.0             # [Hz] render state for the stereo process
+    # Lockstep waits (sim time stands still while they last):
     lockstep: true               # wait for the controller after each joint state while it commands
-    lockstep_timeout: 0.5        # [s] wall time before going on without a command
-    stereo_sync: true            # sim time waits for the stereo renderer on a slow machine
-    stereo_sync_timeout: 2.0     # [s] wall time before going on without it
+    lockstep_timeout: 2.0        # [s] wall time, only while a controller is in the graph: one
+                                 # that stops on purpose (e-stop, watchdog) does not say so
+    stereo_sync: true            # wait for each render as long as the stereo process is in the
+                                 # graph, however slow; no timeout (false: never wait)
     enable_lasers: true
     laser_names: [upper, lower]
     laser_rate: 40.0             # [Hz]

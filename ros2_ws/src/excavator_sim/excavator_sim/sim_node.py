@@ -12,7 +12,7 @@ import time
 from typing import List, Optional
 
 from excavator_common.params import declare, length_check, Param
-from excavator_common.qos import LATCHED, RELIABLE, SENSOR
+from excavator_common.qos import LATCHED, RELIABLE, reliable, SENSOR
 from excavator_common.spin import spin
 from excavator_common.timeutil import to_stamp
 from excavator_interfaces.msg import Clearance, PayloadStatus
@@ -27,6 +27,19 @@ from std_srvs.srv import Trigger
 
 from .scene import JOINT_NAMES, quat_to_yaw, Scene, SceneConfig, yaw_to_quat
 from .sensors import LaserConfig, PlanarLaser
+
+# What a recorder takes: reliable, with a history deep enough that a subscriber that falls
+# behind for a while (a recorder on a busy machine) is repaired instead of losing messages.
+# With the depth 10 of before, three 3 s stalls of record_demo lost 604 of 1713 /clock messages;
+# with 1000 (10 s at 100 Hz) none. Subscribers that want only the newest are not slowed by it.
+RECORDED = reliable(1000)
+COMMAND_TOPIC = 'effort_controller/commands'
+# The render state, and the stereo process's acknowledgements (stereo_sync). Reliable, newest
+# only: the sim waits for the render of the state it sent, so that state must arrive.
+STATE_TOPIC = 'mujoco_sim/state'
+STATE_QOS = reliable(1)
+ACK_TOPIC = 'mujoco_sim/stereo_ack'
+STEREO_PATIENCE_WARN = 10.0  # [s] of wall time waiting for one render before saying so
 
 
 class Schedule:
@@ -113,12 +126,14 @@ class SimNode(Node):
             Param('lockstep', True, 'while a controller is sending efforts, wait for its command '
                   'after each joint state, so that control sees the same delays in sim time '
                   'however fast the machine is'),
-            Param('lockstep_timeout', 0.5, 'wall time to wait for a command before going on',
-                  's', 0.001, 60.0),
+            Param('lockstep_timeout', 2.0, 'wall time to wait for a command from a controller '
+                  'that is still in the graph before going on without lockstep (a controller '
+                  'that stops on purpose, e.g. at an emergency stop, does not say so); one that '
+                  'has left the graph is not waited for', 's', 0.001, 60.0),
             Param('stereo_sync', True, 'hold sim time until the stereo process has rendered the '
-                  'last state, so that images keep their rate in sim time on a slow machine'),
-            Param('stereo_sync_timeout', 2.0, 'wall time to wait for the stereo process before '
-                  'going on without it', 's', 0.01, 60.0),
+                  'last state, so that images keep their rate in sim time on a slow machine; it '
+                  'is waited for as long as it is in the graph (false, also while running: '
+                  'never wait)'),
             Param('enable_lasers', True, 'cast and publish the planar lasers'),
             Param('laser_names', ['upper', 'lower'], 'lasers to publish: sites laser_<name> of '
                   'the model, topics scan/<name>'),
@@ -138,15 +153,13 @@ class SimNode(Node):
         self.rtf = p['real_time_factor']
         self.frame_id = p['frame_id']
         self.add_post_set_parameters_callback(self._on_params_applied)
-        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
-        self.joint_pub = self.create_publisher(JointState, 'joint_states', RELIABLE)
+        self.clock_pub = self.create_publisher(Clock, '/clock', RECORDED)
+        self.joint_pub = self.create_publisher(JointState, 'joint_states', RECORDED)
         self.truck_pub = self.create_publisher(PoseStamped, 'sim/truck_pose', LATCHED)
-        self.payload_pub = self.create_publisher(PayloadStatus, 'sim/payload', RELIABLE)
+        self.payload_pub = self.create_publisher(PayloadStatus, 'sim/payload', RECORDED)
         self.clearance_pub = self.create_publisher(Clearance, 'sim/clearance', RELIABLE)
-        self.state_pub = self.create_publisher(Float64MultiArray, 'mujoco_sim/state',
-                                               SENSOR)
-        self.create_subscription(Float64MultiArray, 'effort_controller/commands',
-                                 self._on_command, RELIABLE)
+        self.state_pub = self.create_publisher(Float64MultiArray, STATE_TOPIC, STATE_QOS)
+        self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command, RELIABLE)
         self.lockstep = p['lockstep']
         self.lockstep_timeout = p['lockstep_timeout']
         self._cmd_seq = 0            # valid commands received
@@ -154,12 +167,13 @@ class SimNode(Node):
         self._await_cmd = None       # _cmd_seq when the last joint state was sent
         self._lockstep_suspended = False  # after a timeout, until the next command
         self.stereo_sync = p['stereo_sync']
-        self.sync_timeout = p['stereo_sync_timeout']
         self.state_period = 1.0 / p['state_rate'] if p['state_rate'] > 0 else math.inf
         self._sent_state = None      # sim time of the last state sent to the stereo process
+        self._state_msg = None       # and that state, sent again while its render is awaited
         self._acked = -math.inf      # sim time of the last state it rendered
+        self._sync_epoch = 0         # counts resets: a wait from before one ends
         self._ack_cv = threading.Condition()
-        self.create_subscription(Float64, 'mujoco_sim/stereo_ack', self._on_ack, RELIABLE)
+        self.create_subscription(Float64, ACK_TOPIC, self._on_ack, RELIABLE)
         self.create_service(Trigger, 'mujoco_sim/reset', self._on_reset)
         self.create_service(SetTruckPose, 'mujoco_sim/set_truck_pose', self._on_set_truck)
         self.schedules = {
@@ -198,6 +212,12 @@ class SimNode(Node):
             elif change.name == 'command_timeout':
                 with self.lock:
                     self.scene.config.command_timeout = float(change.value)
+            elif change.name == 'stereo_sync':
+                with self._ack_cv:
+                    self.stereo_sync = bool(change.value)
+                    self._ack_cv.notify_all()
+            elif change.name == 'lockstep_timeout':
+                self.lockstep_timeout = float(change.value)
 
     # --- the physics thread ---------------------------------------------------------------------
     def _on_ack(self, msg: Float64) -> None:
@@ -206,40 +226,79 @@ class SimNode(Node):
             self._ack_cv.notify_all()
 
     def _wait_for_stereo(self, t: float) -> None:
-        """Before the next state is due, wait until the stereo process rendered the last one."""
+        """Before the next state is due, wait until the stereo process rendered the last one.
+
+        A lockstep wait: it lasts as long as the stereo process is in the graph (its ack
+        publisher is discovered), however slow it renders, so that images keep their rate in
+        sim time on any machine. It ends without the render when the process leaves the graph
+        (at once when it exits; after the DDS participant lease when it is killed) or when
+        stereo_sync is set false. The state goes reliably (STATE_QOS), so a render is never
+        waited for that the stereo process cannot know about.
+        """
         sent = self._sent_state
         if (not self.stereo_sync or sent is None
-                or t + self.scene.model.opt.timestep < sent + self.state_period - 1e-9
-                or self.count_publishers('mujoco_sim/stereo_ack') == 0):
+                or t + self.scene.model.opt.timestep < sent + self.state_period - 1e-9):
             return
-        deadline = time.monotonic() + self.sync_timeout
-        with self._ack_cv:
-            while self._acked < sent - 1e-9 and not self._stop.is_set():
-                left = deadline - time.monotonic()
-                if left <= 0.0:
-                    self._warn_throttled('stereo_sync', 'the stereo process did not render the '
-                                         f'state of t = {sent:.2f} s within '
-                                         f'{self.sync_timeout:.1f} s; going on without it')
-                    break
-                self._ack_cv.wait(min(left, 0.1))
         self._sent_state = None
+        since = resend = time.monotonic()
+        with self._ack_cv:
+            epoch = self._sync_epoch
+            while (self._acked < sent - 1e-9 and self.stereo_sync and epoch == self._sync_epoch
+                   and not self._stop.is_set()):
+                if time.monotonic() - resend > 1.0:
+                    # In case the state met the stereo process still matching: the renderer
+                    # takes a state it has already rendered as done, without a render.
+                    self._graph_call(self.state_pub.publish, self._state_msg)
+                    resend = time.monotonic()
+                if self._graph_call(self.count_publishers, ACK_TOPIC) == 0:
+                    if time.monotonic() - since > 0.5:  # not a start-up race: it is gone
+                        self._warn_throttled('stereo_gone', 'the stereo process has left the '
+                                             f'graph; going on without the render of t = '
+                                             f'{sent:.2f} s', period=10.0)
+                    return
+                waited = time.monotonic() - since
+                if waited > STEREO_PATIENCE_WARN:
+                    self._warn_throttled('stereo_slow', f'waiting {waited:.0f} s of wall time '
+                                         f'for the stereo process to render t = {sent:.2f} s; '
+                                         'it is still in the graph, so sim time waits (set '
+                                         'stereo_sync false to go on without it)', period=10.0)
+                self._ack_cv.wait(0.1)
+
+    @staticmethod
+    def _graph_call(fn, *args) -> int:
+        """fn(*args) from the physics thread; 0 once rclpy is shutting down (a SIGTERM ends the
+        context before this thread is stopped): the waits then end."""
+        try:
+            return fn(*args)
+        except Exception:  # noqa: BLE001 - rclpy's RCLError once the context is invalid
+            if rclpy.ok():
+                raise
+            return 0
 
     def _wait_for_command(self) -> None:
-        """Lockstep: wait for the controller's answer to the joint state just sent."""
+        """Lockstep: wait for the controller's answer to the joint state just sent.
+
+        The wait ends at once when no controller is left in the graph. For one that is there it
+        lasts lockstep_timeout of wall time: a controller that stops commanding on purpose (an
+        emergency stop, its watchdog, a brake hold) does not say so, and only the wall clock
+        tells it from a slow one. Then the physics runs free until the next command.
+        """
         seen, self._await_cmd = self._await_cmd, None
-        deadline = time.monotonic() + self.lockstep_timeout
+        start = time.monotonic()
         with self._cmd_cv:
             while self._cmd_seq == seen and not self._stop.is_set():
-                left = deadline - time.monotonic()
-                if left <= 0.0:
-                    # The controller stopped or lags: run free until its next command.
+                waited = time.monotonic() - start
+                gone = waited > 0.05 and self._graph_call(self.count_publishers,
+                                                          COMMAND_TOPIC) == 0
+                if gone or waited >= self.lockstep_timeout:
                     self._lockstep_suspended = True
-                    self._warn_throttled('lockstep', 'no effort command within '
-                                         f'{self.lockstep_timeout:.2f} s of wall time after a '
-                                         'joint state; running without lockstep until the next '
-                                         'command')
+                    if not gone:
+                        self._warn_throttled('lockstep', 'no effort command within '
+                                             f'{self.lockstep_timeout:.2f} s of wall time after '
+                                             'a joint state; running without lockstep until the '
+                                             'next command')
                     return
-                self._cmd_cv.wait(min(left, 0.05))
+                self._cmd_cv.wait(min(self.lockstep_timeout - waited, 0.05))
 
     def _run(self) -> None:
         wall0, sim0 = time.monotonic(), 0.0
@@ -294,9 +353,12 @@ class SimNode(Node):
             msg.header.frame_id = 'world'
             out.append((self.clearance_pub, msg))
         if s['state'].due(t):
-            self._sent_state = t
+            # Only a state that the stereo process subscribes to is waited for.
+            matched = self._graph_call(self.state_pub.get_subscription_count)
+            self._sent_state = t if matched else None
             msg = Float64MultiArray()
             msg.data = array.array('d', self.scene.state_vector().tobytes())
+            self._state_msg = msg
             out.append((self.state_pub, msg))
         return out
 
@@ -352,6 +414,10 @@ class SimNode(Node):
             for s in self.schedules.values():
                 s.restart()
             self._sent_state = None
+            with self._ack_cv:
+                self._acked = -math.inf  # sim time starts again: wait for the new renders
+                self._sync_epoch += 1
+                self._ack_cv.notify_all()
             if self.lasers:
                 self.lasers.schedule.restart()
         response.success = True

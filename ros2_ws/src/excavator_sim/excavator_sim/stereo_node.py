@@ -20,6 +20,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from .scene import Scene, SceneConfig
 from .sensors import StereoRig
+from .sim_node import ACK_TOPIC, STATE_QOS, STATE_TOPIC
 
 
 class StereoNode(Node):
@@ -46,9 +47,10 @@ class StereoNode(Node):
         self.pubs = {side: (self.create_publisher(Image, f'stereo/{side}/image_raw', qos),
                             self.create_publisher(CameraInfo, f'stereo/{side}/camera_info', qos))
                      for side in ('left', 'right')}
-        self.create_subscription(Float64MultiArray, 'mujoco_sim/state', self._on_state, qos)
-        # Tells the physics which state was rendered (or skipped), for its stereo_sync.
-        self.ack_pub = self.create_publisher(Float64, 'mujoco_sim/stereo_ack', 10)
+        self.create_subscription(Float64MultiArray, STATE_TOPIC, self._on_state, STATE_QOS)
+        # Tells the physics which state was rendered (or skipped, or failed), for its
+        # stereo_sync: the physics waits for this as long as this node is in the graph.
+        self.ack_pub = self.create_publisher(Float64, ACK_TOPIC, 10)
         self._thread = threading.Thread(target=self._render_loop, name='render', daemon=True)
         self._thread.start()
         self.get_logger().info(f'stereo {p["width"]}x{p["height"]} at up to {p["rate"]} Hz '
@@ -97,6 +99,10 @@ class StereoNode(Node):
                     break  # shutting down: the publishers are gone
                 self.get_logger().error(f'stereo render failed: {exc}',
                                         throttle_duration_sec=5.0)
+                try:  # done with this state, if without images: the physics must not wait
+                    self.ack_pub.publish(Float64(data=float(state[0])))
+                except Exception:  # noqa: BLE001 - a state without a time: nothing to ack
+                    pass
         if self.rig:  # the GL context belongs to this thread: free it here
             self.rig.close()
 
