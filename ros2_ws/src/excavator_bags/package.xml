@@ -13,6 +13,7 @@
   <exec_depend>std_msgs</exec_depend>
   <!-- rosbags (PyPI) reads and writes the bags; pinned in requirements.txt -->
   <exec_depend>python3-yaml</exec_depend>
+  <!-- pip only, pinned in requirements.txt (installed as the pinned wheel, not through rosdep): rosbags (rosbag2 reading and writing without rosbag2) -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

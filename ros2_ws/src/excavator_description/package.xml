@@ -8,6 +8,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <!-- pip only, pinned in requirements.txt (installed as the pinned wheel, not through rosdep): mujoco (the URDF generator reads the compiled MJCF) -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -19,6 +19,7 @@
   <!-- From pip (requirements.txt): opencv-python-headless (SGBM), open3d (RANSAC, ICP). -->
   <exec_depend>python3-opencv</exec_depend>
   <!-- The core tests make their data with the simulator's scene and sensors. -->
+  <!-- pip only, pinned in requirements.txt (installed as the pinned wheel, not through rosdep): mujoco (the truck model from the scene MJCF) -->
   <test_depend>excavator_sim</test_depend>
   <test_depend>python3-pytest</test_depend>
 

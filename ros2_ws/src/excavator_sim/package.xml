@@ -16,6 +16,9 @@
   <exec_depend>excavator_interfaces</exec_depend>
   <exec_depend>excavator_description</exec_depend>
   <exec_depend>excavator_common</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <!-- pip only, pinned in requirements.txt (installed as the pinned wheel, not through rosdep): mujoco (physics, lasers, rendering) -->
   <test_depend>python3-pytest</test_depend>
 
   <export>
