@@ -41,7 +41,8 @@ if [ "$want" != "$have" ]; then
   "$VENV/bin/python" -m pip install --progress-bar off -r "$ROOT/requirements.txt" \
     -r "$ROOT/requirements-test.txt" 2>&1 | tee "$VENV/pip-install.log" \
     | { grep --line-buffered -E '^(Collecting|Installing collected|Successfully|ERROR)' || true; } \
-    | cut -c1-99 || { log "pip install failed; the whole log is in $VENV/pip-install.log"; exit 1; }
+    | sed -u 's/^\(.\{99\}\).*/\1/' \
+    || { log "pip install failed; the whole log is in $VENV/pip-install.log"; exit 1; }
   # The wheels' exported CMake files name the include paths of the machine that built them.
   # Point them at this interpreter's and numpy's, so that rosidl's Python generator builds.
   pyinc="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
