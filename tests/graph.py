@@ -122,7 +122,6 @@ class Listener:
         self.thread.start()
         self.lock = threading.Lock()
         self.messages: Dict[str, list] = {}
-        self.subscriptions: Dict[str, object] = {}
 
     def record(self, msg_type, topic: str, qos, keep: Optional[int] = None,
                raw: bool = False) -> None:
@@ -134,15 +133,8 @@ class Listener:
                 if keep and len(box) > keep:
                     del box[0]
         self.messages.setdefault(topic, [])
-        self.forget(topic)
-        self.subscriptions[topic] = self.node.create_subscription(msg_type, topic, callback, qos,
-                                                                  raw=raw)
-
-    def forget(self, topic: str) -> None:
-        """Stop recording a topic (what was kept stays until clear())."""
-        sub = self.subscriptions.pop(topic, None)
-        if sub is not None:
-            self.node.destroy_subscription(sub)
+        # (Never destroyed while the executor spins: rclpy's executor thread can die of it.)
+        self.node.create_subscription(msg_type, topic, callback, qos, raw=raw)
 
     def get(self, topic: str) -> list:
         with self.lock:

@@ -84,7 +84,7 @@ class Graph:
         future = self.action.send_goal_async(
             goal, feedback_callback=(lambda m: feedback.append(m.feedback))
             if feedback is not None else None)
-        self.wait_for(future.done, 30.0, 'the goal to be answered')
+        self.wait_for(future.done, 120.0, 'the goal to be answered')
         handle = future.result()
         assert handle.accepted, 'the goal was not accepted'
         return handle, handle.get_result_async()
@@ -188,7 +188,7 @@ def test_a_cancel_mid_swing_stops_the_arm_and_the_brakes_hold(graph):
         return len(t) > 1 and abs(qd[-1, 0]) >= SWINGING and abs(q[-1, 0] - q[0, 0]) >= SWUNG
     graph.wait_for(swinging, 300.0, f'the load to swing {SWUNG} rad at {SWINGING} rad/s')
     seen = lst.sim_now()
-    graph.wait_for(handle.cancel_goal_async().done, 30.0, 'the cancel to be answered')
+    graph.wait_for(handle.cancel_goal_async().done, 120.0, 'the cancel to be answered')
     res = graph.result(future, 10.0, 'the canceled goal')
     assert res.status == GoalStatus.STATUS_CANCELED, res.result.message
     assert res.result.error_code == LoadTruck.Result.ERROR_CANCELED

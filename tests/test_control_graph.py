@@ -103,7 +103,7 @@ class Graph:
         """Until sim time is at sim_t and the joint states up to it are here too (/clock and
         /joint_states reach this process separately)."""
         self.listener.wait_sim(sim_t, what)
-        self.listener.wait_for(lambda: self.joints(sim_t - 0.011).size > 0, 30.0,
+        self.listener.wait_for(lambda: self.joints(sim_t - 0.011)[0].size > 0, 30.0,
                                f'the joint states up to {sim_t:.2f} s ({what})')
 
     def joints(self, t0: float, t1: float = math.inf):

@@ -3,6 +3,7 @@
 One simulator runs for the whole module (real-time factor 1, so that the stereo rate is the one a
 user gets); this pytest process listens from outside. Rates are measured in sim time.
 """
+import contextlib
 import math
 import os
 from pathlib import Path
@@ -55,7 +56,7 @@ def sim(tmp_path_factory):
         listener.wait_for(lambda: len(listener.get('/stereo/right/camera_info')) > 0, 90.0,
                           'the first stereo pair (is the simulator starting?)\n'
                           + script.output()[-3000:])
-        yield script, listener
+        yield script, listener, domain
     finally:
         listener.close()
         rc = script.stop(signal.SIGTERM)
@@ -72,16 +73,19 @@ def _listen(listener, seconds: float) -> float:
     return start
 
 
-def _images(listener, on: bool) -> None:
-    """Record the stereo images, or stop. Only while a test needs them: 2 x 900 kB at 10 Hz
-    overflow this process's socket buffers on a busy machine, and camera_info, sent the same
-    way, would be lost with them (best effort), so rates are measured without them."""
-    for side in ('left', 'right'):
-        topic = f'/stereo/{side}/image_raw'
-        if on:
-            listener.record(Image, topic, SENSOR_DEEP, keep=4)
-        else:
-            listener.forget(topic)
+@contextlib.contextmanager
+def _images(domain: int):
+    """A listener of its own that records the stereo images, for as long as a test needs them:
+    2 x 900 kB at 10 Hz overflow a process's socket buffers on a busy machine, and camera_info,
+    sent the same way, would be lost with them (best effort), so rates are measured without
+    them. (A listener closed, not a subscription destroyed while its executor spins.)"""
+    images = Listener('sim_test_images', domain)
+    try:
+        for side in ('left', 'right'):
+            images.record(Image, f'/stereo/{side}/image_raw', SENSOR_DEEP, keep=4)
+        yield images
+    finally:
+        images.close()
 
 
 def _rate(msgs, stamp_of) -> float:
@@ -91,7 +95,7 @@ def _rate(msgs, stamp_of) -> float:
 
 
 def test_topics_types_frames_and_rates(sim):
-    _, listener = sim
+    _, listener, domain = sim
     _listen(listener, 6.0)
     header = (lambda m: stamp_s(m.header.stamp))
     assert _rate(listener.get('/clock'), lambda m: stamp_s(m.clock)) == pytest.approx(100, 0.02)
@@ -111,16 +115,13 @@ def test_topics_types_frames_and_rates(sim):
         # Every render state is rendered: sim time waits for the stereo process (stereo_sync).
         assert rate == pytest.approx(10.0, rel=0.02), f'{side} stereo at {rate:.2f} Hz'
         assert infos[-1].header.frame_id == f'stereo_{side}_optical'
-    _images(listener, True)
-    try:
+    with _images(domain) as images:
         for side in ('left', 'right'):
-            listener.wait_for(lambda: listener.get(f'/stereo/{side}/image_raw'), 120.0,
-                              f'a {side} image')
-            image = listener.get(f'/stereo/{side}/image_raw')[-1]
+            images.wait_for(lambda: images.get(f'/stereo/{side}/image_raw'), 120.0,
+                            f'a {side} image')
+            image = images.get(f'/stereo/{side}/image_raw')[-1]
             assert (image.width, image.height, image.encoding) == (640, 480, 'rgb8')
             assert len(image.data) == 640 * 480 * 3
-    finally:
-        _images(listener, False)
     truck = listener.get('/sim/truck_pose')[-1]
     assert truck.header.frame_id == 'base_link'
     assert (truck.pose.position.x, truck.pose.position.y) == pytest.approx(TRUCK[:2])
@@ -131,7 +132,7 @@ def test_topics_types_frames_and_rates(sim):
 
 
 def test_stamps_are_sim_time_and_consistent(sim):
-    _, listener = sim
+    _, listener, _ = sim
     _listen(listener, 1.0)
     now = listener.sim_now()
     for topic in ('/joint_states', '/scan/upper', '/stereo/left/camera_info'):
@@ -140,7 +141,7 @@ def test_stamps_are_sim_time_and_consistent(sim):
 
 
 def test_camera_info_is_consistent(sim):
-    _, listener = sim
+    _, listener, _ = sim
     left = listener.get('/stereo/left/camera_info')[-1]
     right = listener.get('/stereo/right/camera_info')[-1]
     assert list(left.k) == list(right.k)
@@ -161,7 +162,7 @@ def _laser_points_world(scan: LaserScan, site_pos, site_rot) -> np.ndarray:
 
 def test_laser_ranges_agree_with_the_true_truck_pose(sim):
     """Echoes on the truck lie on its outer wall facing the machine, within the 1 cm noise."""
-    _, listener = sim
+    _, listener, _ = sim
     joints = listener.get('/joint_states')[-1]
     truth = listener.get('/sim/truck_pose')[-1].pose
     yaw = 2 * math.atan2(truth.orientation.z, truth.orientation.w)
@@ -195,7 +196,7 @@ def _red_near_corner(image: Image):
 
 def test_stereo_triangulates_a_truck_corner_where_the_truck_is(sim):
     """Put the truck ahead of the cameras, turned 90 deg; triangulate its near top corner."""
-    _, listener = sim
+    _, listener, domain = sim
     request = SetTruckPose.Request()
     request.pose.position.x = 10.0
     request.pose.orientation.w, request.pose.orientation.z = math.cos(math.pi / 4), \
@@ -205,20 +206,16 @@ def test_stereo_triangulates_a_truck_corner_where_the_truck_is(sim):
     start = listener.sim_now()
 
     def pair():
-        lefts = listener.get('/stereo/left/image_raw')
-        rights = {stamp_s(m.header.stamp): m for m in listener.get('/stereo/right/image_raw')}
+        lefts = images.get('/stereo/left/image_raw')
+        rights = {stamp_s(m.header.stamp): m for m in images.get('/stereo/right/image_raw')}
         for left in reversed(lefts):
             t = stamp_s(left.header.stamp)
             if t > start + 0.2 and t in rights:
                 return left, rights[t]
         return None
-    _images(listener, True)
-    try:
-        listener.wait_for(lambda: pair() is not None, 120.0,
-                          'a stereo pair with the moved truck')
-    finally:
-        _images(listener, False)
-    left, right = pair()
+    with _images(domain) as images:
+        images.wait_for(lambda: pair() is not None, 120.0, 'a stereo pair with the moved truck')
+        left, right = pair()
     info_l = listener.get('/stereo/left/camera_info')[-1]
     info_r = listener.get('/stereo/right/camera_info')[-1]
     fx, fy, cx, cy = info_l.k[0], info_l.k[4], info_l.k[2], info_l.k[5]
@@ -246,7 +243,7 @@ def test_stereo_triangulates_a_truck_corner_where_the_truck_is(sim):
 
 def test_no_commands_hold_the_pose(sim):
     """No effort commands: the brakes hold, the pivot drifts < 1 cm in 10 s of sim time."""
-    _, listener = sim
+    _, listener, _ = sim
     listener.call(Trigger, '/mujoco_sim/reset', Trigger.Request())
     _listen(listener, 0.5)
     model = Scene(SceneConfig(n_particles=0, settle_time=0.0))
@@ -264,7 +261,7 @@ def test_no_commands_hold_the_pose(sim):
 
 
 def test_bad_commands_are_refused_and_the_sim_keeps_running(sim):
-    script, listener = sim
+    script, listener, _ = sim
     pub = listener.node.create_publisher(Float64MultiArray, '/effort_controller/commands',
                                          RELIABLE)
     listener.wait_for(lambda: pub.get_subscription_count() > 0, 10.0, 'the command subscriber')
@@ -286,7 +283,7 @@ def test_bad_commands_are_refused_and_the_sim_keeps_running(sim):
     (1.0, 6.0, 0.5, 'ground'),
 ])
 def test_truck_poses_out_of_the_arena_are_refused(sim, x, y, z, words):
-    _, listener = sim
+    _, listener, _ = sim
     request = SetTruckPose.Request()
     request.pose.position.x, request.pose.position.y, request.pose.position.z = x, y, z
     request.pose.orientation.w = 1.0
@@ -317,7 +314,7 @@ def test_sim_time_waits_for_a_stalled_stereo_process_and_goes_on_with_it(sim):
     """stereo_sync is a lockstep: while the stereo process is in the graph, sim time waits for
     its render however long it takes. Here the renderer is stopped (SIGSTOP) for 4 s of wall
     time, twice the 2 s after which the physics used to go on without it."""
-    script, listener = sim
+    script, listener, _ = sim
     stereo = _child(script, 'stereo_node')
     listener.wait_sim(listener.sim_now() + 0.5, 'the stereo running')
     os.kill(stereo, signal.SIGSTOP)

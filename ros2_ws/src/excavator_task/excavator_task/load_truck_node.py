@@ -45,6 +45,9 @@ CONTROL_STATES = {getattr(ControlStatus, name.upper()): name for name in (
 TERMINAL = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED, GoalStatus.STATUS_CANCELED)
 
 
+DISCOVERY_WAIT = 30.0  # [s] of wall time for a peer's service to be discovered
+
+
 class LoadTruckNode(Node):
     """Serves excavator/load_truck with a LoadSequence per goal."""
 
@@ -158,7 +161,9 @@ class LoadTruckNode(Node):
         return result
 
     async def _primitive_problem(self, primitive: str) -> Optional[str]:
-        if not self.list_client.service_is_ready():
+        # Discovery of a planner that just started may still be on its way: wait for it (wall
+        # time, once per goal) rather than refuse a goal for how fast the graph came up.
+        if not self.list_client.wait_for_service(timeout_sec=DISCOVERY_WAIT):
             return ('the planner is not available (dmp_planner/list_primitives): cannot check '
                     f'the primitive {primitive!r}')
         answer = await self.list_client.call_async(ListPrimitives.Request())

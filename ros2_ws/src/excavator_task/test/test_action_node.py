@@ -12,6 +12,7 @@ import time
 
 from action_msgs.msg import GoalStatus
 from excavator_interfaces.action import LoadTruck
+from excavator_task import load_truck_node
 from excavator_task.load_truck_node import LoadTruckNode
 import pytest
 import rclpy
@@ -104,7 +105,9 @@ def test_rclpy_actions_work_with_the_wheels(ros):
     (LoadTruck.Goal(passes=1, primitive='load_up'), LoadTruck.Result.ERROR_INVALID_GOAL,
      'the planner is not available'),
 ])
-def test_the_node_refuses_bad_goals_with_a_reason(ros, goal, code, words):
+def test_the_node_refuses_bad_goals_with_a_reason(ros, goal, code, words, monkeypatch):
+    # No planner runs here: waiting the whole discovery time for it would only slow the test.
+    monkeypatch.setattr(load_truck_node, 'DISCOVERY_WAIT', 0.5)
     ros(LoadTruckNode())
     client = ActionClient(ros(Node('client')), LoadTruck, 'excavator/load_truck')
     assert client.wait_for_server(timeout_sec=WALL)
