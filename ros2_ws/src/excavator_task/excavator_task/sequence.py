@@ -312,8 +312,12 @@ class LoadSequence:
         self._deadline = now + self.config.motion_timeout
         if self.feedback.phase == LOAD:
             self._t_pass = now
-            self._say(f'planning the load ({self.primitive or "primitive by the side"})')
-            self._out.append(Plan('load', primitive=self.primitive))
+            # The goal and side this pass saw go to the planner explicitly, so that the plan
+            # does not depend on whether the planner's own subscription has the goal yet.
+            side, goal = self._used
+            primitive = self.primitive or f'load_{side}'
+            self._say(f'planning the load ({primitive})')
+            self._out.append(Plan('load', primitive=primitive, use_goal=True, goal=list(goal)))
         else:
             side = return_side(self.result.primitive, self._used[0])
             goal = [float(v) for v in self._home[:3]] + [self.config.return_pitch]

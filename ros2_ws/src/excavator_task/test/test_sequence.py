@@ -136,7 +136,8 @@ def test_passes_run_every_phase_in_order():
     assert w.phases[-1] == 'load' and w.requests == [seq.SetPayload(1600.0)]
     w.payload()
     plan = w.last(seq.Plan)
-    assert plan == seq.Plan('load', primitive='')
+    # The goal and side this pass saw go to the planner: no race with its own subscription.
+    assert plan == seq.Plan('load', primitive='load_left', use_goal=True, goal=list(GOAL))
     w.planned()
     assert fb.phase_name == 'load' and w.run.result.primitive == 'load_left'
     # Statuses about other plans change nothing but the feedback's error.
