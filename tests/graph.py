@@ -15,6 +15,7 @@ import tempfile
 import threading
 import time
 from typing import Callable, Dict, List, Optional
+import uuid
 
 from excavator_common.timeutil import stamp_s
 import numpy as np
@@ -25,6 +26,9 @@ from rclpy.node import Node
 
 ROOT = Path(__file__).resolve().parent.parent
 DOMAINS = range(1, 102)  # Linux: ids above 101 reach into the ephemeral ports (Fast DDS)
+# Never handed out: scripts/env.sh's default, which a user's shell and its nodes are on.
+AMBIENT = {42, int(os.environ.get('ROS_DOMAIN_ID', '42') or 42)}
+RUN_MARK = 'EXCAVATOR_TEST_RUN'  # in the environment of what a test starts (ros_env)
 _LOCKS = Path(tempfile.gettempdir()) / 'excavator_test_domains'
 _held: Dict[int, object] = {}
 
@@ -40,7 +44,7 @@ def fresh_domain() -> int:
     first = (os.getpid() * 7) % len(DOMAINS)
     for k in range(len(DOMAINS)):
         domain = DOMAINS[(first + k) % len(DOMAINS)]
-        if domain in _held:
+        if domain in _held or domain in AMBIENT:
             continue
         f = open(_LOCKS / f'{domain}.lock', 'w')
         try:
@@ -81,10 +85,10 @@ class Script:
         return self.proc.returncode
 
 
-def processes_on(domain: int) -> List[int]:
-    """The pids of the processes that run on a ROS domain (ROS_DOMAIN_ID in their environment):
-    with a domain of this test's own (fresh_domain), exactly the processes it started."""
-    mine = f'ROS_DOMAIN_ID={domain}'.encode()
+def processes_of(env: Dict[str, str]) -> List[int]:
+    """The pids of the processes started with `env` (from ros_env) and their descendants: they
+    carry its RUN_MARK value in their environment, which no other process has."""
+    mine = f'{RUN_MARK}={env[RUN_MARK]}'.encode()
     pids = []
     for entry in Path('/proc').iterdir():
         if not entry.name.isdigit() or int(entry.name) == os.getpid():
@@ -99,9 +103,12 @@ def processes_on(domain: int) -> List[int]:
 
 
 def ros_env(domain: int) -> Dict[str, str]:
+    """The environment for the scripts a test starts on `domain`, marked (RUN_MARK) so that
+    processes_of finds exactly them and what they start."""
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env[RUN_MARK] = f'{os.getpid()}-{domain}-{uuid.uuid4().hex}'
     return env
 
 

@@ -182,10 +182,12 @@ def test_round_trip_matches_the_wire(recorded):
     stamps = [_stamp_ns(m.data) for m in joints]
     _contiguous(stamps)
     # Timestamps are sim time: each /clock message is stamped with its own value, and a joint
-    # state is stamped with the sim time at which the recorder took it (before the stall: what
-    # was held up in it was taken late, and is stamped so).
+    # state is stamped with the sim time at which the recorder took it: from its first /clock
+    # (what came before is held and written with that time) to the stall (what was held up in
+    # it was taken late, and is stamped so).
     assert all(m.timestamp == clock_stamp_ns(m.data) for m in clocks)
-    lag = sorted(abs(m.timestamp - s) for m, s in zip(joints, stamps) if s < held)
+    first = clocks[0].timestamp
+    lag = sorted(abs(m.timestamp - s) for m, s in zip(joints, stamps) if first <= s < held)
     assert len(lag) > 100 and lag[len(lag) // 2] < 100_000_000
     # Byte for byte what this process got over DDS, over the window both saw.
     wire = {_stamp_ns(m): m for m in wire_joints}

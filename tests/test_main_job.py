@@ -14,12 +14,11 @@ import subprocess
 import time
 
 from excavator_bringup.metrics import Thresholds
-from graph import fresh_domain, processes_on, ROOT, ros_env
+from graph import fresh_domain, processes_of, ROOT, ros_env
 
 
 def test_run_demo_runs_one_load_and_cleans_up(tmp_path):
-    domain = fresh_domain()
-    env = ros_env(domain)
+    env = ros_env(fresh_domain())
     out = tmp_path / 'demo'
     wall0 = time.monotonic()
     # The timeout only ends a hung job: on a busy machine sim time waits for the stereo renders
@@ -29,8 +28,8 @@ def test_run_demo_runs_one_load_and_cleans_up(tmp_path):
                                '--library', str(tmp_path / 'library')],
                               env=env, capture_output=True, text=True, timeout=1800)
     finally:
-        # Every process on the job's own domain is the job's: what outlives it is left over.
-        left = [(pid, _cmdline(pid)) for pid in processes_on(domain)]
+        # The job's processes carry the mark of its environment: what outlives it is left over.
+        left = [(pid, _cmdline(pid)) for pid in processes_of(env)]
         for pid, _ in left:
             try:
                 os.kill(pid, signal.SIGKILL)

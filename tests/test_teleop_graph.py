@@ -298,7 +298,11 @@ def test_plans_are_refused_while_the_operator_drives_and_the_operator_overrides_
     print(f'\noverride: {took.message}')
     assert 'aborting the trajectory' in took.message
     graph.wait_state('holding', t2, 30.0)
-    late = [m for m in graph.states(t2) if m.state in ('executing', 'done')
+    # Nothing of the plan after control said it took over (before that, its 10 Hz 'executing'
+    # may be stamped after t2: this process's /clock is behind control's).
+    took_at = stamp_s(took.header.stamp)
+    late = [m for m in graph.states(took_at) if m.state in ('executing', 'done')
+            and stamp_s(m.header.stamp) > took_at
             and abs(stamp_s(m.trajectory_stamp) - stamp) < 1e-6]
     assert not late, 'the aborted plan went on'
 
