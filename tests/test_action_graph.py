@@ -12,8 +12,10 @@ test_control_graph.py).
 """
 import math
 import threading
+import uuid
 
 from action_msgs.msg import GoalStatus
+from excavator_common.spin import in_executor
 from excavator_common.timeutil import stamp_s
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_interfaces.action import LoadTruck
@@ -27,6 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from unique_identifier_msgs.msg import UUID
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST)
@@ -38,6 +41,7 @@ COMMAND_TIMEOUT = 0.2  # [s] the simulator's (sim.yaml): no command for this lon
 STOP_TIME = 0.5        # [s] control's estop_stop_time: the longest damping to rest
 SWINGING = 0.15        # [rad/s] the test cancels mid-swing: swinging at least this fast,
 SWUNG = 0.4            # [rad] this far from where the load began (the truck is ~80 deg away)
+FEEDBACK_TOPIC = '/excavator/load_truck/_action/feedback'
 
 
 class Graph:
@@ -55,6 +59,9 @@ class Graph:
         lst.record(Clock, '/clock', RELIABLE, keep=200)
         lst.record(JointState, '/joint_states', RELIABLE, keep=6000)
         lst.record(ControlStatus, '/control/status', LATCHED, keep=3000)
+        # The feedback as the server published it: rclpy's client drops what comes after the
+        # result (it forgets the goal's callback then), and the two travel apart.
+        lst.record(LoadTruck.Impl.FeedbackMessage, FEEDBACK_TOPIC, RELIABLE, keep=3000)
         self.lock = threading.Lock()
         self.commands = []  # sim time at receipt [s]
         lst.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
@@ -79,15 +86,26 @@ class Graph:
         except AssertionError as exc:
             raise AssertionError(f'{exc}{self.logs()}') from None
 
-    def send(self, goal: LoadTruck.Goal, feedback: list = None):
-        """Send a goal; returns its handle (accepted) and the future of its result."""
-        future = self.action.send_goal_async(
-            goal, feedback_callback=(lambda m: feedback.append(m.feedback))
-            if feedback is not None else None)
+    def send(self, goal: LoadTruck.Goal):
+        """Send a goal; returns its handle (accepted), the future of its result, and a function
+        that gives the feedback published for it so far. The requests go from the listener's
+        executor thread (in_executor): from this thread rclpy's client may drop the answer."""
+        goal_id = UUID(uuid=list(uuid.uuid4().bytes))
+        node = self.listener.node
+        future = in_executor(node, self.action.send_goal_async, goal, goal_uuid=goal_id)
         self.wait_for(future.done, 120.0, 'the goal to be answered')
         handle = future.result()
         assert handle.accepted, 'the goal was not accepted'
-        return handle, handle.get_result_async()
+        key = bytes(goal_id.uuid)
+
+        def feedback() -> list:
+            return [m.feedback for m in self.listener.get(FEEDBACK_TOPIC)
+                    if bytes(m.goal_id.uuid) == key]
+        return handle, in_executor(node, handle.get_result_async), feedback
+
+    def cancel(self, handle) -> None:
+        done = in_executor(self.listener.node, handle.cancel_goal_async)
+        self.wait_for(done.done, 120.0, 'the cancel to be answered')
 
     def result(self, future, sim_bound: float, what: str):
         """Wait for a result within sim_bound [s] of sim time (and ten times that of wall)."""
@@ -125,7 +143,7 @@ def test_goals_are_refused_with_a_reason(graph):
              'give passes > 0, or target_mass_kg > 0'),
             (LoadTruck.Goal(passes=1, primitive='load_up'), LoadTruck.Result.ERROR_INVALID_GOAL,
              "unknown primitive 'load_up'")):
-        _, future = graph.send(goal)
+        _, future, _ = graph.send(goal)
         res = graph.result(future, 10.0, 'a refusal')
         assert res.status == GoalStatus.STATUS_ABORTED, res
         assert res.result.error_code == code and not res.result.success
@@ -133,11 +151,11 @@ def test_goals_are_refused_with_a_reason(graph):
 
 
 def test_a_whole_load_with_feedback_in_every_phase(graph):
-    feedback = []
-    _, future = graph.send(LoadTruck.Goal(passes=1), feedback)
+    _, future, published = graph.send(LoadTruck.Goal(passes=1))
     # A second goal while the first runs is refused: busy.
-    graph.wait_for(lambda: any(f.phase == Fb.PHASE_LOAD for f in feedback), 120.0, 'the load')
-    _, second = graph.send(LoadTruck.Goal(passes=1))
+    graph.wait_for(lambda: any(f.phase == Fb.PHASE_LOAD for f in published()), 120.0,
+                   'the load')
+    _, second, _ = graph.send(LoadTruck.Goal(passes=1))
     busy = graph.result(second, 10.0, 'the busy refusal')
     assert busy.status == GoalStatus.STATUS_ABORTED
     assert busy.result.error_code == LoadTruck.Result.ERROR_BUSY
@@ -154,7 +172,11 @@ def test_a_whole_load_with_feedback_in_every_phase(graph):
     assert len(r.cycle_times) == 1 and 5.0 < r.cycle_times[0] < 20.0
     assert 0.0 < r.load_times[0] < r.cycle_times[0]
     assert 0.0 < r.tracking_rms <= r.tracking_max < 0.1 and r.final_error < 0.05
-    # Every phase, in order, for pass 1 of 1; the mass estimate grows at the dump.
+    # Every phase, in order, for pass 1 of 1; the mass estimate grows at the dump. (The last
+    # feedback is published before the result, and may arrive after it: waited for.)
+    graph.wait_for(lambda: any(f.phase == Fb.PHASE_PASS_DONE for f in published()), 30.0,
+                   'the pass_done feedback')
+    feedback = published()
     phases = []
     for f in feedback:
         if not phases or phases[-1] != f.phase:
@@ -175,9 +197,8 @@ def test_a_whole_load_with_feedback_in_every_phase(graph):
 
 def test_a_cancel_mid_swing_stops_the_arm_and_the_brakes_hold(graph):
     lst = graph.listener
-    feedback = []
     since = lst.sim_now()
-    handle, future = graph.send(LoadTruck.Goal(passes=1), feedback)
+    handle, future, published = graph.send(LoadTruck.Goal(passes=1))
 
     def swinging() -> bool:
         executing = [m for m in lst.get('/control/status') if m.code == ControlStatus.EXECUTING
@@ -188,12 +209,13 @@ def test_a_cancel_mid_swing_stops_the_arm_and_the_brakes_hold(graph):
         return len(t) > 1 and abs(qd[-1, 0]) >= SWINGING and abs(q[-1, 0] - q[0, 0]) >= SWUNG
     graph.wait_for(swinging, 300.0, f'the load to swing {SWUNG} rad at {SWINGING} rad/s')
     seen = lst.sim_now()
-    graph.wait_for(handle.cancel_goal_async().done, 120.0, 'the cancel to be answered')
+    graph.cancel(handle)
     res = graph.result(future, 10.0, 'the canceled goal')
     assert res.status == GoalStatus.STATUS_CANCELED, res.result.message
     assert res.result.error_code == LoadTruck.Result.ERROR_CANCELED
     assert res.result.message.startswith('canceled in pass 1 (load): stopped at t =')
-    assert any(f.phase == Fb.PHASE_STOPPING for f in feedback)
+    graph.wait_for(lambda: any(f.phase == Fb.PHASE_STOPPING for f in published()), 30.0,
+                   'the stopping feedback')
     stopped = [m for m in lst.get('/control/status') if m.code == ControlStatus.STOPPED
                and stamp_s(m.header.stamp) >= seen]
     assert stopped, 'control never said stopped'

@@ -17,6 +17,7 @@ import time
 from typing import Callable, Dict, List, Optional
 
 from excavator_common.qos import LATCHED, reliable, SENSOR
+from excavator_common.spin import in_executor
 from excavator_common.timeutil import stamp_s
 from excavator_description.kinematics import ExcavatorKinematics, JOINT_NAMES
 from excavator_interfaces.action import LoadTruck
@@ -276,25 +277,27 @@ class LoadRunner:
         with obs.lock:
             self._feedback = []
         obs.start()
-        sent = self.action.send_goal_async(LoadTruck.Goal(passes=passes, primitive=primitive),
-                                           feedback_callback=self._on_feedback)
+        # (in_executor: rclpy's action client drops an answer that comes too quickly)
+        sent = in_executor(self.node, self.action.send_goal_async,
+                           LoadTruck.Goal(passes=passes, primitive=primitive),
+                           feedback_callback=self._on_feedback)
         if not self._wait_future(sent, cfg.service_timeout) or not sent.result().accepted:
             m.failed_step = 'task'
             m.reasons.append('the action /excavator/load_truck did not accept the goal')
             return self._finish(m)
         handle = sent.result()
-        done = handle.get_result_async()
+        done = in_executor(self.node, handle.get_result_async)
         # Bounded in sim time by the task's own timeouts, and 30 s more a pass.
         bound = cfg.goal_timeout + passes * (2.0 * cfg.motion_timeout + 30.0)
         seen = {'perceived': None, 'load_end': None, 'text': None}
         try:
             finished = self.wait_sim(lambda: self._show(seen) or done.done(), bound)
         except KeyboardInterrupt:
-            handle.cancel_goal_async()
+            in_executor(self.node, handle.cancel_goal_async)
             raise
         if not finished:
             self.log(f'[task] no result within {bound:.0f} s of sim time: canceling the goal')
-            handle.cancel_goal_async()
+            in_executor(self.node, handle.cancel_goal_async)
             self._wait_future(done, cfg.service_timeout)
         self._show(seen)
         if not done.done():

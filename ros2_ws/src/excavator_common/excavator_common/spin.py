@@ -1,6 +1,7 @@
 """The one main loop (STYLE.md 2): spin nodes on one executor, then end them cleanly.
 
 `background_node` is the client side: a node spinning on a thread while a command calls services.
+`in_executor` makes an action request from another thread without losing its answer.
 
     def main(args=None):
         spin(lambda: [MyNode()], args=args, name='my_node')
@@ -23,6 +24,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 
 
 def spin(make_nodes: Callable[[], Sequence[Node]], args: Optional[List[str]] = None,
@@ -89,3 +91,36 @@ def background_node(name: str, use_sim_time: bool = False, args: Optional[List[s
         thread.join(2.0)
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def in_executor(node: Node, request: Callable[..., Future], *args, **kwargs) -> Future:
+    """Call request(*args, **kwargs) on the thread of the node's executor; returns a Future of
+    the result of the Future that request returned.
+
+        sent = in_executor(node, client.send_goal_async, goal, feedback_callback=on_feedback)
+        ...wait for sent.done(); handle = sent.result()
+
+    For ActionClient.send_goal_async, get_result_async and cancel_goal_async (rclpy 7.1): they
+    send first and register the answer's future after, so that an answer taken meanwhile by
+    the executor's thread is dropped ('Ignoring unexpected goal response') and the future
+    never completes; on a busy machine that happened. On the executor's own thread nothing is
+    taken between the two.
+    """
+    executor = node.executor
+    if executor is None:
+        raise RuntimeError(f'{node.get_name()} is in no executor: nothing would answer')
+    outer = Future()
+
+    def relay(inner: Future) -> None:
+        if inner.exception() is not None:
+            outer.set_exception(inner.exception())
+        else:
+            outer.set_result(inner.result())
+
+    def call() -> None:
+        try:
+            request(*args, **kwargs).add_done_callback(relay)
+        except Exception as exc:  # noqa: BLE001 - handed to the caller through the future
+            outer.set_exception(exc)
+    executor.create_task(call)
+    return outer

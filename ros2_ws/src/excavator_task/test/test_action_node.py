@@ -11,6 +11,7 @@ import threading
 import time
 
 from action_msgs.msg import GoalStatus
+from excavator_common.spin import in_executor
 from excavator_interfaces.action import LoadTruck
 from excavator_task import load_truck_node
 from excavator_task.load_truck_node import LoadTruckNode
@@ -79,22 +80,26 @@ def test_rclpy_actions_work_with_the_wheels(ros):
     client = ActionClient(client_node, LoadTruck, 'tiny')
     assert client.wait_for_server(timeout_sec=WALL)
     feedback = []
-    handle = wait(client.send_goal_async(LoadTruck.Goal(passes=1),
-                                         feedback_callback=lambda m: feedback.append(m)), 'answer')
+    # From the executor's thread (in_executor): from here rclpy's client may drop the answer.
+    handle = wait(in_executor(client_node, client.send_goal_async, LoadTruck.Goal(passes=1),
+                              feedback_callback=feedback.append), 'answer')
     assert handle.accepted
-    res = wait(handle.get_result_async(), 'result')
-    assert res.status == GoalStatus.STATUS_SUCCEEDED and res.result.passes == 1
+    # The feedback before the result is asked for: rclpy's client forgets a goal's feedback
+    # callback once it has the result, and feedback and result travel apart.
     deadline = time.monotonic() + WALL
     while len(feedback) < 3 and time.monotonic() < deadline:
         time.sleep(0.01)
     assert [f.feedback.text for f in feedback] == ['step 0', 'step 1', 'step 2']
+    res = wait(in_executor(client_node, handle.get_result_async), 'result')
+    assert res.status == GoalStatus.STATUS_SUCCEEDED and res.result.passes == 1
     # Cancel.
-    handle = wait(client.send_goal_async(LoadTruck.Goal(passes=2)), 'answer')
+    handle = wait(in_executor(client_node, client.send_goal_async, LoadTruck.Goal(passes=2)),
+                  'answer')
     deadline = time.monotonic() + WALL
     while 'go' not in release and time.monotonic() < deadline:
         time.sleep(0.01)
-    wait(handle.cancel_goal_async(), 'cancel answer')
-    res = wait(handle.get_result_async(), 'result')
+    wait(in_executor(client_node, handle.cancel_goal_async), 'cancel answer')
+    res = wait(in_executor(client_node, handle.get_result_async), 'result')
     assert res.status == GoalStatus.STATUS_CANCELED and res.result.message == 'canceled'
 
 
@@ -109,10 +114,11 @@ def test_the_node_refuses_bad_goals_with_a_reason(ros, goal, code, words, monkey
     # No planner runs here: waiting the whole discovery time for it would only slow the test.
     monkeypatch.setattr(load_truck_node, 'DISCOVERY_WAIT', 0.5)
     ros(LoadTruckNode())
-    client = ActionClient(ros(Node('client')), LoadTruck, 'excavator/load_truck')
+    node = ros(Node('client'))
+    client = ActionClient(node, LoadTruck, 'excavator/load_truck')
     assert client.wait_for_server(timeout_sec=WALL)
-    handle = wait(client.send_goal_async(goal), 'answer')
-    res = wait(handle.get_result_async(), 'result')
+    handle = wait(in_executor(node, client.send_goal_async, goal), 'answer')
+    res = wait(in_executor(node, handle.get_result_async), 'result')
     assert res.status == GoalStatus.STATUS_ABORTED
     assert not res.result.success and res.result.error_code == code
     assert res.result.message.startswith('goal refused, nothing moved: ')
@@ -123,20 +129,20 @@ def test_a_goal_without_a_graph_waits_for_perception_and_cancels(ros):
     """Nothing perceived: the goal waits in `perceive`; a cancel asks control/stop, which is not
     there: the result says so, and how to stop the arm instead."""
     ros(LoadTruckNode())
-    client = ActionClient(ros(Node('client')), LoadTruck, 'excavator/load_truck')
+    node = ros(Node('client'))
+    client = ActionClient(node, LoadTruck, 'excavator/load_truck')
     assert client.wait_for_server(timeout_sec=WALL)
     feedback = []
-    handle = wait(client.send_goal_async(LoadTruck.Goal(target_mass_kg=2000.0),
-                                         feedback_callback=lambda m: feedback.append(m)),
-                  'answer')
+    handle = wait(in_executor(node, client.send_goal_async, LoadTruck.Goal(target_mass_kg=2000.0),
+                              feedback_callback=feedback.append), 'answer')
     deadline = time.monotonic() + WALL
     while not feedback and time.monotonic() < deadline:
         time.sleep(0.01)
     fb = feedback[0].feedback
     assert fb.phase == LoadTruck.Feedback.PHASE_PERCEIVE and fb.phase_name == 'perceive'
     assert fb.passes_goal == 2 and fb.pass_number == 1  # 2000 kg at 1600 kg a bucket
-    wait(handle.cancel_goal_async(), 'cancel answer')
-    res = wait(handle.get_result_async(), 'result')
+    wait(in_executor(node, handle.cancel_goal_async), 'cancel answer')
+    res = wait(in_executor(node, handle.get_result_async), 'result')
     assert res.status == GoalStatus.STATUS_CANCELED
     assert res.result.error_code == LoadTruck.Result.ERROR_CANCELED
     assert 'the stop failed: the service control/stop is not available' in res.result.message
