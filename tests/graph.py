@@ -23,6 +23,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 ROOT = Path(__file__).resolve().parent.parent
 DOMAINS = range(1, 102)  # Linux: ids above 101 reach into the ephemeral ports (Fast DDS)
@@ -195,3 +196,41 @@ class Listener:
         self.thread.join(timeout=2.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+# --- /diagnostics ---------------------------------------------------------------------------
+DIAGNOSTICS_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _level(status) -> int:
+    """A DiagnosticStatus level as an int (rclpy gives bytes, rosbags an int)."""
+    return status.level if isinstance(status.level, int) else status.level[0]
+
+
+def node_diagnostics(arrays, node: str, monitors) -> List[Dict[str, tuple]]:
+    """The arrays that `node` published (DiagnosticArray, rclpy's or rosbags'), in order,
+    each as {monitor: (level, message, values)}, after checking the layout that
+    excavator_common.diagnostics promises: a first status named after the node, with the worst
+    level of the others (STALE only when all are); then '<node>: <monitor>' for each of
+    `monitors` (and maybe more); every level OK 0, WARN 1, ERROR 2 or STALE 3; the node as
+    hardware_id."""
+    out = []
+    for array in arrays:
+        mine = [s for s in array.status if s.hardware_id == node]
+        if not mine:
+            continue
+        head, rest = mine[0], mine[1:]
+        assert head.name == node, f'{node}: the first status is {head.name!r}'
+        levels = [_level(s) for s in rest]
+        assert all(lv in (0, 1, 2, 3) for lv in levels + [_level(head)]), (node, levels)
+        real = [lv for lv in levels if lv != 3]
+        assert _level(head) == (max(real) if real else 3 if levels else 0), (node, head, levels)
+        by_name = {}
+        for s in rest:
+            assert s.name.startswith(f'{node}: '), (node, s.name)
+            by_name[s.name[len(node) + 2:]] = (_level(s), s.message,
+                                               {kv.key: kv.value for kv in s.values})
+        missing = set(monitors) - set(by_name)
+        assert not missing, f'{node} does not report {sorted(missing)}: {sorted(by_name)}'
+        out.append(by_name)
+    return out

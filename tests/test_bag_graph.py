@@ -10,10 +10,11 @@ import signal
 import time
 from typing import Dict, List
 
+from diagnostic_msgs.msg import DiagnosticArray
 from excavator_bags.bagio import BagWriter, open_bag
 from excavator_bags.recorder import clock_stamp_ns
 from excavator_interfaces.msg import PayloadStatus
-from graph import fresh_domain, Listener, ros_env, Script
+from graph import fresh_domain, Listener, node_diagnostics, ros_env, Script
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
@@ -62,7 +63,8 @@ def sim(tmp_path_factory):
     logs = tmp_path_factory.mktemp('bag_graph')
     script = Script(['start_sim.sh', '--no-stereo', '--fast'], env, logs / 'start_sim.log')
     listener = raw_listener(domain, 'bag_test_listener',
-                            [('/clock', Clock), ('/joint_states', JointState)])
+                            [('/clock', Clock), ('/joint_states', JointState),
+                             ('/diagnostics', DiagnosticArray)])
     try:
         listener.wait_for(lambda: len(listener.get('/joint_states')) > 10, 90.0,
                           'joint states from the simulator\n' + script.output()[-3000:])
@@ -115,6 +117,11 @@ def _record(sim, name: str, sim_seconds: float, sig: int, during=None, stall: fl
     return out, rec, rc, at_stop, held
 
 
+def _diagnostics(listener, node: str, monitors) -> List[dict]:
+    arrays = [deserialize_message(raw, DiagnosticArray) for raw in listener.get('/diagnostics')]
+    return node_diagnostics(arrays, node, monitors)
+
+
 def _table(output: str) -> Dict[str, Dict[str, int]]:
     """The recorder's exit table: topic -> received, written, failed, lost."""
     rows, inside = {}, False
@@ -154,11 +161,16 @@ def recorded(sim):
     # so that only the publishers' history repairs them (a depth of 10 lost about 200 a topic).
     out, rec, rc, _, held = _record(sim, 'round_trip', 8.0, signal.SIGINT, publish_a_late_topic,
                                     stall=4.0)
-    return out, rec, rc, listener.get('/joint_states'), [list(m.data) for m in late], held
+    diagnostics = _diagnostics(listener, 'record_demo', RECORDER_MONITORS)
+    return (out, rec, rc, listener.get('/joint_states'), [list(m.data) for m in late], held,
+            diagnostics)
+
+
+RECORDER_MONITORS = ('recording', 'write time per message')
 
 
 def test_round_trip_matches_the_wire(recorded):
-    out, rec, rc, wire_joints, late, held = recorded
+    out, rec, rc, wire_joints, late, held, _ = recorded
     log = _log(rec)
     assert rc == 0, log[-3000:]
     table = _table(log)
@@ -202,6 +214,19 @@ def test_round_trip_matches_the_wire(recorded):
         conns = [c for c in reader.connections if c.topic == '/sim/payload']
         payloads = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(conns)]
     assert len(payloads) == counts['/sim/payload'] and payloads[-1].total == 100
+
+
+def test_the_recorder_reports_on_diagnostics(recorded):
+    """While it records, /diagnostics says what it wrote and that nothing was lost (the
+    stall included), and times its writes."""
+    diagnostics = recorded[6]
+    assert diagnostics, 'no /diagnostics from record_demo while it recorded'
+    newest = diagnostics[-1]
+    print(f"\nrecord_demo /diagnostics: {newest['recording'][1]}; "
+          f"{newest['write time per message'][1]}")
+    assert newest['recording'][0] == 0, newest['recording']
+    assert int(newest['recording'][2]['written']) > 0
+    assert newest['recording'][2]['lost'] == '0'
 
 
 def test_the_mcap_package_agrees_with_metadata(recorded):
@@ -258,7 +283,8 @@ def test_play_replays_bytes_order_and_clock(recorded, sim, tmp_path):
     env = ros_env(play_domain)
     listener = raw_listener(play_domain, 'bag_test_player_listener', [
         ('/clock', Clock), ('/joint_states', JointState), ('/sim/payload', PayloadStatus),
-        ('/demo/marker', String), ('/teleop/command', Float64MultiArray)])
+        ('/demo/marker', String), ('/teleop/command', Float64MultiArray),
+        ('/diagnostics', DiagnosticArray)])
     try:
         with open_bag(out) as bag:
             expected = {t: [m.data for m in bag.messages([t])] for t in bag.topics}
@@ -278,6 +304,12 @@ def test_play_replays_bytes_order_and_clock(recorded, sim, tmp_path):
             else:
                 assert got == sent, f'{topic}: not the bytes of the bag in its order'
         assert took >= 0.9 * duration / 2, 'played faster than the timing of the bag'
+        # /diagnostics, while it played: how late it published against the bag's timing.
+        played = _diagnostics(listener, 'play_bag', ('lateness against the bag timing',))
+        assert played, 'no /diagnostics from play_bag while it played'
+        lateness = played[-1]['lateness against the bag timing']
+        print(f'\nplay_bag /diagnostics: {lateness[1]}')
+        assert 'p50 [ms]' in lateness[2]
     finally:
         listener.close()
 

@@ -19,10 +19,12 @@ import signal
 import subprocess
 import threading
 
+from diagnostic_msgs.msg import DiagnosticArray
 from excavator_common.timeutil import stamp_s
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_interfaces.msg import ControlStatus, PayloadStatus, TaskTrajectory
-from graph import fresh_domain, Listener, ROOT, ros_env, Script
+from graph import DIAGNOSTICS_QOS, fresh_domain, Listener, node_diagnostics, ROOT, ros_env
+from graph import Script
 import numpy as np
 from plans import cylindrical_plan, plan_msg
 import pytest
@@ -70,6 +72,7 @@ class Graph:
         lst.record(JointState, '/joint_states', RELIABLE, keep=4000)
         lst.record(ControlStatus, '/control/status', LATCHED, keep=2000)
         lst.record(PayloadStatus, '/sim/payload', RELIABLE, keep=400)
+        lst.record(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, keep=300)
         self.lock = threading.Lock()
         self.commands = []  # (sim time at receipt [s], efforts)
         lst.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
@@ -264,6 +267,43 @@ def test_bad_plans_are_rejected_before_any_motion(graph, case, words):
     assert np.abs(q - q_before).max() < 1e-3, 'the arm moved on a refused plan'
     assert drift(np.vstack([q_before, q])) < 0.005
     assert not [m for m in graph.statuses(stamp=stamp) if m.state == 'executing']
+
+
+CONTROLLER_MONITORS = ('joint_states rate', 'control step latency', 'inputs ignored',
+                       'control steps failed', 'supervisor')
+FOLLOWER_MONITORS = ('plan check latency', 'plans refused')
+
+
+def test_diagnostics_count_refused_plans_and_time_the_control_step(graph):
+    """/diagnostics of both control nodes: a refused plan is counted with its reason (an
+    answer: OK); the plan check and the control step are timed; the joint state rate is
+    measured in sim time; the supervisor's state is reported."""
+    lst = graph.listener
+    t, pos, vel, acc = _small_move(KIN.fk(graph.latest_q()))
+    pos[25, 2] = math.nan
+    stamp = graph.send(t, pos, vel, acc, lead=0.2)
+    refusal = graph.wait_status('rejected', 20.0, stamp=stamp).message
+
+    def newest(node, monitors):
+        arrays = node_diagnostics(lst.get('/diagnostics'), node, monitors)
+        return arrays[-1] if arrays else None
+
+    def reported() -> bool:
+        d = newest('trajectory_follower', FOLLOWER_MONITORS)
+        return d is not None and d['plans refused'][2].get('last reason') == refusal
+    lst.wait_for(reported, 60.0, 'the refused plan on /diagnostics' + graph.logs())
+    follower = newest('trajectory_follower', FOLLOWER_MONITORS)
+    lst.wait_for(lambda: newest('joint_controller', CONTROLLER_MONITORS) is not None, 60.0,
+                 "the joint controller's /diagnostics")
+    controller = newest('joint_controller', CONTROLLER_MONITORS)
+    print(f'\nfollower: {follower}\ncontroller: {controller}')
+    assert follower['plans refused'][0] == 0 and int(follower['plans refused'][2]['refused']) >= 1
+    assert 'p50 [ms]' in follower['plan check latency'][2]
+    assert 'p50 [ms]' in controller['control step latency'][2]
+    assert controller['control steps failed'][0] == 0
+    assert controller['supervisor'][0] == 0 and controller['supervisor'][2]['state'] in (
+        'holding', 'rejected', 'done')
+    assert float(controller['joint_states rate'][2]['rate [Hz]']) > 0.0
 
 
 def test_tracks_a_swing_and_dump_with_a_full_bucket(graph):

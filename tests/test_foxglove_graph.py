@@ -1,8 +1,8 @@
 """Foxglove, live: scripts/start_foxglove.sh against the simulator, read by a real client.
 
-The simulator's physics (start_sim.sh --no-stereo) and the bridge (start_foxglove.sh --port 0:
-a free port, which its log names) run as a user starts them, on a ROS domain of this module's
-own; with them the state publisher, when the workspace has it, for /tf and /robot_description.
+The simulator's physics (start_sim.sh --no-stereo), the state publisher (/tf and
+/robot_description) and the bridge (start_foxglove.sh --port 0: a free port, which its log names)
+run as a user starts them, on a ROS domain of this module's own.
 The client is tools/foxglove/live_client.mjs, built on Foxglove's own libraries (the protocol
 client @foxglove/ws-protocol, the ros2msg parser and the CDR decoder the app uses). What it
 decodes is compared with what this process receives over DDS: the same stamps must carry the
@@ -14,17 +14,19 @@ import shutil
 import signal
 import subprocess
 
+from diagnostic_msgs.msg import DiagnosticArray
 from excavator_bags.bagio import Types
-from graph import fresh_domain, Listener, ROOT, ros_env, Script
+from graph import DIAGNOSTICS_QOS, fresh_domain, Listener, node_diagnostics, ROOT, ros_env
+from graph import Script
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
 
 TOOLS = ROOT / 'tools' / 'foxglove'
 CLIENT = TOOLS / 'live_client.mjs'
-STATE_PUBLISHER = ROOT / 'scripts' / 'start_state_publisher.sh'
 DEEP = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -70,29 +72,25 @@ def graph(tmp_path_factory):
     listener.record(Clock, '/clock', DEEP)
     listener.record(JointState, '/joint_states', DEEP)
     listener.record(String, LATCHED_TOPIC, LATCHED)
-    tf = None
-    if STATE_PUBLISHER.exists():
-        from tf2_msgs.msg import TFMessage  # built in the workspace with the state publisher
-        tf = TFMessage
-        listener.record(TFMessage, '/tf', DEEP)
-        listener.record(String, '/robot_description', LATCHED)
+    listener.record(TFMessage, '/tf', DEEP)
+    listener.record(String, '/robot_description', LATCHED)
+    listener.record(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, keep=200)
     # A latched topic of this test's own: the bridge must hand it to late clients too.
     latched = listener.node.create_publisher(String, LATCHED_TOPIC, LATCHED)
     latched.publish(String(data='published once, before any Foxglove client connected'))
     scripts = [Script(['start_sim.sh', '--no-stereo'], env, logs / 'start_sim.log'),
-               Script(['start_foxglove.sh', '--port', '0'], env, logs / 'start_foxglove.log')]
-    if tf is not None:
-        scripts.append(Script([STATE_PUBLISHER.name], env, logs / 'state_publisher.log'))
+               Script(['start_foxglove.sh', '--port', '0'], env, logs / 'start_foxglove.log'),
+               Script(['start_state_publisher.sh'], env, logs / 'state_publisher.log')]
     bridge = scripts[1]
     try:
         listener.wait_for(lambda: len(listener.get('/joint_states')) > 10, 90.0,
                           'joint states from the simulator\n' + scripts[0].output()[-3000:])
-        wanted = ['/clock', '/joint_states', LATCHED_TOPIC] + (['/tf'] if tf else [])
+        wanted = ['/clock', '/joint_states', LATCHED_TOPIC, '/tf', '/diagnostics']
         listener.wait_for(lambda: all(f'advertised {t} ' in bridge.output() for t in wanted),
                           60.0, f'the bridge to advertise {wanted}\n{bridge.output()[-3000:]}')
         port = re.search(r'listening on ws://127\.0\.0\.1:(\d+)', bridge.output()).group(1)
         yield {'url': f'ws://127.0.0.1:{port}', 'listener': listener, 'bridge': bridge,
-               'tf': tf is not None, 'env': env}
+               'env': env}
     finally:
         listener.close()
         rcs = [s.stop(signal.SIGTERM) for s in reversed(scripts)]
@@ -104,10 +102,9 @@ def graph(tmp_path_factory):
 @pytest.fixture(scope='module')
 def live(graph):
     """COUNT messages of /joint_states and /clock (and /tf when present), decoded by Foxglove."""
-    args = ['--topic', '/joint_states', '--topic', '/clock', '--count', str(COUNT)]
-    if graph['tf']:
-        args += ['--topic', '/tf', '--topic', '/robot_description:1']
-    report = _client(graph['url'], *args)
+    report = _client(graph['url'], '--topic', '/joint_states', '--topic', '/clock', '--count',
+                     str(COUNT), '--topic', '/tf', '--topic', '/robot_description:1',
+                     '--topic', '/diagnostics:3')
     # Whatever the client saw, this process has heard over DDS too by now: wait for the /clock
     # of the newest decoded message (an observation, not a sleep).
     newest = max(int(m['log_time']) for box in report['messages'].values() for m in box)
@@ -162,9 +159,6 @@ def test_clock_messages_carry_their_own_time(graph, live):
 
 
 def test_tf_and_the_robot_description_decode_to_what_dds_carries(graph, live):
-    if not graph['tf']:
-        pytest.skip('no state publisher in this workspace (scripts/start_state_publisher.sh), '
-                    'so no /tf or /robot_description to compare')
     got = live['messages']['/tf']
     assert len(got) == COUNT
     wire = {}
@@ -184,6 +178,27 @@ def test_tf_and_the_robot_description_decode_to_what_dds_carries(graph, live):
     urdf = live['messages']['/robot_description'][0]['message']['data']
     assert urdf == graph['listener'].get('/robot_description')[-1].data
     assert urdf.lstrip().startswith('<?xml') and '<robot' in urdf
+
+
+def test_diagnostics_reach_foxglove_and_report_the_bridge(graph, live):
+    """/diagnostics: what the nodes report reaches a Foxglove client decoded; the bridge's own
+    report times its forwarding and counts what it forwarded."""
+    got = live['messages']['/diagnostics']
+    assert len(got) == 3
+    names = {s['name'] for m in got for s in m['message']['status']}
+    assert names & {'mujoco_sim', 'state_publisher', 'foxglove_bridge'}, names
+    listener = graph['listener']
+
+    def newest():
+        arrays = node_diagnostics(listener.get('/diagnostics'), 'foxglove_bridge',
+                                  ('forward time per message', 'topics refused', 'forwarding'))
+        return arrays[-1] if arrays else None
+    listener.wait_for(lambda: newest() and 'p50 [ms]' in newest()[
+        'forward time per message'][2], 30.0, "the bridge's forwarding on /diagnostics")
+    d = newest()
+    print(f"\nfoxglove_bridge /diagnostics: {d['forward time per message'][1]}; "
+          f"{d['forwarding'][1]}")
+    assert int(d['forwarding'][2]['forwarded']) > 0
 
 
 def test_a_latched_topic_reaches_every_client_also_a_late_one(graph):

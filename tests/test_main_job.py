@@ -13,8 +13,31 @@ import signal
 import subprocess
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
+from excavator_bags.bagio import open_bag
 from excavator_bringup.metrics import Thresholds
-from graph import fresh_domain, processes_of, ROOT, ros_env
+from graph import fresh_domain, node_diagnostics, processes_of, ROOT, ros_env
+from rclpy.serialization import deserialize_message
+
+# Each node of the main job's graph and the monitors it must report on /diagnostics.
+MONITORS = {
+    'mujoco_sim': ('real-time factor', 'stereo sync wait per render', 'effort commands ignored',
+                   'lockstep waits timed out'),
+    'mujoco_lasers': ('cast time per sweep',),
+    'mujoco_stereo': ('image pair rate', 'render time', 'renders failed'),
+    'state_publisher': ('joint_states rate', 'joint state age at /tf', 'joint states dropped'),
+    'truck_pose_estimator': ('joint_states rate', 'scan/upper rate', 'scan/lower rate',
+                             'stereo/left/image_raw rate', 'laser estimate latency',
+                             'stereo estimate latency', 'inputs ignored'),
+    'dmp_planner': ('joint_states rate', 'plan_load latency', 'joint states ignored',
+                    'requests refused', 'internal errors'),
+    'joint_controller': ('joint_states rate', 'control step latency', 'inputs ignored',
+                         'control steps failed', 'supervisor'),
+    'trajectory_follower': ('plan check latency', 'plans refused'),
+    'autonomy_markers': ('plans not drawn',),
+    'load_truck': ('control/status rate', 'goals refused'),
+    'record_demo': ('recording', 'write time per message'),
+}
 
 
 def test_run_demo_runs_one_load_and_cleans_up(tmp_path):
@@ -59,9 +82,29 @@ def test_run_demo_runs_one_load_and_cleans_up(tmp_path):
     for name in ('summary.txt', 'paths.png', 'run.gif', 'bag/metadata.yaml'):
         assert (out / name).is_file(), f'{name} missing'
     assert 'result' in (out / 'summary.txt').read_text()
+    _check_diagnostics(out / 'bag')
     assert not left, f'processes left over: {left}'
     assert (tmp_path / 'library' / 'load_left.json').is_file()
     assert (tmp_path / 'library' / 'return_left.json').is_file()
+
+
+def _check_diagnostics(bag_dir) -> None:
+    """Every node of the graph published /diagnostics during the job (in its bag), laid out
+    as excavator_common.diagnostics promises; none of them failed at its own work."""
+    with open_bag(bag_dir) as bag:
+        arrays = [deserialize_message(m.data, DiagnosticArray)
+                  for m in bag.messages(['/diagnostics'])]
+    for node, monitors in MONITORS.items():
+        reports = node_diagnostics(arrays, node, monitors)
+        assert reports, f'{node} published no /diagnostics during the job'
+        last = reports[-1]
+        print(f'{node}: ' + '; '.join(f'{k}: {v[1]}' for k, v in last.items()))
+    last = {node: node_diagnostics(arrays, node, m)[-1] for node, m in MONITORS.items()}
+    assert last['joint_controller']['control steps failed'][0] == 0
+    assert last['dmp_planner']['internal errors'][0] == 0
+    assert last['mujoco_stereo']['renders failed'][0] == 0
+    assert 'p50 [ms]' in last['dmp_planner']['plan_load latency'][2]  # it planned
+    assert 'p50 [ms]' in last['trajectory_follower']['plan check latency'][2]
 
 
 def _cmdline(pid: int) -> str:

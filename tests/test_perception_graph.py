@@ -12,11 +12,13 @@ from pathlib import Path
 import signal
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from excavator_bags.bagio import BagWriter, open_bag
 from excavator_interfaces.msg import LoadGoal
 from excavator_interfaces.srv import SetTruckPose
 from geometry_msgs.msg import PoseWithCovarianceStamped
-from graph import fresh_domain, Listener, ROOT, ros_env, Script, stamp_s
+from graph import DIAGNOSTICS_QOS, fresh_domain, Listener, node_diagnostics, ROOT, ros_env
+from graph import Script, stamp_s
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
@@ -31,6 +33,9 @@ BAGS = ROOT / 'bags'
 CONFIG = ROOT / 'ros2_ws' / 'src' / 'excavator_perception' / 'config' / 'perception.yaml'
 PLAYED = ['/clock', '/joint_states', '/scan/upper', '/scan/lower']
 NODE = 'truck_pose_estimator'
+MONITORS = ('joint_states rate', 'scan/upper rate', 'scan/lower rate',
+            'stereo/left/image_raw rate', 'laser estimate latency', 'stereo estimate latency',
+            'inputs ignored', 'late sweeps dropped (machine too busy)')
 
 
 @pytest.fixture(scope='module')
@@ -46,6 +51,7 @@ def perception(tmp_path_factory):
     listener.record(PoseWithCovarianceStamped, f'/{NODE}/stereo/pose', LATCHED)
     listener.record(PointCloud2, '/stereo/points', qos_profile_sensor_data, keep=2)
     listener.record(Clock, '/clock', RELIABLE, keep=5)
+    listener.record(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, keep=100)
     try:
         listener.wait_for(lambda: 'estimating the truck' in script.output(), 60.0,
                           'the estimator to start:\n' + script.output()[-2000:])
@@ -315,6 +321,17 @@ def test_bad_input_is_warned_about_once_and_survived(perception):
         assert log.count(words) == 1, f'{words!r} warned {log.count(words)} times (throttled: 1)'
     assert 'Traceback' not in log
     assert script.proc.poll() is None, 'the estimator died'
+    # /diagnostics counts every ignored input (each was sent at least once) and warns, with
+    # the last reason; the warnings above are throttled, the count is not.
+
+    def ignored():
+        arrays = node_diagnostics(listener.get('/diagnostics'), NODE, MONITORS)
+        return arrays[-1]['inputs ignored'] if arrays else (0, '', {})
+    listener.wait_for(lambda: int(ignored()[2].get('ignored', 0)) >= len(expected), 30.0,
+                      f'{len(expected)} ignored inputs on /diagnostics')
+    level, message, values = ignored()
+    print(f'\n/diagnostics: {message}')
+    assert level == 1 and message.startswith(f'{values["ignored"]} ignored; last: ')
     for pub in (jpub, spub) + pubs:
         listener.node.destroy_publisher(pub)
     # Still working: a good bag gives estimates again.
@@ -358,6 +375,16 @@ def test_live_estimates_at_rate_and_latched_for_late_readers(live):
     arrivals = {stamp_s(s.header.stamp) for s in listener.get('/scan/upper')}
     print(f'\nlive: {rate:.1f} Hz of sim time; {len(arrivals & set(stamps))} estimates matched '
           'to scans')
+    # /diagnostics measures the scan rates in sim time and times the laser fits (wall).
+
+    def measured():
+        arrays = node_diagnostics(listener.get('/diagnostics'), NODE, MONITORS)
+        return arrays and 'rate [Hz]' in arrays[-1]['scan/upper rate'][2] and \
+            'p50 [ms]' in arrays[-1]['laser estimate latency'][2]
+    listener.wait_for(measured, 30.0, 'scan rates and fit latencies on /diagnostics')
+    d = node_diagnostics(listener.get('/diagnostics'), NODE, MONITORS)[-1]
+    print(f"live /diagnostics: {d['scan/upper rate'][1]}; {d['laser estimate latency'][1]}")
+    assert float(d['scan/upper rate'][2]['rate [Hz]']) > 0.0
     # A late reader still gets the last pose and goal (TRANSIENT_LOCAL, depth 1).
     got = []
     sub = listener.node.create_subscription(LoadGoal, '/truck/load_goal', got.append, LATCHED)

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from excavator_common.timeutil import stamp_s, to_stamp
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_dmp_planner.demo import LOADING_GOAL, LOADING_START, preprocess
@@ -17,7 +18,7 @@ from excavator_dmp_planner.demo_bag import read_demo
 from excavator_dmp_planner.synthetic_bag import demo_joints, write_bag
 from excavator_interfaces.msg import LoadGoal
 from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad
-from graph import fresh_domain, Listener, ROOT, ros_env, Script
+from graph import DIAGNOSTICS_QOS, fresh_domain, Listener, node_diagnostics, ROOT, ros_env, Script
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -42,6 +43,7 @@ def graph(tmp_path_factory):
     listener = Listener('planner_test', domain)
     listener.record(Clock, '/clock', RELIABLE, keep=10)
     listener.record(JointState, '/joint_states', RELIABLE, keep=10)
+    listener.record(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS, keep=200)
     try:
         listener.wait_for(lambda: listener.get('/joint_states'), 60.0, 'the simulator')
         yield {'listener': listener, 'bag': bag, 'tmp': tmp, 'env': env, 'kin': kin,
@@ -199,6 +201,43 @@ def test_bad_bags_are_refused(graph):
     listing = graph['listener'].call(ListPrimitives, '/dmp_planner/list_primitives',
                                      ListPrimitives.Request())
     assert list(listing.names) == ['load_left']
+
+
+PLANNER_MONITORS = ('joint_states rate', 'plan_load latency', 'joint states ignored',
+                    'requests refused', 'internal errors')
+
+
+def test_diagnostics_count_refusals_and_warn_of_ignored_input(graph):
+    """/diagnostics: a refused request is counted (an answer: OK); a joint state without the
+    machine's joints is ignored, and the planner warns with its names; a plan's latency is
+    measured; the joint state rate is measured in sim time."""
+    lst = graph['listener']
+
+    def newest():
+        arrays = node_diagnostics(lst.get('/diagnostics'), 'dmp_planner', PLANNER_MONITORS)
+        return arrays[-1] if arrays else None
+
+    lst.wait_for(lambda: newest() is not None, 60.0, "the planner's /diagnostics")
+    before = int(newest()['requests refused'][2]['refused'])
+    assert not _plan(lst, primitive='no_such', use_start=True, start=LOADING_START,
+                     use_goal=True, goal=LOADING_GOAL).success
+    assert _plan(lst, primitive='load_left', use_start=True, start=LOADING_START,
+                 use_goal=True, goal=LOADING_GOAL).success
+    pub = lst.node.create_publisher(JointState, '/joint_states', RELIABLE)
+
+    def reported() -> bool:
+        pub.publish(JointState(name=['left_wheel'], position=[0.0]))  # until it is reported
+        d = newest()
+        return d['joint states ignored'][0] == 1 and \
+            int(d['requests refused'][2]['refused']) > before
+    lst.wait_for(reported, 60.0, 'the ignored joint state and the refusal on /diagnostics')
+    d = newest()
+    print(f'\nplanner /diagnostics: {d}')
+    assert 'left_wheel' in d['joint states ignored'][2]['last reason']
+    assert d['requests refused'][0] == 0 and 'no_such' in d['requests refused'][2]['last reason']
+    assert d['internal errors'][0] == 0
+    assert 'p50 [ms]' in d['plan_load latency'][2]
+    assert float(d['joint_states rate'][2]['rate [Hz]']) > 0.0
 
 
 def test_execute_without_a_controller_says_so(graph):

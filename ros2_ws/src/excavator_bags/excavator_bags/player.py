@@ -34,8 +34,10 @@ from typing import Dict, List
 
 from excavator_bags.bagio import BagError, open_bag
 from excavator_bags.recorder import import_msg, split_ros_args
+from excavator_common.diagnostics import Diagnostics
 import rclpy
 from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile
 from rclpy.qos import ReliabilityPolicy
@@ -83,6 +85,11 @@ class Player(Node):
         self.pubs = {}
         self.out_names = {}
         self.sent: Dict[str, int] = {}
+        # /diagnostics (spun by a thread of its own, main): how late each message leaves
+        # against the bag's timing (wall time at the playback rate).
+        self.diag = Diagnostics(self)
+        self.lateness = self.diag.latency('lateness against the bag timing', warn_s=0.01,
+                                          error_s=0.1)
         for topic in topics:
             info = bag.topics[topic]
             msg_cls = import_msg(info.msgtype)
@@ -121,6 +128,7 @@ class Player(Node):
 
         def wait_until(t_ns: int) -> bool:
             delay = w0 + (t_ns - t0) * 1e-9 / rate - time.monotonic()
+            self.lateness.add(max(0.0, -delay))
             return delay <= 0 or not stop.wait(delay)
 
         for msg in self.bag.messages(self.topics):
@@ -160,6 +168,13 @@ class Player(Node):
         lines = [f'{"topic":{width}s}  {"published":>9s}']
         lines += [f'{t:{width}s}  {n:9d}' for t, n in self.sent.items()]
         return '\n'.join(lines)
+
+
+def _spin(executor: SingleThreadedExecutor) -> None:
+    try:
+        executor.spin()
+    except Exception:  # noqa: BLE001 - the context goes away at shutdown
+        pass
 
 
 def main(args=None) -> int:
@@ -219,9 +234,13 @@ def main(args=None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     node = None
+    executor = SingleThreadedExecutor()
+    spinner = threading.Thread(target=_spin, args=(executor,), name='executor', daemon=True)
     rc = 0
     try:
         node = Player(bag, topics, remaps, clock)
+        executor.add_node(node)  # its timers (/diagnostics); the main thread publishes
+        spinner.start()
         if ns.delay > 0:
             stop.wait(ns.delay)
         if ns.wait_for_subscribers > 0:
@@ -245,6 +264,9 @@ def main(args=None) -> int:
         rc = 1
     finally:
         bag.close()
+        executor.shutdown()
+        if spinner.is_alive():  # a thread left in rcl's wait aborts the exit
+            spinner.join(timeout=2.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -45,6 +45,8 @@ import time
 from typing import Dict, List, Optional, Tuple
 
 from excavator_bags.bagio import BagError, BagWriter, qos_dict
+from excavator_common.diagnostics import Diagnostics
+from excavator_common.health import ERROR, OK, Status, WARN
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks, UnsupportedEventTypeError
@@ -141,12 +143,18 @@ class Recorder(Node):
         self.seen = set()                   # topics with a message taken
         self.subs = {}
         self.refused: Dict[str, str] = {}   # topic: why it is not recorded (said once)
+        self.best_effort = set()            # topics taken best effort (their publishers' QoS)
         self.now_ns: Optional[int] = None   # sim time: the latest /clock taken
         self.first_ns: Optional[int] = None
         self.pending: List[tuple] = []      # (topic, data) taken before the first /clock
         self.backjumps = 0
         self._warned: Dict[str, float] = {}
         self.started = time.monotonic()
+        # /diagnostics: what was lost or not written (ERROR: the bag misses data), what is not
+        # recorded or held for want of /clock (WARN), and the time a write takes (wall).
+        self.diag = Diagnostics(self)
+        self.write_time = self.diag.latency('write time per message', warn_s=0.01, error_s=0.1)
+        self.diag.add(self._health)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.marker_pub = self.create_publisher(String, MARKER_TOPIC, MARKER_QOS)
         if not wall_time:
@@ -229,6 +237,8 @@ class Recorder(Node):
         if topic != CLOCK_TOPIC and not self._add_to_bag(topic, msgtype, offered):
             return
         callback = self._on_clock if topic == CLOCK_TOPIC else self._on_message(topic)
+        if qos.reliability == ReliabilityPolicy.BEST_EFFORT:
+            self.best_effort.add(topic)
         lost = SubscriptionEventCallbacks(message_lost=self._on_lost(topic))
         try:
             self.subs[topic] = self.create_subscription(msg_cls, topic, callback, qos, raw=True,
@@ -308,9 +318,11 @@ class Recorder(Node):
             self._write(topic, data, self.now_ns)
 
     def _write(self, topic: str, data: bytes, t: int) -> None:
+        began = time.monotonic()
         try:
             self.writer.write(topic, t, data)
             self.written[topic] += 1
+            self.write_time.add(time.monotonic() - began)
         except Exception as exc:  # noqa: BLE001 - a full disk must not end the callback loop
             self.failed[topic] += 1
             self._warn(f'write {topic}', f'writing {topic} failed: {exc}')
@@ -324,6 +336,34 @@ class Recorder(Node):
             self._warn('noclock', f'no /clock after {time.monotonic() - self.started:.0f} s: '
                        f'{len(self.pending)} messages held; is the simulator running on this '
                        'ROS_DOMAIN_ID? (--wall-time records without it)', period=10.0)
+
+    def _health(self, now: float) -> Status:
+        """ERROR when the bag misses messages of a reliable topic (lost in DDS, or a write
+        failed); WARN when it misses those of best-effort topics (their publishers allow the
+        loss), when a topic is refused, or messages wait for a first /clock."""
+        lost = {t: n for t, n in self.lost.items() if n}
+        hard = sum(n for t, n in lost.items() if t not in self.best_effort)
+        soft = sum(n for t, n in lost.items() if t in self.best_effort)
+        failed = sum(self.failed.values())
+        values = {'received': str(sum(self.received.values())),
+                  'written': str(sum(self.written.values())), 'lost': str(hard + soft),
+                  'failed': str(failed), 'held for /clock': str(len(self.pending)),
+                  'not recorded': str(len(self.refused))}
+        if lost:
+            values['lost by topic'] = ', '.join(f'{t} {n}' for t, n in sorted(lost.items()))
+        if hard or failed:
+            return Status(ERROR, 'recording', f'{hard} messages of reliable topics lost in '
+                          f'DDS, {failed} not written: the bag misses them', values)
+        if soft:
+            return Status(WARN, 'recording', f'{soft} messages of best-effort topics lost in '
+                          'DDS (their publishers allow it): the bag misses them', values)
+        if self.pending and time.monotonic() - self.started > 5.0:
+            return Status(WARN, 'recording', f'{len(self.pending)} messages held: no /clock '
+                          'yet', values)
+        if self.refused:
+            return Status(WARN, 'recording', 'not recording ' + ', '.join(
+                f'{t} ({why})' for t, why in sorted(self.refused.items())), values)
+        return Status(OK, 'recording', f'{values["written"]} messages written', values)
 
     def _warn(self, key: str, text: str, period: float = 2.0) -> None:
         now = time.monotonic()

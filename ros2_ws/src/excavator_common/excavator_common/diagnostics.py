@@ -37,8 +37,9 @@ class Diagnostics:
     def latency(self, name: str, warn_s: float, error_s: float, **kwargs) -> LatencyMonitor:
         return self._add(LatencyMonitor(name, warn_s, error_s, **kwargs))
 
-    def drops(self, name: str, warn: int = 1, error: int = 0) -> DropCounter:
-        return self._add(DropCounter(name, warn, error))
+    def drops(self, name: str, warn: int = 1, error: int = 0,
+              word: str = 'dropped') -> DropCounter:
+        return self._add(DropCounter(name, warn, error, word))
 
     def add(self, status_of: Callable[[float], Status]) -> None:
         """Any other check: a function of the node's time [s] that returns a Status."""

@@ -144,12 +144,14 @@ class LatencyMonitor:
 
 class DropCounter:
     """Inputs dropped or refused, with the last reason: WARN from `warn` drops, ERROR from
-    `error` (0: never) within the node's life."""
+    `error` (0: never) within the node's life. `word` says what happened to them in the
+    message and the value's key ('dropped', 'refused', 'failed', ...)."""
 
-    def __init__(self, name: str, warn: int = 1, error: int = 0):
+    def __init__(self, name: str, warn: int = 1, error: int = 0, word: str = 'dropped'):
         self.name = name
         self.warn = warn
         self.error = error
+        self.word = word
         self.count = 0
         self.last_reason = ''
 
@@ -158,12 +160,12 @@ class DropCounter:
         self.last_reason = reason
 
     def status(self, now: float = 0.0) -> Status:
-        values = {'dropped': str(self.count)}
+        values = {self.word: str(self.count)}
         if self.count == 0:
-            return Status(OK, self.name, 'none dropped', values)
+            return Status(OK, self.name, f'none {self.word}', values)
         if self.last_reason:
             values['last reason'] = self.last_reason
         level = ERROR if self.error and self.count >= self.error else \
             WARN if self.count >= self.warn else OK
-        return Status(level, self.name, f'{self.count} dropped; last: '
+        return Status(level, self.name, f'{self.count} {self.word}; last: '
                       f'{self.last_reason or "no reason given"}', values)

@@ -60,6 +60,12 @@ def test_drops_warn_from_the_first_and_name_the_last_reason():
     for _ in range(4):
         d.add('wrong length')
     assert d.status().level == ERROR
+    # What happened to them is said in the message and the value's key; a counter that only
+    # counts answers (warn never reached) stays OK.
+    r = DropCounter('requests', warn=2**31, word='refused')
+    r.add('unknown primitive')
+    s = r.status()
+    assert s.level == OK and s.message.startswith('1 refused') and s.values['refused'] == '1'
 
 
 def test_worst_and_bad_limits():

@@ -29,6 +29,10 @@ joint_controller:
     teleop_accel_limit: [0.3, 1.0, 1.5, 3.0]  # [rad/s^2] per joint (swing: a full bucket, reach)
     teleop_limit_margin: 0.02    # [rad] the reference stops this far inside the joint limits
     teleop_max_lead: 0.1         # [rad] largest lead of the reference over the measured joints
+    # /diagnostics: the input rate below 80 % warns, below 50 % errs; a step p95 above warns,
+    # above 4 times errs.
+    expected_joint_state_rate: 100.0  # [Hz] of sim time
+    step_latency_warn: 0.01      # [s] wall, joint state in to command out (the 100 Hz period)
 trajectory_follower:
   ros__parameters:
     frame_id: base_link          # frame of the plans and of control/status
@@ -39,3 +43,4 @@ trajectory_follower:
     start_tolerance_pitch: 0.05  # [rad] point 0 vs the measured bucket pitch
     start_tolerance_joint: 0.1   # [rad] IK of point 0 vs the measured joints
     status_rate: 10.0            # [Hz] of sim time, control/status heartbeat (read-only)
+    check_latency_warn: 0.5      # [s] wall, plan in to verdict: /diagnostics warns above (p95), errs above 4x

@@ -13,9 +13,12 @@ has the arm, the faults and the limits. The parameters' values are in config/con
 import dataclasses
 import queue
 import threading
+import time
 from typing import Callable, List, Optional
 
 from builtin_interfaces.msg import Time
+from excavator_common.diagnostics import Diagnostics
+from excavator_common.health import OK, Status as Health, WARN
 from excavator_common.params import declare, length_check, Param
 from excavator_common.qos import LATCHED, NEWEST, RELIABLE
 from excavator_common.spin import spin
@@ -113,6 +116,12 @@ class JointControllerNode(Node):
                   'reference stops this far inside the joint limits', 'rad', 0.0, 0.5),
             Param('teleop_max_lead', d.number('teleop_max_lead'), 'largest lead of the teleop '
                   'reference over the measured joints', 'rad', 0.001, 1.0),
+            Param('expected_joint_state_rate', d.number('expected_joint_state_rate'),
+                  '/joint_states rate below which /diagnostics warns (80 %) or errs (50 %), in '
+                  'sim time', 'Hz', 0.1, 1000.0),
+            Param('step_latency_warn', d.number('step_latency_warn'), 'control step time (wall, '
+                  'joint state in to command out) whose p95 above this warns on /diagnostics, '
+                  'above 4 times it errs', 's', 0.0001, 1.0),
         ])
         self.kin = ExcavatorKinematics()
         if list(p['joint_names']) != list(self.kin.joint_names):
@@ -130,6 +139,14 @@ class JointControllerNode(Node):
         self._index: Optional[List[int]] = None
         self._index_names: List[str] = []
 
+        self.diag = Diagnostics(self)
+        self.joint_rate = self.diag.rate('joint_states rate', p['expected_joint_state_rate'])
+        self.step_latency = self.diag.latency('control step latency', p['step_latency_warn'],
+                                              4.0 * p['step_latency_warn'])
+        self.ignored = self.diag.drops('inputs ignored', word='ignored')
+        self.failures = self.diag.drops('control steps failed', warn=1, error=1,
+                                        word='failed')
+        self.diag.add(self._supervisor_health)
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands',
                                              RELIABLE)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, NEWEST)
@@ -170,6 +187,14 @@ class JointControllerNode(Node):
             self.get_logger().info(f'new gains: kp {self.gains["kp"]}, ki {self.gains["ki"]}, '
                                    f'kd {self.gains["kd"]}, i_limit {self.gains["i_limit"]}')
 
+    def _supervisor_health(self, now: float) -> Health:
+        """The supervisor's state on /diagnostics: a fault stop (watchdog, emergency stop)
+        warns; every other state is OK."""
+        status = self.supervisor.status
+        level = WARN if status.state in ('watchdog', 'estop') else OK
+        return Health(level, 'supervisor', f'{status.state}: {status.message}',
+                      {'state': status.state})
+
     # --- the supervisor's results ---------------------------------------------------------------
     def now(self) -> float:
         """Sim time now [s]."""
@@ -200,17 +225,23 @@ class JointControllerNode(Node):
         try:
             index = self._joint_index(list(msg.name))
             if index is None or len(msg.position) != len(msg.name):
+                self.ignored.add(f'joint_states with names {list(msg.name)} and '
+                                 f'{len(msg.position)} positions')
                 self.get_logger().warning(
                     f'joint_states ignored: it must name {self.joint_names} with a position '
                     f'each; got names {list(msg.name)} and {len(msg.position)} positions',
                     throttle_duration_sec=2.0)
                 return
+            began = time.monotonic()
+            t = stamp_s(msg.header.stamp)
+            self.joint_rate.tick(t)
             q = [msg.position[i] for i in index]
             qd = [msg.velocity[i] for i in index] if len(msg.velocity) == len(msg.name) \
                 else None
-            self.apply(self.supervisor.joint_state(stamp_s(msg.header.stamp), q, qd,
-                                                   self.now()))
+            self.apply(self.supervisor.joint_state(t, q, qd, self.now()))
+            self.step_latency.add(time.monotonic() - began)
         except Exception as exc:  # noqa: BLE001 - an exception would end the node
+            self.failures.add(repr(exc))
             self.get_logger().error(f'control step failed, no command sent: {exc!r}',
                                     throttle_duration_sec=2.0)
 
@@ -220,6 +251,7 @@ class JointControllerNode(Node):
                 msg.mode, np.asarray(msg.velocity, dtype=float), stamp_s(msg.header.stamp),
                 self.now()))
         except Exception as exc:  # noqa: BLE001 - an exception would end the node
+            self.ignored.add(f'teleop command: {exc!r}')
             self.get_logger().error(f'teleop command not taken: {exc!r}',
                                     throttle_duration_sec=2.0)
 
@@ -279,6 +311,9 @@ class TrajectoryFollowerNode(Node):
                   0.0, 1.0),
             Param('status_rate', d.number('status_rate'), 'control/status heartbeat rate in sim '
                   'time', 'Hz', 0.1, 100.0, read_only=True),
+            Param('check_latency_warn', d.number('check_latency_warn'), 'plan check time (wall, '
+                  'plan in to verdict) whose p95 above this warns on /diagnostics, above 4 times '
+                  'it errs', 's', 0.001, 60.0),
         ])
         self.controller = controller
         self.supervisor = controller.supervisor
@@ -292,6 +327,11 @@ class TrajectoryFollowerNode(Node):
             start_tolerance_pitch=p['start_tolerance_pitch'],
             start_tolerance_joint=p['start_tolerance_joint'])
         self.add_post_set_parameters_callback(self._on_params_applied)
+        self.diag = Diagnostics(self)
+        self.check_latency = self.diag.latency('plan check latency', p['check_latency_warn'],
+                                               4.0 * p['check_latency_warn'])
+        # A refused plan is an answer (control/status says why), not a fault of this node.
+        self.refused = self.diag.drops('plans refused', warn=2**31, word='refused')
         self.status_pub = self.create_publisher(ControlStatus, 'control/status', LATCHED)
         self.create_subscription(TaskTrajectory, 'control/task_trajectory', self._on_plan,
                                  RELIABLE)
@@ -349,6 +389,9 @@ class TrajectoryFollowerNode(Node):
 
     # --- plans: quick checks here, the IK check in the worker thread ----------------------------
     def _apply(self, out: Output) -> None:
+        for status in out.statuses:
+            if status.state == 'rejected':
+                self.refused.add(status.message)
         self.controller.apply(out, self.get_logger())
 
     def _layout(self, msg: TaskTrajectory) -> Optional[str]:
@@ -365,7 +408,8 @@ class TrajectoryFollowerNode(Node):
             if why:
                 self._apply(sup.reject(msg.header.stamp, why))
                 return
-            self._jobs.put((msg, sup.q.copy(), sup.payload_kg, dataclasses.replace(self.config)))
+            self._jobs.put((msg, sup.q.copy(), sup.payload_kg, dataclasses.replace(self.config),
+                            time.monotonic()))
         except Exception as exc:  # noqa: BLE001 - an exception would end the node
             self._apply(self.supervisor.reject(
                 msg.header.stamp, f'internal error while checking the plan: {exc!r}'))
@@ -379,13 +423,14 @@ class TrajectoryFollowerNode(Node):
                 continue
             if job is None:
                 return
-            msg, q_now, payload_kg, config = job
+            msg, q_now, payload_kg, config, came = job
             try:
                 ff = FeedForward(self.kin, payload_kg)
                 result = validate(self.kin, msg.dims, msg.time_from_start, msg.positions,
                                   msg.velocities, msg.accelerations, q_now, config, ff.torque)
             except Exception as exc:  # noqa: BLE001 - report it as a refusal
                 result = Validation(False, f'internal error while checking the plan: {exc!r}')
+            self.check_latency.add(time.monotonic() - came)
             self._results.put((msg, result))
             self._ready.trigger()
 

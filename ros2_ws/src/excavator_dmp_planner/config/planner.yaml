@@ -15,3 +15,5 @@ dmp_planner:
     alpha: 5.0           # DMP phase decay: s(tau) = exp(-alpha)
     frame_id: base_link
     accept_timeout: 2.0  # [s] wall time to wait for control to accept an executed plan
+    expected_joint_state_rate: 100.0  # [Hz] of sim time: /diagnostics warns below 80 %, errs below 50 %
+    plan_latency_warn: 0.2   # [s] wall, plan_load computation p95: /diagnostics warns above, errs above 10x

@@ -16,6 +16,7 @@ import threading
 import time
 from typing import Optional
 
+from excavator_common.diagnostics import Diagnostics
 from excavator_common.params import declare, Param
 from excavator_common.qos import LATCHED, RELIABLE
 from excavator_common.spin import spin
@@ -76,6 +77,11 @@ class PlannerNode(Node):
             Param('frame_id', 'base_link', 'frame of plans and goals'),
             Param('accept_timeout', 2.0, 'with execute: wall time to wait for control to accept '
                   'the plan', 's', 0.0, 60.0),
+            Param('expected_joint_state_rate', 100.0, '/joint_states rate below which '
+                  '/diagnostics warns (80 %) or errs (50 %), in sim time', 'Hz', 0.1, 1000.0),
+            Param('plan_latency_warn', 0.2, 'plan_load computation time (wall, without '
+                  'waiting for control) whose p95 above this warns on /diagnostics, above 10 '
+                  'times it errs', 's', 0.001, 10.0),
         ])
         self.frame_id = p['frame_id']
         self.accept_timeout = p['accept_timeout']
@@ -89,6 +95,14 @@ class PlannerNode(Node):
             self.get_logger().error(f'library entry skipped: {error}')
         self.get_logger().info(f'library {self.planner.library_dir}: '
                                f'{", ".join(self.planner.names()) or "empty"}')
+        self.diag = Diagnostics(self)
+        self.joint_rate = self.diag.rate('joint_states rate', p['expected_joint_state_rate'])
+        self.plan_latency = self.diag.latency('plan_load latency', p['plan_latency_warn'],
+                                              10.0 * p['plan_latency_warn'])
+        self.ignored = self.diag.drops('joint states ignored', word='ignored')
+        # A refused request is an answer, not a fault: counted, never worse than OK.
+        self.refused = self.diag.drops('requests refused', warn=2**31, word='refused')
+        self.internal = self.diag.drops('internal errors', warn=1, error=1, word='raised')
         self._joints: Optional[np.ndarray] = None
         self._goal: Optional[LoadGoalState] = None
         self._status: Optional[ControlStatus] = None
@@ -140,9 +154,11 @@ class PlannerNode(Node):
             idx = [list(msg.name).index(j) for j in JOINT_NAMES]
             q = np.asarray(msg.position, dtype=float)[idx]
         except (ValueError, IndexError):
+            self.ignored.add(f'names {list(msg.name)}')
             self.get_logger().warning(f'joint_states without {", ".join(JOINT_NAMES)}: '
                                       f'{list(msg.name)}', throttle_duration_sec=5.0)
             return
+        self.joint_rate.tick(stamp_s(msg.header.stamp))
         with self._lock:
             self._joints = q
 
@@ -163,6 +179,7 @@ class PlannerNode(Node):
         except Exception as exc:  # noqa: BLE001 - answer, never die in a callback
             response.success = False
             response.message = f'internal error while planning: {exc!r}'
+            self.internal.add(response.message)
             self.get_logger().error(response.message)
         return response
 
@@ -170,6 +187,7 @@ class PlannerNode(Node):
         with self._lock:
             joints, goal = self._joints, self._goal
         now = now_s(self.get_clock())
+        began = time.monotonic()
         result = self.planner.plan(
             primitive=request.primitive,
             start=list(request.start) if request.use_start else None,
@@ -180,10 +198,12 @@ class PlannerNode(Node):
         response.primitive = result.primitive
         response.goal = np.asarray(result.goal, dtype=float)
         if not result.success:
+            self.refused.add(f'plan_load: {result.message}')
             self.get_logger().warning(f'plan_load refused: {result.message}')
             return
         traj = self._trajectory_msg(result.plan)
         response.trajectory = traj
+        self.plan_latency.add(time.monotonic() - began)
         if request.execute:
             accepted, why = self._execute(traj)
             response.success = accepted
@@ -237,6 +257,7 @@ class PlannerNode(Node):
                                         request.reverse)
         except Exception as exc:  # noqa: BLE001 - answer, never die in a callback
             response.success, response.message = False, f'internal error: {exc!r}'
+            self.internal.add(f'learn_from_bag: {response.message}')
             self.get_logger().error(response.message)
             return response
         response.success, response.message = result.success, result.message
@@ -244,6 +265,7 @@ class PlannerNode(Node):
         if result.success:
             self.get_logger().info(f'learn_from_bag: {result.message}')
         else:
+            self.refused.add(f'learn_from_bag: {result.message}')
             self.get_logger().warning(f'learn_from_bag refused: {result.message}')
         return response
 

@@ -26,9 +26,12 @@ Design:
 """
 import struct
 import sys
+import time
 from typing import Dict, List, Optional
 
 from excavator_bags.recorder import clock_stamp_ns, import_msg, subscription_qos
+from excavator_common.diagnostics import Diagnostics
+from excavator_common.health import OK, Status
 from excavator_common.params import declare, Param
 from excavator_common.spin import spin
 import foxglove
@@ -92,6 +95,15 @@ class FoxgloveBridge(Node):
         self.subs = {}
         self.refused: Dict[str, str] = {}
         self.forwarded: Dict[str, int] = {}
+        # /diagnostics: the time each message takes into the server (wall), what was refused
+        # or did not parse, and what is forwarded to how many clients.
+        self.diag = Diagnostics(self)
+        self.log_time = self.diag.latency('forward time per message', warn_s=0.005,
+                                          error_s=0.05)
+        self.refusals = self.diag.drops('topics refused', warn=1, word='refused')
+        self.unparsed = self.diag.drops('/clock messages that do not parse', warn=1,
+                                        word='ignored')
+        self.diag.add(self._forwarding)
         self.fox = foxglove.Context()  # not the global one: this node's channels only
         self._wake = self.create_guard_condition(self.reconcile)
         try:
@@ -172,6 +184,7 @@ class FoxgloveBridge(Node):
 
     def _refuse(self, topic: str, why: str) -> None:
         self.refused[topic] = why
+        self.refusals.add(f'{topic}: {why}')
         self.get_logger().warning(f'not serving {topic}: {why}')
 
     def _needed(self, topic: str) -> bool:
@@ -226,10 +239,12 @@ class FoxgloveBridge(Node):
         channel = self.channels[topic]
 
         def callback(data: bytes) -> None:
+            began = time.monotonic()
             t = self.get_clock().now().nanoseconds
             self.latched.keep(topic, t, data)
             channel.log(data, log_time=t)
             self.forwarded[topic] += 1
+            self.log_time.add(time.monotonic() - began)
         return callback
 
     def _on_clock(self, data: bytes) -> None:
@@ -237,6 +252,7 @@ class FoxgloveBridge(Node):
         try:
             t = clock_stamp_ns(data)
         except (struct.error, IndexError) as exc:
+            self.unparsed.add(str(exc))
             self.get_logger().warning(f'a /clock message that does not parse: {exc}')
             return
         self.server.broadcast_time(t)
@@ -244,6 +260,13 @@ class FoxgloveBridge(Node):
         if channel is not None and CLOCK_TOPIC in self.watchers.watched():
             channel.log(data, log_time=t)
             self.forwarded[CLOCK_TOPIC] += 1
+
+    def _forwarding(self, now: float) -> Status:
+        watched = sorted(self.watchers.watched())
+        values = {'advertised': str(len(self.channels)), 'subscribed': str(len(self.subs)),
+                  'forwarded': str(sum(self.forwarded.values()))}
+        return Status(OK, 'forwarding', f'{len(self.channels)} topics advertised, '
+                      f'{len(watched)} watched by clients', values)
 
     # --- the end -------------------------------------------------------------------------------
     def counts(self) -> List[str]:

@@ -41,3 +41,7 @@ truck_pose_estimator:
     max_raise: 1.0           # [m]
     max_shift: 1.0           # [m]
     stats_period: 10.0       # [s] wall, rate/latency log line
+    # /diagnostics: input rates below 80 % of these warn, below 50 % err (sim time)
+    expected_joint_state_rate: 100.0  # [Hz]
+    expected_scan_rate: 40.0          # [Hz] each scan topic
+    expected_image_rate: 5.0          # [Hz] stereo/left/image_raw (the newest is kept: stereo_rate's worth)

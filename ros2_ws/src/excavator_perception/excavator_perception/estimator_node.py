@@ -33,6 +33,7 @@ import threading
 import time
 from typing import Dict, List, Optional, Tuple
 
+from excavator_common.diagnostics import Diagnostics
 from excavator_common.params import declare, length_check, Param
 from excavator_common.qos import LATCHED, NEWEST, reliable, SENSOR
 from excavator_common.spin import spin
@@ -145,6 +146,13 @@ class EstimatorNode(Node):
                   0.0, 3.0),
             Param('comfort_radius', 5.0, 'dump points with the pivot nearer the swing axis are '
                   'moved out where the bed allows', 'm', 0.0, 10.0),
+            Param('expected_joint_state_rate', 100.0, '/joint_states rate below which '
+                  '/diagnostics warns (80 %) or errs (50 %), in sim time', 'Hz', 0.1, 1000.0),
+            Param('expected_scan_rate', 40.0, 'rate of each scan topic below which '
+                  '/diagnostics warns or errs, in sim time', 'Hz', 0.1, 1000.0),
+            Param('expected_image_rate', 5.0, 'stereo image rate below which /diagnostics '
+                  'warns or errs, in sim time (only the newest image is kept: what stereo_rate '
+                  'needs is enough)', 'Hz', 0.1, 1000.0),
             Param('stats_period', 10.0, 'wall time between the rate/latency log lines (0: '
                   'never)', 's', 0.0, 3600.0),
             Param('thread_niceness', 5, "how much lower the stereo thread's OS priority is",
@@ -232,6 +240,20 @@ class EstimatorNode(Node):
                                          lambda msg, s=side: self._on_image(s, msg), NEWEST)
                 self.create_subscription(CameraInfo, f'stereo/{side}/camera_info',
                                          lambda msg, s=side: self._on_info(s, msg), SENSOR)
+        # /diagnostics: input rates (sim time), fit latencies (wall time, arrival to result),
+        # and every input that was ignored, with its reason.
+        self.diag = Diagnostics(self)
+        self.joint_rate = self.diag.rate('joint_states rate', p['expected_joint_state_rate'])
+        self.scan_rates = {topic: self.diag.rate(f'{topic} rate', p['expected_scan_rate'])
+                           for topic in self.scan_topics}
+        self.image_rate = (self.diag.rate('stereo/left/image_raw rate', p['expected_image_rate'])
+                           if p['use_stereo'] else None)
+        self.laser_latency = (self.diag.latency('laser estimate latency', warn_s=0.25,
+                                                error_s=1.0) if self.scan_topics else None)
+        self.stereo_latency = (self.diag.latency('stereo estimate latency', warn_s=1.0,
+                                                 error_s=5.0) if p['use_stereo'] else None)
+        self.ignored = self.diag.drops('inputs ignored', word='ignored')
+        self.late = self.diag.drops('late sweeps dropped (machine too busy)')
         self._threads: List[threading.Thread] = []
         if self.scan_topics:
             self._threads.append(threading.Thread(target=self._laser_loop, name='lasers',
@@ -271,8 +293,11 @@ class EstimatorNode(Node):
                 self.tracker.configure(**{change.name: change.value})
 
     # --- warnings ---------------------------------------------------------------------------
-    def warn(self, key: str, text: str, period: float = 5.0) -> None:
-        """Warn at most once per `period` [s] of wall time for each kind of problem."""
+    def warn(self, key: str, text: str, period: float = 5.0, dropped: bool = True) -> None:
+        """Warn at most once per `period` [s] of wall time for each kind of problem; count
+        each call (an input ignored, unless not `dropped`) on /diagnostics."""
+        if dropped:
+            self.ignored.add(text)
         now = time.monotonic()
         if now - self._warned.get(key, -math.inf) >= period:
             self._warned[key] = now
@@ -302,19 +327,26 @@ class EstimatorNode(Node):
                           'boom_joint, stick_joint and bucket_joint; ignored (names: '
                           f'{list(msg.name)})')
                 return
-            self.tracker.add_joints(stamp_s(msg.header.stamp), q)
+            t = stamp_s(msg.header.stamp)
+            self.joint_rate.tick(t)
+            self.tracker.add_joints(t, q)
         except Exception as exc:  # noqa: BLE001 - never let a callback raise
             self.warn('joints-exc', f'joint_states message ignored: {exc}')
 
     def _on_scan(self, topic: str, msg: LaserScan) -> None:
         try:
-            self.tracker.add_scan(topic, stamp_s(msg.header.stamp), msg, time.monotonic())
+            t = stamp_s(msg.header.stamp)
+            self.scan_rates[topic].tick(t)
+            self.tracker.add_scan(topic, t, msg, time.monotonic())
         except Exception as exc:  # noqa: BLE001
             self.warn('scan-exc', f'{topic} message ignored: {exc}')
 
     def _on_image(self, side: str, msg: Image) -> None:
         try:
-            self.tracker.add_image(side, stamp_s(msg.header.stamp), msg, time.monotonic())
+            t = stamp_s(msg.header.stamp)
+            if side == 'left':
+                self.image_rate.tick(t)
+            self.tracker.add_image(side, t, msg, time.monotonic())
         except Exception as exc:  # noqa: BLE001
             self.warn('image-exc', f'stereo/{side}/image_raw message ignored: {exc}')
 
@@ -344,9 +376,11 @@ class EstimatorNode(Node):
             self.get_logger().info(f'sim time jumped back to {t:.3f} s; forgetting the '
                                    'previous estimates')
         if turn.reason == 'late':
+            self.late.add(f'scans at t = {t:.3f} s waited {turn.waited * 1e3:.0f} ms')
             self.warn('late', f'scans at t = {t:.3f} s waited {turn.waited * 1e3:.0f} ms (more '
                       f'than max_latency {self.p["max_latency"] * 1e3:.0f} ms) and were '
-                      'dropped; the machine is too busy for this rate: lower the rate parameter')
+                      'dropped; the machine is too busy for this rate: lower the rate parameter',
+                      dropped=False)
         if not turn.go:
             return
         scans = [(topic, msg, ranges) for topic, msg, ranges in
@@ -380,9 +414,11 @@ class EstimatorNode(Node):
         with self._out_lock:
             fused, how = self.tracker.laser_estimate(est)
             if 'disagree' in how:
-                self.warn('disagree', f'truck estimates: {how}')
+                self.warn('disagree', f'truck estimates: {how}', dropped=False)
             self._publish(fused)
-        self.tracker.count('lasers', 'count', time.monotonic() - sweep.arrival)
+        took = time.monotonic() - sweep.arrival
+        self.laser_latency.add(took)
+        self.tracker.count('lasers', 'count', took)
 
     def _checked(self, topic: str, msg: LaserScan) -> Tuple[str, LaserScan, Optional[np.ndarray]]:
         """(topic, msg, ranges), ranges None (and a throttled warning) if the scan is unusable."""
@@ -475,7 +511,8 @@ class EstimatorNode(Node):
         model_b = float(np.linalg.norm(pl - pr))
         if abs(model_b - cam.baseline) > 0.01:
             self.warn('baseline', f'camera_info baseline {cam.baseline:.3f} m differs from the '
-                      f"description model's {model_b:.3f} m; using camera_info's")
+                      f"description model's {model_b:.3f} m; using camera_info's",
+                      dropped=False)
         cloud, colours, view = stereo_cloud(
             self.matcher, cam, images[0][0], images[1][0], images[0][1], (pl, rl), (pr, rr), m,
             self.p['image_mask_margin'], self.p['points_voxel'])
@@ -492,7 +529,9 @@ class EstimatorNode(Node):
             alone = self.tracker.stereo_estimate(est, turn.epoch)
             if alone is not None:
                 self._publish(alone)
-        self.tracker.count('stereo', 'count', time.monotonic() - pair.arrival)
+        took = time.monotonic() - pair.arrival
+        self.stereo_latency.add(took)
+        self.tracker.count('stereo', 'count', took)
 
     # --- outputs ----------------------------------------------------------------------------
     def _pose_msg(self, est: Estimate) -> PoseWithCovarianceStamped:

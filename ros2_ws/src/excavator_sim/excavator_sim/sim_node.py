@@ -11,6 +11,8 @@ import threading
 import time
 from typing import List, Optional
 
+from excavator_common.diagnostics import Diagnostics
+from excavator_common.health import OK, Status
 from excavator_common.params import declare, length_check, Param
 from excavator_common.qos import LATCHED, RELIABLE, reliable, SENSOR
 from excavator_common.spin import spin
@@ -74,10 +76,14 @@ class LaserNode(Node):
                                                     SENSOR)
         self.config = config
         self.schedule = Schedule(config.rate)
+        # /diagnostics: the wall time a sweep of every laser takes (it holds up the physics).
+        self.diag = Diagnostics(self)
+        self.cast_time = self.diag.latency('cast time per sweep', warn_s=0.025, error_s=0.1)
 
     def build(self, scene: Scene) -> list:
         """Cast every laser on the current state; return (publisher, message) pairs."""
         cfg = self.config
+        began = time.monotonic()
         out = []
         for name, laser in self.lasers.items():
             msg = LaserScan()
@@ -92,6 +98,7 @@ class LaserNode(Node):
             ranges.frombytes(laser.scan(scene.data).tobytes())
             msg.ranges = ranges
             out.append((self.pubs[name], msg))
+        self.cast_time.add(time.monotonic() - began)
         return out
 
 
@@ -186,6 +193,19 @@ class SimNode(Node):
             self.lasers = LaserNode(self.scene, list(p['laser_names']), cfg, p['seed'])
         self.steps = 0
         self._warned = {}
+        # /diagnostics (this node's clock is the wall's: it makes sim time): the real-time
+        # factor achieved (a figure: sim time waits for slow peers on purpose), the wall time
+        # sim time waits for each stereo render, and the commands it ignored or went on
+        # without.
+        self.diag = Diagnostics(self)
+        self.stereo_wait = self.diag.latency('stereo sync wait per render', warn_s=0.5,
+                                             error_s=STEREO_PATIENCE_WARN)
+        self.bad_commands = self.diag.drops('effort commands ignored', warn=1,
+                                            word='ignored')
+        self.lockstep_timeouts = self.diag.drops('lockstep waits timed out', warn=1,
+                                                 word='timed out')
+        self._rtf_mark = (time.monotonic(), 0.0)
+        self.diag.add(self._pace_health)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='physics', daemon=True)
         self.get_logger().info(
@@ -201,6 +221,21 @@ class SimNode(Node):
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
+
+    def _pace_health(self, now: float) -> Status:
+        """Sim seconds per wall second since the last report, against real_time_factor."""
+        wall, sim = time.monotonic(), self.scene.time
+        wall0, sim0 = self._rtf_mark
+        self._rtf_mark = (wall, sim)
+        if sim < sim0:
+            return Status(OK, 'real-time factor', 'sim time was reset', {})
+        achieved = (sim - sim0) / max(wall - wall0, 1e-9)
+        values = {'achieved': f'{achieved:.3f}', 'asked': f'{self.rtf:g}',
+                  'sim time [s]': f'{sim:.3f}'}
+        asked = 'as fast as it can' if self.rtf == 0.0 else f'{self.rtf:g}'
+        slow = ('; below it: the machine or a lockstep peer is slow, sim time waits, the results '
+                'do not change') if self.rtf > 0.0 and achieved < 0.8 * self.rtf else ''
+        return Status(OK, 'real-time factor', f'{achieved:.2f} ({asked} asked){slow}', values)
 
     # --- parameters that change while running ---------------------------------------------------
     def _on_params_applied(self, changes) -> None:
@@ -241,6 +276,12 @@ class SimNode(Node):
             return
         self._sent_state = None
         since = resend = time.monotonic()
+        try:
+            self._await_render(sent, since, resend)
+        finally:
+            self.stereo_wait.add(time.monotonic() - since)
+
+    def _await_render(self, sent: float, since: float, resend: float) -> None:
         with self._ack_cv:
             epoch = self._sync_epoch
             while (self._acked < sent - 1e-9 and self.stereo_sync and epoch == self._sync_epoch
@@ -293,6 +334,9 @@ class SimNode(Node):
                 if gone or waited >= self.lockstep_timeout:
                     self._lockstep_suspended = True
                     if not gone:
+                        self.lockstep_timeouts.add(f'no command within '
+                                                   f'{self.lockstep_timeout:.2f} s at t = '
+                                                   f'{self.scene.time:.3f} s')
                         self._warn_throttled('lockstep', 'no effort command within '
                                              f'{self.lockstep_timeout:.2f} s of wall time after '
                                              'a joint state; running without lockstep until the '
@@ -399,6 +443,7 @@ class SimNode(Node):
                 self._lockstep_suspended = False
                 self._cmd_cv.notify_all()
         except ValueError as exc:
+            self.bad_commands.add(str(exc))
             self._warn_throttled(str(exc).split(',')[0], f'effort command ignored: {exc}')
 
     def _warn_throttled(self, key: str, text: str, period: float = 2.0) -> None:

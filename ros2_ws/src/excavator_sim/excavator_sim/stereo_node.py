@@ -6,8 +6,10 @@ the state it shows. Rendering is the heaviest part of the simulator, so it has a
 own; when it cannot keep up it renders the newest state and drops older ones.
 """
 import threading
+import time
 from typing import Optional
 
+from excavator_common.diagnostics import Diagnostics
 from excavator_common.params import declare, Param
 from excavator_common.qos import SENSOR
 from excavator_common.spin import spin
@@ -43,6 +45,12 @@ class StereoNode(Node):
         self._cv = threading.Condition()
         self._stop = False
         self.frames = 0
+        # /diagnostics: image pairs per second of sim time against `rate`, the wall time of
+        # a render, and the renders that failed.
+        self.diag = Diagnostics(self)
+        self.pair_rate = self.diag.rate('image pair rate', p['rate'])
+        self.render_time = self.diag.latency('render time', warn_s=0.5, error_s=5.0)
+        self.failures = self.diag.drops('renders failed', warn=1, error=1, word='failed')
         qos = SENSOR
         self.pubs = {side: (self.create_publisher(Image, f'stereo/{side}/image_raw', qos),
                             self.create_publisher(CameraInfo, f'stereo/{side}/camera_info', qos))
@@ -88,15 +96,19 @@ class StereoNode(Node):
                 if self._last_stamp >= 0.0 and t - self._last_stamp < period - 1e-6:
                     self.ack_pub.publish(Float64(data=float(t)))
                     continue
+                began = time.monotonic()
                 self.scene.apply_state_vector(state)
                 left, right = self.rig.render(self.scene.data)
+                self.render_time.add(time.monotonic() - began)
                 self._publish(t, left, right)
+                self.pair_rate.tick(t)
                 self.ack_pub.publish(Float64(data=float(t)))
                 self._last_stamp = t
                 self.frames += 1
             except Exception as exc:  # noqa: BLE001 - keep rendering; say what went wrong
                 if not rclpy.ok():
                     break  # shutting down: the publishers are gone
+                self.failures.add(str(exc))
                 self.get_logger().error(f'stereo render failed: {exc}',
                                         throttle_duration_sec=5.0)
                 try:  # done with this state, if without images: the physics must not wait

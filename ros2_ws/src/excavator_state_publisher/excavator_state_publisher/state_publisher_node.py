@@ -13,6 +13,7 @@ transient local. The transforms come from the core (core.py) on the URDF text it
 """
 from typing import List
 
+from excavator_common.diagnostics import Diagnostics
 from excavator_common.params import declare, Param
 from excavator_common.qos import LATCHED, reliable
 from excavator_common.spin import spin
@@ -47,6 +48,11 @@ class StatePublisher(Node):
                   'world frame', read_only=True),
             Param('frame_prefix', '', 'put before every frame id of the machine (two machines '
                   'in one graph)', read_only=True),
+            Param('expected_joint_state_rate', 100.0, '/joint_states rate below which '
+                  '/diagnostics warns (80 %) or errs (50 %), in sim time', 'Hz', 0.1, 1000.0),
+            Param('max_age', 0.05, "/diagnostics warns when a joint state's age at its /tf "
+                  '(sim time) has a p95 above this, and errs above 4 times it', 's', 0.001,
+                  10.0),
         ])
         self.prefix = p['frame_prefix']
         try:
@@ -59,6 +65,11 @@ class StatePublisher(Node):
         self.add_post_set_parameters_callback(self._on_set)
         self.world_frame = p['world_frame']
         self.base = Transform(self.world_frame, self.tree.root, *base)
+        self.diag = Diagnostics(self)
+        self.joint_rate = self.diag.rate('joint_states rate', p['expected_joint_state_rate'])
+        self.age = self.diag.latency('joint state age at /tf', warn_s=p['max_age'],
+                                     error_s=4.0 * p['max_age'])
+        self.drops = self.diag.drops('joint states dropped')
         self.warned_missing = False
         self.dropped = 0
         self.published = 0
@@ -101,12 +112,15 @@ class StatePublisher(Node):
 
     def _on_joint_state(self, msg: JointState) -> None:
         stamp = msg.header.stamp
-        if not self.gate.due(stamp_s(stamp)):
+        t = stamp_s(stamp)
+        self.joint_rate.tick(t)
+        if not self.gate.due(t):
             return
         try:
             moving, missing = self.tree.moving(msg.name, msg.position)
         except ValueError as exc:
             self.dropped += 1
+            self.drops.add(str(exc))
             self.get_logger().warning(f'joint state dropped ({self.dropped} so far): {exc}',
                                       throttle_duration_sec=5.0)
             return
@@ -115,7 +129,8 @@ class StatePublisher(Node):
             self.get_logger().warning(f'joint_states lack {missing}: their frames get no /tf')
         if not moving:
             return
-        self.tf_pub.publish(TFMessage(transforms=[self._msg(t, stamp) for t in moving]))
+        self.tf_pub.publish(TFMessage(transforms=[self._msg(tr, stamp) for tr in moving]))
+        self.age.add(self.get_clock().now().nanoseconds * 1e-9 - t)
         self.published += 1
 
 

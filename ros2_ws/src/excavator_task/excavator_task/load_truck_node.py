@@ -99,7 +99,7 @@ class LoadTruckNode(Node):
         self.create_subscription(ControlStatus, 'control/status', self._on_status, latched(10))
         self.diag = Diagnostics(self)
         self.status_rate = self.diag.rate('control/status rate', expected_hz=10.0)
-        self.refused = self.diag.drops('goals refused', warn=1000000)
+        self.refused = self.diag.drops('goals refused', warn=1000000, word='refused')
         # Wakes the executor when a goal ends, so that its coroutine returns at once.
         self._wake = self.create_guard_condition(lambda: None)
         self.feedback_period = 1.0 / p['feedback_rate']
