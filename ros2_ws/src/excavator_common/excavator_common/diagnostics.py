@@ -17,7 +17,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from .health import DropCounter, LatencyMonitor, RateMonitor, Status, worst
+from .params import Param
 from .qos import reliable
+
+
+def expected_rate(name: str, default: float, what: str) -> Param:
+    """The parameter of an input's expected rate [Hz], for a node's declare() list."""
+    return Param(name, default, f'{what} rate below which /diagnostics warns (80 %) or errs '
+                 '(50 %), in sim time', 'Hz', 0.1, 1000.0)
 
 
 class Diagnostics:

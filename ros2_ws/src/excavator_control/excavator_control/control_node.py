@@ -17,7 +17,7 @@ import time
 from typing import Callable, List, Optional
 
 from builtin_interfaces.msg import Time
-from excavator_common.diagnostics import Diagnostics
+from excavator_common.diagnostics import Diagnostics, expected_rate
 from excavator_common.health import OK, Status as Health, WARN
 from excavator_common.params import declare, length_check, Param
 from excavator_common.qos import LATCHED, NEWEST, RELIABLE
@@ -116,9 +116,8 @@ class JointControllerNode(Node):
                   'reference stops this far inside the joint limits', 'rad', 0.0, 0.5),
             Param('teleop_max_lead', d.number('teleop_max_lead'), 'largest lead of the teleop '
                   'reference over the measured joints', 'rad', 0.001, 1.0),
-            Param('expected_joint_state_rate', d.number('expected_joint_state_rate'),
-                  '/joint_states rate below which /diagnostics warns (80 %) or errs (50 %), in '
-                  'sim time', 'Hz', 0.1, 1000.0),
+            expected_rate('expected_joint_state_rate', d.number('expected_joint_state_rate'),
+                          '/joint_states'),
             Param('step_latency_warn', d.number('step_latency_warn'), 'control step time (wall, '
                   'joint state in to command out) whose p95 above this warns on /diagnostics, '
                   'above 4 times it errs', 's', 0.0001, 1.0),

@@ -16,7 +16,7 @@ import threading
 import time
 from typing import Optional
 
-from excavator_common.diagnostics import Diagnostics
+from excavator_common.diagnostics import Diagnostics, expected_rate
 from excavator_common.params import declare, Param
 from excavator_common.qos import LATCHED, RELIABLE
 from excavator_common.spin import spin
@@ -77,8 +77,7 @@ class PlannerNode(Node):
             Param('frame_id', 'base_link', 'frame of plans and goals'),
             Param('accept_timeout', 2.0, 'with execute: wall time to wait for control to accept '
                   'the plan', 's', 0.0, 60.0),
-            Param('expected_joint_state_rate', 100.0, '/joint_states rate below which '
-                  '/diagnostics warns (80 %) or errs (50 %), in sim time', 'Hz', 0.1, 1000.0),
+            expected_rate('expected_joint_state_rate', 100.0, '/joint_states'),
             Param('plan_latency_warn', 0.2, 'plan_load computation time (wall, without '
                   'waiting for control) whose p95 above this warns on /diagnostics, above 10 '
                   'times it errs', 's', 0.001, 10.0),

@@ -33,7 +33,7 @@ import threading
 import time
 from typing import Dict, List, Optional, Tuple
 
-from excavator_common.diagnostics import Diagnostics
+from excavator_common.diagnostics import Diagnostics, expected_rate
 from excavator_common.params import declare, length_check, Param
 from excavator_common.qos import LATCHED, NEWEST, reliable, SENSOR
 from excavator_common.spin import spin
@@ -146,13 +146,10 @@ class EstimatorNode(Node):
                   0.0, 3.0),
             Param('comfort_radius', 5.0, 'dump points with the pivot nearer the swing axis are '
                   'moved out where the bed allows', 'm', 0.0, 10.0),
-            Param('expected_joint_state_rate', 100.0, '/joint_states rate below which '
-                  '/diagnostics warns (80 %) or errs (50 %), in sim time', 'Hz', 0.1, 1000.0),
-            Param('expected_scan_rate', 40.0, 'rate of each scan topic below which '
-                  '/diagnostics warns or errs, in sim time', 'Hz', 0.1, 1000.0),
-            Param('expected_image_rate', 5.0, 'stereo image rate below which /diagnostics '
-                  'warns or errs, in sim time (only the newest image is kept: what stereo_rate '
-                  'needs is enough)', 'Hz', 0.1, 1000.0),
+            expected_rate('expected_joint_state_rate', 100.0, '/joint_states'),
+            expected_rate('expected_scan_rate', 40.0, 'each scan topic'),
+            # Only the newest image is kept: what stereo_rate needs is enough.
+            expected_rate('expected_image_rate', 5.0, 'stereo/left/image_raw'),
             Param('stats_period', 10.0, 'wall time between the rate/latency log lines (0: '
                   'never)', 's', 0.0, 3600.0),
             Param('thread_niceness', 5, "how much lower the stereo thread's OS priority is",

@@ -13,7 +13,7 @@ transient local. The transforms come from the core (core.py) on the URDF text it
 """
 from typing import List
 
-from excavator_common.diagnostics import Diagnostics
+from excavator_common.diagnostics import Diagnostics, expected_rate
 from excavator_common.params import declare, Param
 from excavator_common.qos import LATCHED, reliable
 from excavator_common.spin import spin
@@ -48,8 +48,7 @@ class StatePublisher(Node):
                   'world frame', read_only=True),
             Param('frame_prefix', '', 'put before every frame id of the machine (two machines '
                   'in one graph)', read_only=True),
-            Param('expected_joint_state_rate', 100.0, '/joint_states rate below which '
-                  '/diagnostics warns (80 %) or errs (50 %), in sim time', 'Hz', 0.1, 1000.0),
+            expected_rate('expected_joint_state_rate', 100.0, '/joint_states'),
             Param('max_age', 0.05, "/diagnostics warns when a joint state's age at its /tf "
                   '(sim time) has a p95 above this, and errs above 4 times it', 's', 0.001,
                   10.0),
