@@ -49,6 +49,9 @@ SENSOR_TYPES = {'sensor_msgs/msg/LaserScan', 'sensor_msgs/msg/Image',
                 'sensor_msgs/msg/CompressedImage'}
 
 
+FIRST_ACK_TIMEOUT = 5.0  # [s] of wall time for a reliable topic's first message to be acked
+
+
 def playback_qos(profiles: List[dict], msgtype: str) -> QoSProfile:
     """QoS that offers what the recorded publishers offered."""
     if not profiles:
@@ -85,6 +88,7 @@ class Player(Node):
         self.pubs = {}
         self.out_names = {}
         self.sent: Dict[str, int] = {}
+        self._acked_once = set()  # the publishers whose first message was acknowledged
         # /diagnostics (spun by a thread of its own, main): how late each message leaves
         # against the bag's timing (wall time at the playback rate).
         self.diag = Diagnostics(self)
@@ -123,13 +127,16 @@ class Player(Node):
     def play_once(self, rate: float, clock_period_ns: int, stop: threading.Event) -> bool:
         """Play the bag once; False if stopped."""
         t0 = self.bag.start_ns
-        w0 = time.monotonic()
+        w0 = [time.monotonic()]  # wall time of t0; moved on by the first-message waits
         next_clock = t0
 
         def wait_until(t_ns: int) -> bool:
-            delay = w0 + (t_ns - t0) * 1e-9 / rate - time.monotonic()
+            delay = w0[0] + (t_ns - t0) * 1e-9 / rate - time.monotonic()
             self.lateness.add(max(0.0, -delay))
             return delay <= 0 or not stop.wait(delay)
+
+        def published(pub) -> None:
+            w0[0] += self._first_acked(pub)
 
         for msg in self.bag.messages(self.topics):
             if self.clock_pub is not None:
@@ -137,14 +144,33 @@ class Player(Node):
                     if not wait_until(next_clock):
                         return False
                     self._publish_clock(next_clock)
+                    published(self.clock_pub)
                     next_clock += clock_period_ns
             if not wait_until(msg.timestamp):
                 return False
             self.pubs[msg.topic].publish(msg.data)
+            published(self.pubs[msg.topic])
             self.sent[msg.topic] += 1
             if stop.is_set():
                 return False
         return True
+
+    def _first_acked(self, pub, timeout: float = FIRST_ACK_TIMEOUT) -> float:
+        """After a reliable publisher's first message: wait until its subscribers acknowledged
+        it, and return the wall time that took [s] (0 after the first). A subscriber matched
+        on this side may not have matched this publisher yet; what it misses meanwhile is
+        resent from the publisher's history, but only while it is still there: without this
+        wait, on a busy machine, a reader lost the first /clock messages of a playback."""
+        if pub in self._acked_once:
+            return 0.0
+        self._acked_once.add(pub)
+        if pub.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+            return 0.0
+        began = time.monotonic()
+        if not pub.wait_for_all_acked(Duration(nanoseconds=int(timeout * 1e9))):
+            self.get_logger().warning(f'{pub.topic_name}: the first message was not '
+                                      f'acknowledged within {timeout:g} s; playing on')
+        return time.monotonic() - began
 
     def _publish_clock(self, t_ns: int) -> None:
         c = Clock()

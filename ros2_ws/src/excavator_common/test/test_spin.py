@@ -1,0 +1,76 @@
+"""in_executor: a request made from another thread runs on the executor's thread, and its
+answer (or its error) reaches the caller; a node in no executor is refused with a reason."""
+import threading
+import time
+
+from excavator_common.spin import in_executor
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.task import Future
+
+WALL = 20.0  # [s] bound on each wait (no sim time here)
+
+
+@pytest.fixture()
+def spinning():
+    context = Context()
+    rclpy.init(context=context)
+    node = Node('in_executor_test', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    yield node, thread
+    executor.shutdown()
+    thread.join(2.0)
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def _wait(future: Future) -> None:
+    deadline = time.monotonic() + WALL
+    while not future.done() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert future.done(), f'not done within {WALL} s'
+
+
+def test_the_request_runs_on_the_executor_thread_and_its_answer_comes_back(spinning):
+    node, thread = spinning
+    seen = {}
+
+    def request(value):
+        # What an action client's *_async does: hand back a future that completes later. The
+        # caller's thread must not be the one that sends.
+        seen['thread'] = threading.current_thread()
+        answer = Future()
+        node.executor.create_task(lambda: answer.set_result(value * 2))
+        return answer
+    got = in_executor(node, request, 21)
+    _wait(got)
+    assert got.result() == 42
+    assert seen['thread'] is thread
+
+
+def test_errors_reach_the_caller(spinning):
+    node, _ = spinning
+
+    def broken():
+        raise ValueError('no server')
+    got = in_executor(node, broken)
+    _wait(got)
+    assert isinstance(got.exception(), ValueError) and 'no server' in str(got.exception())
+
+
+def test_a_node_in_no_executor_is_refused():
+    context = Context()
+    rclpy.init(context=context)
+    node = Node('alone', context=context)
+    try:
+        with pytest.raises(RuntimeError, match='in no executor'):
+            in_executor(node, lambda: None)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
