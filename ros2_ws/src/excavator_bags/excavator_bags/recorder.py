@@ -143,7 +143,6 @@ class Recorder(Node):
         self.seen = set()                   # topics with a message taken
         self.subs = {}
         self.refused: Dict[str, str] = {}   # topic: why it is not recorded (said once)
-        self.best_effort = set()            # topics taken best effort (their publishers' QoS)
         self.now_ns: Optional[int] = None   # sim time: the latest /clock taken
         self.first_ns: Optional[int] = None
         self.pending: List[tuple] = []      # (topic, data) taken before the first /clock
@@ -237,8 +236,6 @@ class Recorder(Node):
         if topic != CLOCK_TOPIC and not self._add_to_bag(topic, msgtype, offered):
             return
         callback = self._on_clock if topic == CLOCK_TOPIC else self._on_message(topic)
-        if qos.reliability == ReliabilityPolicy.BEST_EFFORT:
-            self.best_effort.add(topic)
         lost = SubscriptionEventCallbacks(message_lost=self._on_lost(topic))
         try:
             self.subs[topic] = self.create_subscription(msg_cls, topic, callback, qos, raw=True,
@@ -342,8 +339,9 @@ class Recorder(Node):
         failed); WARN when it misses those of best-effort topics (their publishers allow the
         loss), when a topic is refused, or messages wait for a first /clock."""
         lost = {t: n for t, n in self.lost.items() if n}
-        hard = sum(n for t, n in lost.items() if t not in self.best_effort)
-        soft = sum(n for t, n in lost.items() if t in self.best_effort)
+        soft = sum(n for t, n in lost.items() if t in self.subs and
+                   self.subs[t].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT)
+        hard = sum(lost.values()) - soft
         failed = sum(self.failed.values())
         values = {'received': str(sum(self.received.values())),
                   'written': str(sum(self.written.values())), 'lost': str(hard + soft),

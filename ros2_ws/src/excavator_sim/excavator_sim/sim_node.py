@@ -275,13 +275,14 @@ class SimNode(Node):
                 or t + self.scene.model.opt.timestep < sent + self.state_period - 1e-9):
             return
         self._sent_state = None
-        since = resend = time.monotonic()
+        since = time.monotonic()
         try:
-            self._await_render(sent, since, resend)
+            self._await_render(sent, since)
         finally:
             self.stereo_wait.add(time.monotonic() - since)
 
-    def _await_render(self, sent: float, since: float, resend: float) -> None:
+    def _await_render(self, sent: float, since: float) -> None:
+        resend = since
         with self._ack_cv:
             epoch = self._sync_epoch
             while (self._acked < sent - 1e-9 and self.stereo_sync and epoch == self._sync_epoch

@@ -70,7 +70,6 @@ class StatePublisher(Node):
                                      error_s=4.0 * p['max_age'])
         self.drops = self.diag.drops('joint states dropped')
         self.warned_missing = False
-        self.dropped = 0
         self.published = 0
 
         self.tf_pub = self.create_publisher(TFMessage, '/tf', TF_QOS)
@@ -82,6 +81,11 @@ class StatePublisher(Node):
         self.get_logger().info(
             f'{len(self.tree.moving_joints)} moving joints, {len(self.tree.static())} fixed '
             f'frames; robot_description {len(self.urdf)} bytes')
+
+    @property
+    def dropped(self) -> int:
+        """Joint states dropped so far (the /diagnostics counter's)."""
+        return self.drops.count
 
     def _on_set(self, params: List[Parameter]) -> None:
         for param in params:
@@ -118,7 +122,6 @@ class StatePublisher(Node):
         try:
             moving, missing = self.tree.moving(msg.name, msg.position)
         except ValueError as exc:
-            self.dropped += 1
             self.drops.add(str(exc))
             self.get_logger().warning(f'joint state dropped ({self.dropped} so far): {exc}',
                                       throttle_duration_sec=5.0)
