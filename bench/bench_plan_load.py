@@ -1,14 +1,17 @@
 #!/usr/bin/env python3
 """Round trip of /dmp_planner/plan_load from another process over DDS, p50 and p99.
 
-    python bench/bench_plan_load.py [--calls 500]
+    python bench/bench_plan_load.py [--calls 500] [--timing optimal|demonstration|both]
 
 Starts scripts/start_sim.sh (physics only, for /clock and /joint_states) and
 scripts/start_planner.sh with a library learned from the synthetic demonstration bag, then calls
 plan_load from this process with an executor spinning in a background thread and
-client.call(). Each call plans a full truck load to a new goal (about 900 points), checks it with
-the IK against reach, joint and speed limits, and returns the whole trajectory.
-The same plan is also timed in-process (Planner.plan, no DDS) for comparison.
+client.call(). Each call plans a full truck load with a full bucket to a new random goal, checks
+it with the IK against reach and joint limits, times it (the optimal timing: TOPP-RA within the
+joint speed, acceleration and RNEA effort limits, and the bound without margins; the
+demonstration's: the DMP's tau, slowed down until within the speed and effort limits, and the
+bound) and returns the whole trajectory. The same plans are also timed in-process
+(Planner.plan, no DDS) for comparison.
 """
 import argparse
 import os
@@ -21,15 +24,15 @@ import time
 
 from excavator_common.spin import background_node
 from excavator_dmp_planner.demo import LOADING_START
-from excavator_dmp_planner.planner import Planner
+from excavator_dmp_planner.planner import Planner, TIMINGS
 from excavator_dmp_planner.synthetic_bag import demo_joints, write_bag
-from excavator_interfaces.srv import LearnFromBag, PlanLoad
+from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _measure(node, calls: int, bag: Path, tmp: Path):
+def _measure(node, calls: int, bag: Path, tmp: Path, timing: int):
     """plan_load round trips over DDS, and the same plans in-process, in seconds."""
     learn = node.create_client(LearnFromBag, '/dmp_planner/learn_from_bag')
     assert learn.wait_for_service(timeout_sec=60.0), 'the planner did not start'
@@ -44,7 +47,7 @@ def _measure(node, calls: int, bag: Path, tmp: Path):
     for i in range(calls + 20):
         req = PlanLoad.Request(primitive='load_left', use_start=True,
                                start=np.asarray(LOADING_START, dtype=float), use_goal=True,
-                               goal=goals[i % calls])
+                               goal=goals[i % calls], timing=timing)
         t0 = time.perf_counter()
         out = client.call(req, timeout_sec=10.0)
         dt = time.perf_counter() - t0
@@ -56,14 +59,36 @@ def _measure(node, calls: int, bag: Path, tmp: Path):
     local = []
     for g in goals[:100]:
         t0 = time.perf_counter()
-        assert planner.plan('load_left', LOADING_START, g).success
+        assert planner.plan('load_left', LOADING_START, g, timing=TIMINGS[timing]).success
         local.append(time.perf_counter() - t0)
     return times, points, local
+
+
+def _empty_round_trips(node, calls: int):
+    """list_primitives round trips: what DDS and the executors alone cost, in seconds."""
+    client = node.create_client(ListPrimitives, '/dmp_planner/list_primitives')
+    client.wait_for_service(timeout_sec=10.0)
+    out = []
+    for i in range(calls + 20):
+        t0 = time.perf_counter()
+        assert client.call(ListPrimitives.Request(), timeout_sec=10.0) is not None
+        if i >= 20:
+            out.append(time.perf_counter() - t0)
+    return out
+
+
+def _row(name: str, seconds) -> str:
+    ms = np.array(seconds) * 1e3
+    return (f'| {name} | {np.percentile(ms, 50):.2f} | {np.percentile(ms, 99):.2f} | '
+            f'{ms.max():.2f} |')
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--calls', type=int, default=500)
+    ap.add_argument('--timing', choices=('optimal', 'demonstration', 'both'), default='both')
+    ap.add_argument('--busy', type=int, default=0, metavar='N',
+                    help='run N busy loops (one process each) beside the measurement')
     ns = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix='bench_plan_'))
     t, joints, _ = demo_joints()
@@ -74,23 +99,31 @@ def main() -> None:
                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
              for s, a in (('start_sim.sh', ['--no-stereo', '--no-lasers']),
                           ('start_planner.sh', ['--library', str(tmp / 'library')]))]
+    busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+            for _ in range(ns.busy)]
+    timings = [1, 0] if ns.timing == 'both' else [TIMINGS.index(ns.timing)]
+    rows = []
     try:
         with background_node('bench_plan_load', domain_id=domain) as node:
-            times, points, local = _measure(node, ns.calls, bag, tmp)
+            for timing in timings:
+                times, points, local = _measure(node, ns.calls, bag, tmp, timing)
+                rows.append(_row(f'plan_load over DDS, {TIMINGS[timing]} timing '
+                                 f'({int(np.median(points))} points)', times))
+                rows.append(_row(f'Planner.plan in-process, {TIMINGS[timing]} timing', local))
+            rows.append(_row('list_primitives over DDS (an empty round trip)',
+                             _empty_round_trips(node, ns.calls)))
     finally:
+        for p in busy:
+            p.kill()
         for p in procs:
             p.send_signal(signal.SIGTERM)
         for p in procs:
             p.wait(30)
-    ms = np.array(times) * 1e3
-    print(f'machine: {os.cpu_count()} cores; {ns.calls} calls; plan points: median '
-          f'{int(np.median(points))}')
+    print(f'machine: {os.cpu_count()} cores, {ns.busy} busy loops beside; {ns.calls} calls '
+          'each after 20 warm-up; load average '
+          + ' '.join(f'{v:.2f}' for v in os.getloadavg()))
     print('\n| measure | p50 [ms] | p99 [ms] | max [ms] |\n|---|---:|---:|---:|')
-    print(f'| plan_load round trip over DDS | {np.percentile(ms, 50):.2f} | '
-          f'{np.percentile(ms, 99):.2f} | {ms.max():.2f} |')
-    lm = np.array(local) * 1e3
-    print(f'| Planner.plan in-process (DMP + IK check) | {np.percentile(lm, 50):.2f} | '
-          f'{np.percentile(lm, 99):.2f} | {lm.max():.2f} |')
+    print('\n'.join(rows))
     sys.stdout.flush()
 
 

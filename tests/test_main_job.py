@@ -78,7 +78,11 @@ def test_run_demo_runs_one_load_and_cleans_up(tmp_path):
     # The whole cycle ran (load and return) in sim time. The job's wall time depends on the
     # machine and its load: it is printed here, and timed in bench/, never asserted.
     print(f'the main job took {wall:.0f} s of wall time')
-    assert 5.0 < summary['cycle_time'] < 20.0
+    assert 3.0 < summary['cycle_time_s'] < 20.0
+    # The time-optimal timing: the cycle near the least time the limits allow along its paths
+    # (the planner's margins for the feedback, control's hand-over and the dump dwell's wait).
+    assert 3.0 < summary['cycle_bound_s'] <= summary['cycle_time_s']
+    assert summary['cycle_time_s'] <= 1.3 * summary['cycle_bound_s']
     for name in ('summary.txt', 'paths.png', 'run.gif', 'bag/metadata.yaml'):
         assert (out / name).is_file(), f'{name} missing'
     assert 'result' in (out / 'summary.txt').read_text()

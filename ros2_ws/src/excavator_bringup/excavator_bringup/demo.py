@@ -48,8 +48,9 @@ def summary_text(m, wall: float) -> str:
         f'yaw {f(m.truck_estimate[2], 180 / math.pi, " deg", 1)}  (error '
         f'{f(err["position"], 100, " cm", 1)}, {f(err["yaw"], 180 / math.pi, " deg", 2)})',
         f'primitive         {m.primitive or "n/a"} (truck on the {m.side or "?"})',
-        f'cycle time        {f(m.cycle_time, 1, " s")} of sim time (load motion '
-        f'{f(m.load_time, 1, " s")}); wall time {wall:.0f} s',
+        f'cycle time        {f(m.cycle_time_s, 1, " s")} of sim time (load motion '
+        f'{f(m.load_time, 1, " s")}); the limits allow {f(m.cycle_bound_s, 1, " s")} along '
+        f'these paths ({f(m.cycle_time_s / m.cycle_bound_s, 1, "x")}); wall time {wall:.0f} s',
         f'tracking          RMS {f(m.tracking_rms, 100, " cm")}, max '
         f'{f(m.tracking_max, 100, " cm")}, pitch RMS {f(m.pitch_rms, 180 / math.pi, " deg")}',
         f'final error       {f(m.final_error, 100, " cm")} (pivot to goal)',

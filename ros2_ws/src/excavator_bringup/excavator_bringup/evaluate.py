@@ -50,15 +50,15 @@ def write_report(out: Path, rows, seed: int, wall: float) -> str:
             f'| {i} | {t[0]:.2f}, {t[1]:.2f}, {math.degrees(t[2]):.1f} | {r["side"]} | '
             f'{"yes" if r["success"] else "no"} | {r["failed_step"] or "-"} | '
             f'{100 * r["delivered"]:.0f} % | {100 * r["spilled"]:.0f} % | '
-            f'{r["cycle_time"]:.2f} | {100 * r["tracking_rms"]:.1f} | '
+            f'{r["cycle_time_s"]:.2f} | {100 * r["tracking_rms"]:.1f} | '
             f'{r["least_clearance"]:.3f} | {100 * r["final_error"]:.1f} | '
             f'{100 * r["truck_error"]:.1f} |')
     lines += ['', '| figure | median | 5 % | 95 % | min | max | n |',
               '|---|---:|---:|---:|---:|---:|---:|']
     for key, scale, unit in (('delivered', 100, '%'), ('spilled', 100, '%'),
-                             ('cycle_time', 1, 's'), ('tracking_rms', 100, 'cm'),
-                             ('least_clearance', 1, 'm'), ('final_error', 100, 'cm'),
-                             ('truck_error', 100, 'cm')):
+                             ('cycle_time_s', 1, 's'), ('cycle_bound_s', 1, 's'),
+                             ('tracking_rms', 100, 'cm'), ('least_clearance', 1, 'm'),
+                             ('final_error', 100, 'cm'), ('truck_error', 100, 'cm')):
         s = summarize([r[key] for r in rows])
         lines.append(f'| {key} [{unit}] | {s["median"] * scale:.2f} | {s["p5"] * scale:.2f} | '
                      f'{s["p95"] * scale:.2f} | {s["min"] * scale:.2f} | '
@@ -80,7 +80,7 @@ def plot_report(out: Path, rows) -> Path:
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, 4, figsize=(16, 4))
     for ax, (key, scale, label) in zip(axes, (('delivered', 100, 'delivered [%]'),
-                                              ('cycle_time', 1, 'cycle time [s]'),
+                                              ('cycle_time_s', 1, 'cycle time [s]'),
                                               ('tracking_rms', 100, 'tracking RMS [cm]'),
                                               ('least_clearance', 1, 'least clearance [m]'))):
         v = [r[key] * scale for r in rows if math.isfinite(r[key])]

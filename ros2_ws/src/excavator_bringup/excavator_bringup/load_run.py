@@ -310,6 +310,7 @@ class LoadRunner:
                   'message': res.message, 'passes': int(res.passes),
                   'bed_mass_kg': float(res.bed_mass_kg),
                   'cycle_times': [float(v) for v in res.cycle_times],
+                  'cycle_bounds': [float(v) for v in res.cycle_bounds],
                   'load_times': [float(v) for v in res.load_times],
                   'tracking_rms': float(res.tracking_rms),
                   'tracking_max': float(res.tracking_max), 'final_error': float(res.final_error)}
@@ -322,7 +323,9 @@ class LoadRunner:
         if res.load_times:
             m.load_time = float(res.load_times[0])
         if res.cycle_times:
-            m.cycle_time = float(res.cycle_times[0])
+            m.cycle_time_s = float(res.cycle_times[0])
+        if res.cycle_bounds:
+            m.cycle_bound_s = float(res.cycle_bounds[0])
         if seen['load_end'] is not None and m.primitive:
             pivot = self.kin.fk(seen['load_end'])[:3]
             m.final_error = float(np.linalg.norm(pivot - np.asarray(m.goal[:3])))

@@ -32,7 +32,9 @@ class LoadMetrics:
     truck_true: Sequence[float] = (math.nan, math.nan, math.nan)       # x, y [m], yaw [rad]
     truck_estimate: Sequence[float] = (math.nan, math.nan, math.nan)
     goal: Sequence[float] = (math.nan,) * 4
-    cycle_time: float = math.nan      # [s] sim time from the load's start to the return's end
+    cycle_time_s: float = math.nan    # [s] sim time from the load's start to the return's end
+    cycle_bound_s: float = math.nan   # [s] the least time the limits allow for the load and the
+    # return along their planned paths (plan_load's duration_bound), plus the dump dwell
     load_time: float = math.nan       # [s] the load motion alone
     tracking_rms: float = math.nan    # [m] pivot RMS against the plan, both motions
     tracking_max: float = math.nan    # [m]

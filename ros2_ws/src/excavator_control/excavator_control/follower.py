@@ -18,10 +18,8 @@ accelerations at times from the plan's start) becomes a JointPlan only when all 
 5. efforts: the feed-forward torques along the grid (RNEA with the payload) against the
    effort limits.
 
-The grid's joint accelerations are qdd = J^-1 (a - Jdot qd); Jdot qd is the second directional
-derivative of the FK along qd (a central difference of fk_batch), and J^-1 is applied through
-ik_trajectory on the same points (its qd output is J^-1 times the given rates at the same
-solutions), so the kinematics core stays the only kinematics module.
+The grid's joint accelerations are qdd = J^-1 (a - Jdot qd), from the kinematics core
+(ExcavatorKinematics.joint_accelerations), so that it stays the only kinematics module.
 
 JointPlan.sample(t) then gives the references (q, qd, qdd) and the task reference at any time t
 [s] since the plan's start, by cubic Hermite interpolation between grid samples: the controller
@@ -36,8 +34,6 @@ from typing import Callable, Optional, Sequence, Tuple
 import numpy as np
 
 DIMS = ('x', 'y', 'z', 'q')
-# Step [s] of the central difference along qd that gives Jdot qd (rounding ~1e-9 m/s^2).
-JDOT_STEP = 1e-3
 
 
 @dataclass
@@ -241,16 +237,10 @@ def _velocity_problem(kin, qd: np.ndarray, limit: np.ndarray) -> Optional[Tuple[
 
 def joint_accelerations(kin, q: np.ndarray, qd: np.ndarray, P: np.ndarray, A: np.ndarray,
                         seed: np.ndarray) -> np.ndarray:
-    """qdd = J^-1 (a - Jdot qd) at solved joints q (N, 4) for task accelerations A (N, 4).
-
-    P are the task points that q solves (ik_trajectory re-solves them to the same q and applies
-    J^-1 to the given rates).
-    """
-    h = JDOT_STEP
-    jdot_qd = (kin.fk_batch(q + h * qd) - 2.0 * kin.fk_batch(q) + kin.fk_batch(q - h * qd)) \
-        / (h * h)
-    res = kin.ik_trajectory(P, A - jdot_qd, seed)
-    return res.qd
+    """qdd = J^-1 (a - Jdot qd) at solved joints q (N, 4) for task accelerations A (N, 4)
+    (kin.joint_accelerations; P and seed, the task points and the IK's seed, are not needed)."""
+    return kin.joint_accelerations(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
+                                   np.asarray(A, dtype=float))
 
 
 def validate(kin, dims: Sequence[str], times: Sequence[float], positions: Sequence[float],

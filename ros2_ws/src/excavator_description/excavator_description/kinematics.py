@@ -59,6 +59,8 @@ AXIS_TOL = 1e-9
 MIN_TOL = 1e-12
 # Largest joint step of one Newton iteration [rad]: a trust region for far seeds.
 MAX_STEP = 0.5
+# Step [s] of the central difference along qd that gives Jdot qd (rounding ~1e-9 m/s^2).
+JDOT_STEP = 1e-3
 
 TWO_PI = 2.0 * math.pi
 ArrayLike = Union[np.ndarray, Sequence[float]]
@@ -104,11 +106,13 @@ class TrajectoryIK:
     reason: str
 
 
-def _read_velocity_limits(mjcf_path: Path, joint_names: Sequence[str]) -> np.ndarray:
-    """Return the joint speed limits [rad/s] from <custom><numeric name='velocity_limit:J'>.
+def _read_limits(mjcf_path: Path, joint_names: Sequence[str],
+                 prefix: str = 'velocity_limit:') -> np.ndarray:
+    """Return per-joint limits from <custom><numeric name='PREFIXJOINT'> of the MJCF.
 
-    pinocchio's MJCF parser leaves velocityLimit at inf, so the numerics are read here. Included
-    files are followed; a joint without a numeric gets inf.
+    velocity_limit: [rad/s] (pinocchio's MJCF parser leaves velocityLimit at inf, so the
+    numerics are read here); acceleration_limit: [rad/s^2]. Included files are followed; a
+    joint without a numeric gets inf.
     """
     found = {}
 
@@ -118,8 +122,8 @@ def _read_velocity_limits(mjcf_path: Path, joint_names: Sequence[str]) -> np.nda
         root = ET.parse(path).getroot()
         for numeric in root.iter('numeric'):
             name = numeric.get('name', '')
-            if name.startswith('velocity_limit:'):
-                found[name.split(':', 1)[1]] = float(numeric.get('data', 'inf').split()[0])
+            if name.startswith(prefix):
+                found[name[len(prefix):]] = float(numeric.get('data', 'inf').split()[0])
         for include in root.iter('include'):
             visit(path.parent / include.get('file', ''), depth + 1)
 
@@ -135,7 +139,8 @@ class ExcavatorKinematics:
     """FK, Jacobian, IK and RNEA dynamics of the excavator model.
 
     Attributes: joint_names (tuple), lower / upper position limits [rad] (swing is continuous:
-    -inf / inf), velocity_limit [rad/s], effort_limit [N*m], model / data (pinocchio), nominal
+    -inf / inf), velocity_limit [rad/s], acceleration_limit [rad/s^2] (planning), effort_limit
+    [N*m], damping [N*m*s/rad], model / data (pinocchio), nominal
     (a mid-range pose [rad] used as the default seed), max_reach / min_reach [m] (boom foot to
     pivot, stretched / folded, ignoring the joint limits).
     """
@@ -176,8 +181,11 @@ class ExcavatorKinematics:
         for i in range(4):
             if self.upper[i] - self.lower[i] >= 1e300:
                 self.lower[i], self.upper[i] = -math.inf, math.inf
-        self.velocity_limit = _read_velocity_limits(self.mjcf_path, JOINT_NAMES)
+        self.velocity_limit = _read_limits(self.mjcf_path, JOINT_NAMES)
+        self.acceleration_limit = _read_limits(self.mjcf_path, JOINT_NAMES,
+                                               'acceleration_limit:')
         self.effort_limit = np.array(model.effortLimit, dtype=float)
+        self.damping = np.array(model.damping, dtype=float)
         self._extract_chain()
 
         # Mid-range pose: the default seed and the reference for branch choices.
@@ -433,6 +441,34 @@ class ExcavatorKinematics:
         v = self._vector(task_vel, 'task_vel', '[m/s, rad/s]')
         J = self.jacobian(qj)
         return self._dls_solve(J[None], v[None], damping)[0]
+
+    def joint_rates(self, Q: np.ndarray, V: np.ndarray, A: Optional[np.ndarray] = None,
+                    damping: float = 0.05) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+        """Joint rates along N solved points at once: (qd, qdd), each (N, 4).
+
+        Q (N, 4) [rad]: joints that reach the task points; V, A (N, 4): the task rates and
+        accelerations [m/s, rad/s; /s]. qd = J^-1 v (DLS near singularities, as in
+        joint_velocities) and qdd = joint_accelerations(Q, qd, A); A None: qdd is None. Not
+        checked, for speed (the planner's timing, control's checks).
+        """
+        J = self._jacobian_arrays(Q)
+        qd = self._dls_solve(J, V, damping)
+        if A is None:
+            return qd, None
+        return qd, self.joint_accelerations(Q, qd, A, damping, J)
+
+    def joint_accelerations(self, Q: np.ndarray, Qd: np.ndarray, A: np.ndarray,
+                            damping: float = 0.05,
+                            J: Optional[np.ndarray] = None) -> np.ndarray:
+        """qdd = J^-1 (a - Jdot qd) at N points (N, 4) [rad/s^2], for joint rates Qd [rad/s]
+        and task accelerations A [m/s^2, rad/s^2]; Jdot qd is the second directional
+        derivative of the FK along qd (a central difference, rounding about 1e-9 m/s^2)."""
+        if J is None:
+            J = self._jacobian_arrays(Q)
+        h = JDOT_STEP
+        jdot_qd = (self._fk_arrays(Q + h * Qd) - 2.0 * self._fk_arrays(Q)
+                   + self._fk_arrays(Q - h * Qd)) / (h * h)
+        return self._dls_solve(J, A - jdot_qd, damping)
 
     # ------------------------------------------------------------------------------------------
     # Inverse kinematics
@@ -821,6 +857,43 @@ class ExcavatorKinematics:
         tau = np.array(pin.rnea(model, data, qj, qd, qdd))
         if include_damping:
             tau += np.asarray(self.model.damping) * qd
+        return tau
+
+    def path_dynamics(self, Q: np.ndarray, Qs: np.ndarray, Qss: np.ndarray,
+                      payload_kg: float = 0.0) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The efforts along a joint path q(s) as (a, b, c), each (N, 4) [N*m]: for a timing s(t),
+        tau = a sddot + b sdot^2 + c (without the joint damping).
+
+        Q (N, 4) [rad], Qs = dq/ds, Qss = d2q/ds2 (finite; not checked, for speed: the planner's
+        time-optimal timing calls it on every plan). a = M(q) q_s, b = M(q) q_ss + C(q, q_s) q_s,
+        c = g(q), by three RNEA calls a point on the model with payload_kg in the bucket.
+        """
+        model, data = self._model_with_payload(payload_kg)
+        rnea = pin.rnea
+        zero = np.zeros(4)
+        n = len(Q)
+        a, b, c = np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 4))
+        for i in range(n):
+            q = Q[i]
+            g = rnea(model, data, q, zero, zero)
+            c[i] = g
+            a[i] = rnea(model, data, q, zero, Qs[i])
+            b[i] = rnea(model, data, q, Qs[i], Qss[i])
+        a -= c
+        b -= c
+        return a, b, c
+
+    def inverse_dynamics_batch(self, Q: np.ndarray, Qd: np.ndarray, Qdd: np.ndarray,
+                               payload_kg: float = 0.0,
+                               include_damping: bool = False) -> np.ndarray:
+        """inverse_dynamics of N points at once, (N, 4) [N*m]; the inputs are not checked."""
+        model, data = self._model_with_payload(payload_kg)
+        rnea = pin.rnea
+        tau = np.empty((len(Q), 4))
+        for i in range(len(Q)):
+            tau[i] = rnea(model, data, Q[i], Qd[i], Qdd[i])
+        if include_damping:
+            tau += self.damping * Qd
         return tau
 
     def clip_effort(self, tau: ArrayLike) -> np.ndarray:

@@ -30,6 +30,14 @@
     <numeric name="velocity_limit:boom_joint" data="0.70"/>
     <numeric name="velocity_limit:stick_joint" data="0.90"/>
     <numeric name="velocity_limit:bucket_joint" data="1.40"/>
+    <!-- Joint acceleration limits [rad/s^2] for planning: how fast the valves and the pumps'
+         flow may change the joint speeds (hydraulic flow ramps, a smooth ride for the cab).
+         The efforts usually bind first with a full bucket (swing: about 0.42 rad/s^2 at full
+         reach from 80 kN*m). Used by the planner's time-optimal timing, not by the simulator. -->
+    <numeric name="acceleration_limit:swing_joint" data="1.0"/>
+    <numeric name="acceleration_limit:boom_joint" data="1.0"/>
+    <numeric name="acceleration_limit:stick_joint" data="1.5"/>
+    <numeric name="acceleration_limit:bucket_joint" data="3.0"/>
   </custom>
 
   <worldbody>

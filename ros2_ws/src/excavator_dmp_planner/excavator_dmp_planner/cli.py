@@ -1,6 +1,7 @@
 """Call the planner's services from a shell (the project's `ros2 service call`).
 
-    plan_load [--primitive NAME] [--start X Y Z Q] [--goal X Y Z Q] [--execute] [--json FILE]
+    plan_load [--primitive NAME] [--start X Y Z Q] [--goal X Y Z Q] [--execute]
+              [--timing demonstration|optimal] [--json FILE]
     learn BAG NAME [--topic /joint_states]
     list_primitives
 
@@ -39,15 +40,21 @@ def plan_main(argv=None) -> int:
     ap.add_argument('--goal', nargs=4, type=float, metavar=('X', 'Y', 'Z', 'Q'),
                     help='goal [m, m, m, rad] in base_link; default: /truck/load_goal')
     ap.add_argument('--execute', action='store_true', help='hand the plan to control')
+    ap.add_argument('--timing', choices=('demonstration', 'optimal'), default='demonstration',
+                    help="demonstration: the demonstration's pace (the paper's uniform tau); "
+                    'optimal: the fastest timing along the same path within the limits')
     ap.add_argument('--time-scale', type=float, default=0.0, metavar='S',
-                    help="duration over the demonstration's (0: its pace; 0.8: 25 %% faster); "
-                    'still slowed down where the limits need it')
+                    help="demonstration timing: duration over the demonstration's (0: its "
+                    'pace; 0.8: 25 %% faster), still slowed down where the limits need it; '
+                    'optimal timing: 0, or >= 1 to slow the fastest timing down')
     ap.add_argument('--empty', action='store_true',
                     help='check the efforts with an empty bucket (a return after the dump)')
     ap.add_argument('--json', help='write the answer, the trajectory included, to this file')
     ap.add_argument('--timeout', type=float, default=30.0, help='[s] wall time')
     ns = ap.parse_args(argv)
-    req = PlanLoad.Request(primitive=ns.primitive, execute=ns.execute,
+    timing = (PlanLoad.Request.TIMING_OPTIMAL if ns.timing == 'optimal'
+              else PlanLoad.Request.TIMING_DEMONSTRATION)
+    req = PlanLoad.Request(primitive=ns.primitive, execute=ns.execute, timing=timing,
                            time_scale=ns.time_scale, bucket_empty=ns.empty)
     if ns.start:
         req.use_start, req.start = True, np.array(ns.start)
@@ -62,6 +69,8 @@ def plan_main(argv=None) -> int:
         with open(ns.json, 'w') as f:
             json.dump({'success': res.success, 'message': res.message,
                        'primitive': res.primitive, 'goal': list(res.goal),
+                       'duration': res.duration, 'duration_bound': res.duration_bound,
+                       'time_over_bound': res.time_over_bound,
                        'dims': list(t.dims), 'time_from_start': list(t.time_from_start),
                        'positions': list(t.positions), 'velocities': list(t.velocities),
                        'accelerations': list(t.accelerations)}, f)

@@ -3,15 +3,26 @@
 It owns the DMP library on disk, learns entries from demonstration bags, and plans truck-loading
 motions: it picks the primitive (by the truck's side when none is named), takes the start from the
 current joints (FK) or the request, the goal from the perceived load goal or the request, plans
-until the goal is reached at rest, slows the plan down (a longer tau, the DMP's temporal scaling)
-until every joint is within its speed limit, and checks the whole plan against the machine's
-reach and joint limits. Every refusal is a sentence a person can act on.
+until the goal is reached at rest, and checks the whole plan against the machine's reach and
+joint limits. Every refusal is a sentence a person can act on.
+
+Two timings of the same DMP path (its shape in x, y, z and q):
+
+* 'optimal' (the autonomous load's): the path is kept and re-timed by TOPP-RA (timing.py) to the
+  fastest timing that the joint speed, acceleration and effort limits allow, with the bucket's
+  payload and with margins kept for the feedback (speed_margin, effort_margin), in one pass;
+* 'demonstration' (the paper's): the DMP's own timing at the demonstration's tau (times
+  time_scale), slowed down as a whole (a longer tau) until every joint is within its speed and
+  effort limits.
+
+Every plan also reports its bound: the least time the limits themselves (no margins) allow along
+that path, by the same TOPP-RA, and the plan's time over it.
 """
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
 import threading
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 from excavator_description.kinematics import ExcavatorKinematics
 import numpy as np
@@ -19,9 +30,11 @@ import numpy as np
 from .demo_bag import DemoBagError, read_demo
 from .dmp import DMP, DMPConfig, finish, Plan
 from .library import load_library, save_primitive, validate_name
+from .timing import Constraints, joint_constraints, Limits, parameterize_each, smooth
 
 DIMS = ('x', 'y', 'z', 'q')
 SIDES = ('left', 'right')
+TIMINGS = ('demonstration', 'optimal')
 
 
 @dataclass
@@ -46,6 +59,20 @@ class PlannerConfig:
     effort_margin: float = 0.9       # feed-forward efforts stay below this share of the limits
     payload_kg: float = 1600.0       # [kg] in the bucket, for the effort check (full bucket)
     effort_stride: int = 10          # check the efforts every this many points (0.1 s at dt 0.01)
+    # The time-optimal timing: the DMP's path is sampled every path_dt [s of its own timing],
+    # and TOPP-RA's grid takes a sample about every timing_grid [s at full speed] of the path's
+    # length (sigma, see _arc; each grid point costs three RNEA).
+    path_dt: float = 0.04            # [s]
+    timing_grid: float = 0.08        # [s] (the limits are held at a sample inside each too)
+    timing_tail: float = 1.0         # [-] every sample over this share of the finishing blend
+    # The DMP starts at rest, where dq/ds = 0 and its limits do not bound the timing: the
+    # path's own speed and acceleration are bounded too (the demonstration's are 1 and ~0).
+    path_speed: float = 3.0          # [-] at most 3x the demonstration's pace
+    path_acceleration: float = 20.0  # [1/s]
+    timing_smoothing: float = 0.05   # [s] the timing's moving average (timing.smooth): its
+    # sddot is continuous, each switch of the bang-bang timing a ramp this long
+    optimal_finish_time: float = 0.5  # [s] the blend of an optimal plan: longer, so that the
+    # path's end curves gently (the timing makes it fast anyway)
     # Stiffer than the classic K = 100, alpha = 4: plans to new goals converge at 1.5 tau
     # instead of 2.1 tau, with 100 kernels to keep the reproduction error near 1.6 mm.
     n_basis: int = 100
@@ -70,6 +97,13 @@ class PlanResult:
     goal: np.ndarray = field(default_factory=lambda: np.zeros(4))
     plan: Optional[Plan] = None
     joint_speed_ratio: float = 0.0   # highest |qd| / limit along the plan
+    timing: str = ''                 # 'optimal' or 'demonstration'
+    duration: float = math.nan       # [s] of the plan
+    duration_bound: float = math.nan  # [s] the least time the limits allow along its path
+
+    @property
+    def time_over_bound(self) -> float:
+        return self.duration / self.duration_bound
 
 
 @dataclass
@@ -171,15 +205,27 @@ class Planner:
     def plan(self, primitive: str = '', start: Optional[Sequence[float]] = None,
              goal: Optional[Sequence[float]] = None, joints: Optional[Sequence[float]] = None,
              load_goal: Optional[LoadGoalState] = None, now: float = 0.0,
-             time_scale: float = 0.0, payload_kg: Optional[float] = None) -> PlanResult:
+             time_scale: float = 0.0, payload_kg: Optional[float] = None,
+             timing: str = 'demonstration') -> PlanResult:
         """Plan a load. start/goal None: from the joints (FK) / to the load goal.
 
-        time_scale: the plan's duration over the demonstration's (0: 1, the demonstration's
-        pace), times the config's tau_scale; the plan is slowed down from there if the limits
-        need it. payload_kg: [kg] in the bucket for the effort check (None: the config's).
+        timing: 'optimal' (TOPP-RA along the DMP's path) or 'demonstration' (the DMP's own,
+        uniform tau). time_scale, with 'demonstration': the plan's duration over the
+        demonstration's (0: 1, the demonstration's pace), times the config's tau_scale; the plan
+        is slowed down from there if the limits need it. With 'optimal': 0 for the fastest
+        timing, or >= 1 for that timing slowed down uniformly by this factor. payload_kg: [kg]
+        in the bucket for the effort limits (None: the config's).
         """
         cfg = self.config
-        if not (time_scale == 0.0 or 0.2 <= time_scale <= 5.0):
+        if timing not in TIMINGS:
+            return PlanResult(False, f'timing must be one of {", ".join(TIMINGS)}, got '
+                              f'{timing!r}.')
+        if timing == 'optimal':
+            if not (time_scale == 0.0 or 1.0 <= time_scale <= 5.0):
+                return PlanResult(False, 'with the optimal timing, time_scale must be 0 (the '
+                                  'fastest the limits allow) or within [1, 5] (that timing '
+                                  f'slowed down), got {time_scale}.')
+        elif not (time_scale == 0.0 or 0.2 <= time_scale <= 5.0):
             return PlanResult(False, "time_scale must be 0 (the demonstration's pace) or "
                               f'within [0.2, 5], got {time_scale}.')
         if payload_kg is not None and not (math.isfinite(payload_kg) and payload_kg >= 0.0):
@@ -243,42 +289,164 @@ class Planner:
             return PlanResult(False, f'the goal {np.round(g, 3).tolist()} cannot be reached: '
                               f'{reach.reason}', primitive, g)
         payload = cfg.payload_kg if payload_kg is None else payload_kg
+        if timing == 'optimal':
+            return self._plan_optimal(dmp, primitive, x0, g, seed, time_scale or 1.0, payload)
         return self._plan_within_limits(dmp, primitive, x0, g, seed,
                                         time_scale or 1.0, payload)
+
+    def _tolerances(self) -> np.ndarray:
+        # pos_tol bounds the Euclidean x, y, z error: each axis gets pos_tol / sqrt(3).
+        cfg = self.config
+        return np.array([cfg.pos_tol / math.sqrt(3.0)] * 3 + [cfg.q_tol])
+
+    def _dmp_path(self, dmp: DMP, primitive: str, x0: np.ndarray, g: np.ndarray, tau: float,
+                  dt: float, blend_time: float):
+        """(plan, None) for the DMP's plan to g at rest with its finishing blend, or (None,
+        the PlanResult that refuses it)."""
+        cfg = self.config
+        try:
+            plan = dmp.plan(x0, g, tau=tau, dt=dt, pos_tol=self._tolerances(),
+                            vel_tol=cfg.vel_tol, max_duration=cfg.max_duration_factor * tau,
+                            earliest=cfg.earliest if cfg.finish_time > 0.0 else 1.0)
+        except ValueError as exc:
+            return None, PlanResult(False, f'planning {primitive} failed: {exc}', primitive, g)
+        if not plan.reached:
+            return None, PlanResult(False, f'{primitive} did not reach the goal within '
+                                    f'{cfg.max_duration_factor * tau:.1f} s; final error '
+                                    f'{np.round(plan.final_error, 4).tolist()}', primitive, g)
+        if cfg.finish_time > 0.0:
+            plan = finish(plan, blend_time)
+        return plan, None
+
+    def _reach(self, plan: Plan, seed: Optional[np.ndarray], primitive: str, g: np.ndarray,
+               velocities: bool):
+        """(IK of every point, None), or (None, the PlanResult naming the first bad point)."""
+        ik = self.kin.ik_trajectory(plan.pos, plan.vel if velocities else None,
+                                    seed if seed is not None else self.kin.nominal)
+        if ik.success:
+            return ik, None
+        t_bad = plan.t[ik.bad_index] if ik.bad_index >= 0 else float('nan')
+        return None, PlanResult(False, f"the plan leaves the machine's reach or joint limits "
+                                f'at t = {t_bad:.2f} s (point {ik.bad_index}): {ik.reason}',
+                                primitive, g, plan)
+
+    def _rows(self, s: np.ndarray, Qs: np.ndarray, Qss: np.ndarray, effort, margins: bool):
+        """The limits' rows along a joint path at the points s (timing.joint_constraints), with
+        the config's margins or none."""
+        kin, cfg = self.kin, self.config
+        speed = cfg.speed_margin if margins else 1.0
+        # The damping's torque goes with sdot, not sdot^2: reserve the most it can take.
+        reserve = kin.damping * kin.velocity_limit * speed
+        return joint_constraints(s, Qs, Qss, kin.velocity_limit, kin.acceleration_limit,
+                                 effort, kin.effort_limit, kin.joint_names, speed_margin=speed,
+                                 effort_margin=cfg.effort_margin if margins else 1.0,
+                                 effort_reserve=reserve, path_speed=cfg.path_speed,
+                                 path_acceleration=cfg.path_acceleration)
+
+    def _grid(self, n: int, dt: float, blend: float) -> Tuple[np.ndarray, np.ndarray]:
+        """Indices of TOPP-RA's grid among n path samples dt apart, and of a sample inside each
+        segment (-1: none): about every timing_grid [s], and every sample over the finishing
+        blend (blend [s]), whose end curves fastest."""
+        cfg = self.config
+        step = max(1, int(round(cfg.timing_grid / dt)))
+        tail = int(math.ceil(blend * cfg.timing_tail / dt))
+        idx = np.union1d(np.arange(0, n, step), np.arange(max(0, n - 1 - tail), n))
+        inner = (idx[:-1] + idx[1:]) // 2
+        return idx, np.where(inner > idx[:-1], inner, -1)
+
+    def _path_timing(self, path: Plan, Q: np.ndarray, payload_kg: float, blend: float):
+        """(grid, dq/ds at the grid, timed, bound): TOPP-RA of the joint path Q that solves the
+        evenly sampled path (its parameter s = path.t), with the config's margins and without,
+        the limits held at the grid and at a sample inside each of its segments. dq/ds and
+        d2q/ds2 come from the path's own rates (J^-1 v, J^-1 (a - Jdot qd)), exact (second
+        differences of the samples are several % off: the DMP has 100 kernels)."""
+        idx, inner = self._grid(len(path.t), float(path.t[1] - path.t[0]), blend)
+        has = inner >= 0
+        pts = np.concatenate((idx, inner[has]))
+        Qp = np.ascontiguousarray(Q[pts])
+        Qsp, Qssp = self.kin.joint_rates(Qp, path.vel[pts], path.acc[pts])
+        effort = self.kin.path_dynamics(Qp, Qsp, Qssp, payload_kg)
+        n = len(idx)
+        sets = []
+        for margins in (True, False):
+            rows = self._rows(path.t[pts], Qsp, Qssp, effort, margins)
+            # Segments without an inner sample get rows that hold for anything.
+            m = rows.A.shape[1]
+            mid = Constraints(0.5 * (path.t[idx[:-1]] + path.t[idx[1:]]), np.zeros((n - 1, m)),
+                              np.zeros((n - 1, m)), np.full((n - 1, m), -np.inf),
+                              np.full((n - 1, m), np.inf), np.full(n - 1, np.inf), rows.names)
+            mid.s[has] = path.t[inner[has]]
+            for name in ('A', 'B', 'lo', 'hi', 'x_cap'):
+                getattr(mid, name)[has] = getattr(rows, name)[n:]
+            sets.append((_take(rows, slice(0, n)), mid))
+        (grid, mid), (free, free_mid) = sets
+        out = parameterize_each(grid, mid, [Limits(free.lo, free.hi, free.x_cap, free_mid.lo,
+                                                   free_mid.hi, free_mid.x_cap)])
+        return idx, Qsp[:n], out[0], out[1]
+
+    def _plan_optimal(self, dmp: DMP, primitive: str, x0: np.ndarray, g: np.ndarray,
+                      seed: Optional[np.ndarray], time_scale: float,
+                      payload_kg: float) -> PlanResult:
+        """The DMP's path at the demonstration's tau, re-timed by TOPP-RA (see the module)."""
+        cfg = self.config
+        tau = dmp.tau * cfg.tau_scale
+        h = min(cfg.path_dt, tau / 10.0)
+        path, refused = self._dmp_path(dmp, primitive, x0, g, tau, h,
+                                       cfg.optimal_finish_time)
+        if refused:
+            return refused
+        ik, refused = self._reach(path, seed, primitive, g, velocities=False)
+        if refused:
+            return refused
+        idx, Qsg, timed, bound = self._path_timing(path, ik.q, payload_kg,
+                                                   cfg.optimal_finish_time)
+        if not timed.success:
+            return PlanResult(False, f'{primitive} cannot be timed within the limits with '
+                              f'{payload_kg:g} kg in the bucket: {timed.message}', primitive, g,
+                              path)
+        W = cfg.timing_smoothing
+        T = (timed.duration + W) * time_scale
+        # Evenly spaced, at most dt apart, the last at T (no short last step).
+        times = np.linspace(0.0, T, int(math.ceil(T / cfg.dt - 1e-9)) + 1)
+        sv, sd, sdd = smooth(timed, times / time_scale, W)
+        sd, sdd = sd / time_scale, sdd / (time_scale * time_scale)
+        pos, dpos, ddpos = _hermite(path, sv)
+        plan = Plan(t=times, pos=pos, vel=dpos * sd[:, None],
+                    acc=ddpos * (sd * sd)[:, None] + dpos * sdd[:, None], reached=True,
+                    overshoot=path.overshoot, x0=path.x0, g=path.g, tau=path.tau)
+        plan.pos[-1] = path.pos[-1]
+        plan.vel[-1] = 0.0
+        ratio = float(np.max(np.abs(Qsg) * np.sqrt(timed.x)[:, None] / time_scale
+                             / self.kin.velocity_limit))
+        over = T / bound.duration if bound.success else math.nan
+        slower = f', slowed down {time_scale:g}x' if time_scale > 1.0 else ''
+        return PlanResult(True, f'planned {primitive} with the optimal timing{slower}: '
+                          f'{len(plan.t)} points over {T:.2f} s, {over:.3f}x the '
+                          f'{bound.duration:.2f} s that the limits allow along this path, to '
+                          f'{np.round(g, 3).tolist()}, final error '
+                          f'{1000 * np.linalg.norm(path.final_error[:3]):.2f} mm', primitive, g,
+                          plan, ratio, 'optimal', T, bound.duration)
 
     def _plan_within_limits(self, dmp: DMP, primitive: str, x0: np.ndarray, g: np.ndarray,
                             seed: Optional[np.ndarray], time_scale: float = 1.0,
                             payload_kg: float = 0.0) -> PlanResult:
+        """The demonstration's timing: tau stretched until the speeds and efforts fit."""
         cfg = self.config
-        # pos_tol bounds the Euclidean x, y, z error: each axis gets pos_tol / sqrt(3).
-        tol = np.array([cfg.pos_tol / math.sqrt(3.0)] * 3 + [cfg.q_tol])
         asked = dmp.tau * cfg.tau_scale * time_scale
         tau = asked
-        ratio = 0.0
+        ratio = effort = 0.0
+        plan = None
         for _ in range(6):
-            try:
-                plan = dmp.plan(x0, g, tau=tau, dt=cfg.dt, pos_tol=tol, vel_tol=cfg.vel_tol,
-                                max_duration=cfg.max_duration_factor * tau,
-                                earliest=cfg.earliest if cfg.finish_time > 0.0 else 1.0)
-            except ValueError as exc:
-                return PlanResult(False, f'planning {primitive} failed: {exc}', primitive, g)
-            if not plan.reached:
-                return PlanResult(False, f'{primitive} did not reach the goal within '
-                                  f'{cfg.max_duration_factor * tau:.1f} s; final error '
-                                  f'{np.round(plan.final_error, 4).tolist()}', primitive, g)
-            blend = 0
-            if cfg.finish_time > 0.0:
-                # Slowed down, the blend is stretched with the rest of the plan.
-                n_dmp = len(plan.t)
-                plan = finish(plan, cfg.finish_time * tau / asked)
-                blend = len(plan.t) - n_dmp + 1
-            ik = self.kin.ik_trajectory(plan.pos, plan.vel,
-                                        seed if seed is not None else self.kin.nominal)
-            if not ik.success:
-                t_bad = plan.t[ik.bad_index] if ik.bad_index >= 0 else float('nan')
-                return PlanResult(False, f"the plan leaves the machine's reach or joint limits "
-                                  f'at t = {t_bad:.2f} s (point {ik.bad_index}): {ik.reason}',
-                                  primitive, g, plan)
+            plan, refused = self._dmp_path(dmp, primitive, x0, g, tau, cfg.dt,
+                                           cfg.finish_time * tau / asked)
+            if refused:
+                return refused
+            # Slowed down, the blend is stretched with the rest of the plan.
+            blend = int(round(cfg.finish_time * tau / asked / cfg.dt)) + 1 \
+                if cfg.finish_time > 0.0 else 0
+            ik, refused = self._reach(plan, seed, primitive, g, velocities=True)
+            if refused:
+                return refused
             ratio = float(np.max(np.abs(ik.qd) / self.kin.velocity_limit))
             effort = self._effort_ratio(plan.t, ik.q, ik.qd, payload_kg, blend)
             if ratio <= cfg.speed_margin and effort > cfg.effort_margin:
@@ -289,14 +457,23 @@ class Planner:
                 slowed = tau / asked
                 note = f', slowed down {slowed:.2f}x for the joint speed and effort limits' \
                     if slowed > 1.0 + 1e-9 else ''
+                bound = self._bound(plan, ik.q, payload_kg)
+                T = float(plan.t[-1])
                 return PlanResult(True, f'planned {primitive}: {len(plan.t)} points over '
-                                  f'{plan.t[-1]:.2f} s to {np.round(g, 3).tolist()}, final '
-                                  f'error {1000 * np.linalg.norm(plan.final_error[:3]):.2f} mm'
-                                  f'{note}', primitive, g, plan, ratio)
+                                  f'{T:.2f} s ({T / bound:.3f}x the {bound:.2f} s that the '
+                                  'limits allow along this path) to '
+                                  f'{np.round(g, 3).tolist()}, final error '
+                                  f'{1000 * np.linalg.norm(plan.final_error[:3]):.2f} mm'
+                                  f'{note}', primitive, g, plan, ratio, 'demonstration', T,
+                                  bound)
             tau *= ratio / cfg.speed_margin * 1.02
         return PlanResult(False, f'{primitive} exceeds the joint speed or effort limits (speed '
                           f'{ratio:.2f}x, effort {effort:.2f}x of the limits) even slowed down; '
                           'check the demonstration.', primitive, g, plan, ratio)
+
+    def _bound(self, plan: Plan, Q: np.ndarray, payload_kg: float) -> float:
+        """[s] the least time the limits allow along a demonstration-timed plan's path."""
+        return self._path_timing(plan, Q, payload_kg, self.config.finish_time)[-1].duration
 
     def _effort_ratio(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
                       payload_kg: float, blend: int = 0) -> float:
@@ -305,12 +482,36 @@ class Planner:
         points (the finishing blend: short, so its peak would fall between the others)."""
         cfg = self.config
         qdd = np.gradient(qd, t, axis=0)
-        worst = 0.0
         n = len(t)
-        points = sorted(set(range(0, n, max(1, cfg.effort_stride)))
-                        | set(range(max(0, n - blend), n)))
-        for i in points:
-            tau = self.kin.inverse_dynamics(q[i], qd[i], qdd[i], payload_kg=payload_kg,
-                                            include_damping=True)
-            worst = max(worst, float(np.max(np.abs(tau) / self.kin.effort_limit)))
-        return worst
+        points = np.array(sorted(set(range(0, n, max(1, cfg.effort_stride)))
+                                 | set(range(max(0, n - blend), n))))
+        tau = self.kin.inverse_dynamics_batch(np.ascontiguousarray(q[points]),
+                                              np.ascontiguousarray(qd[points]),
+                                              np.ascontiguousarray(qdd[points]),
+                                              payload_kg=payload_kg, include_damping=True)
+        return float(np.max(np.abs(tau) / self.kin.effort_limit))
+
+
+def _take(rows: Constraints, part) -> Constraints:
+    """The rows of some of the points (a slice)."""
+    return Constraints(rows.s[part], rows.A[part], rows.B[part], rows.lo[part], rows.hi[part],
+                       rows.x_cap[part], rows.names)
+
+
+def _hermite(path: Plan, s: np.ndarray):
+    """Position, d/ds and d2/ds2 of an evenly sampled path at the parameters s: cubic Hermite
+    on the samples' positions and rates, the second derivative interpolated linearly."""
+    h = float(path.t[1] - path.t[0])
+    n = len(path.t)
+    f = np.clip(s / h, 0.0, n - 1.0)
+    j = np.minimum(f.astype(int), n - 2)
+    r = (f - j)[:, None]
+    p0, p1 = path.pos[j], path.pos[j + 1]
+    m0, m1 = path.vel[j] * h, path.vel[j + 1] * h
+    r2, r3 = r * r, r * r * r
+    pos = (2 * r3 - 3 * r2 + 1) * p0 + (r3 - 2 * r2 + r) * m0 + (-2 * r3 + 3 * r2) * p1 \
+        + (r3 - r2) * m1
+    dpos = ((6 * r2 - 6 * r) * p0 + (3 * r2 - 4 * r + 1) * m0 + (6 * r - 6 * r2) * p1
+            + (3 * r2 - 2 * r) * m1) / h
+    ddpos = (1.0 - r) * path.acc[j] + r * path.acc[j + 1]
+    return pos, dpos, ddpos

@@ -31,7 +31,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from .demo_bag import JOINT_NAMES
-from .planner import LoadGoalState, Planner, PlannerConfig, position_rms
+from .planner import LoadGoalState, Planner, PlannerConfig, position_rms, TIMINGS
 
 
 def default_library_dir() -> str:
@@ -187,12 +187,19 @@ class PlannerNode(Node):
             joints, goal = self._joints, self._goal
         now = now_s(self.get_clock())
         began = time.monotonic()
+        if request.timing >= len(TIMINGS):
+            response.success = False
+            response.message = (f'timing must be TIMING_DEMONSTRATION (0) or TIMING_OPTIMAL (1), '
+                                f'got {request.timing}.')
+            self.refused.add(f'plan_load: {response.message}')
+            self.get_logger().warning(f'plan_load refused: {response.message}')
+            return
         result = self.planner.plan(
             primitive=request.primitive,
             start=list(request.start) if request.use_start else None,
             goal=list(request.goal) if request.use_goal else None,
             joints=joints, load_goal=goal, now=now, time_scale=float(request.time_scale),
-            payload_kg=0.0 if request.bucket_empty else None)
+            payload_kg=0.0 if request.bucket_empty else None, timing=TIMINGS[request.timing])
         response.success, response.message = result.success, result.message
         response.primitive = result.primitive
         response.goal = np.asarray(result.goal, dtype=float)
@@ -202,6 +209,9 @@ class PlannerNode(Node):
             return
         traj = self._trajectory_msg(result.plan)
         response.trajectory = traj
+        response.duration = float(result.duration)
+        response.duration_bound = float(result.duration_bound)
+        response.time_over_bound = float(result.time_over_bound)
         self.plan_latency.add(time.monotonic() - began)
         if request.execute:
             accepted, why = self._execute(traj)

@@ -191,3 +191,74 @@ def test_a_reversed_demonstration_learns_the_way_back(planner, demo_bag):
     # The way back retraces the way there: every point lies near the forward path.
     d = np.linalg.norm(back.plan.pos[:, None, :3] - forward.plan.pos[None, :, :3], axis=2)
     assert d.min(axis=1).max() < 0.03
+
+
+# --- the time-optimal timing ---------------------------------------------------------------------
+def _efforts_along(kin, plan, payload_kg):
+    """|tau| / limit and |qd| / limit at every sample, as control derives them from the plan."""
+    ik = kin.ik_trajectory(plan.pos, plan.vel, kin.nominal)
+    assert ik.success, ik.reason
+    qdd = kin.joint_accelerations(ik.q, ik.qd, plan.acc)
+    tau = kin.inverse_dynamics_batch(ik.q, ik.qd, qdd, payload_kg, include_damping=True)
+    return np.abs(tau) / kin.effort_limit, np.abs(ik.qd) / kin.velocity_limit
+
+
+@pytest.mark.parametrize('goal', [LOADING_GOAL, (1.8, 5.2, 4.6, 1.3), (0.6, 6.3, 4.2, 1.1)])
+def test_the_optimal_timing_is_faster_within_the_limits_and_near_its_bound(planner, kin, goal):
+    demo = planner.plan('load_left', start=LOADING_START, goal=goal)
+    fast = planner.plan('load_left', start=LOADING_START, goal=goal, timing='optimal')
+    assert demo.success and fast.success, (demo.message, fast.message)
+    assert fast.timing == 'optimal' and demo.timing == 'demonstration'
+    assert fast.duration == pytest.approx(fast.plan.t[-1])
+    # The bound is the least time of the same path: both plans are above it; the optimal one
+    # close to it (the margins kept for the feedback), the demonstration's far from it.
+    assert fast.duration_bound <= fast.duration <= 1.15 * fast.duration_bound
+    assert demo.duration_bound <= demo.duration
+    assert fast.duration < 0.9 * demo.duration
+    assert f'{fast.time_over_bound:.3f}x' in fast.message
+    # Every sample within the limits as control checks them (the full limits; the planner
+    # keeps its margins at its grid, the samples between may use a little of them).
+    effort, speed = _efforts_along(kin, fast.plan, planner.config.payload_kg)
+    assert effort.max() <= 1.0 and speed.max() <= 1.0
+    # From rest to rest at the goal.
+    assert np.allclose(fast.plan.vel[[0, -1]], 0.0, atol=1e-9)
+    assert np.allclose(fast.plan.pos[-1], goal, atol=1e-6)
+
+
+def test_the_optimal_timing_keeps_the_path(planner):
+    demo = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL)
+    fast = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL, timing='optimal')
+    # Each point of the fast plan lies on the demonstration-timed plan's path (x, y, z and q),
+    # up to the two paths' sampling (the demonstration's plan has its shorter finishing blend,
+    # so its last 0.6 s of path are left out of the comparison).
+    keep = fast.plan.t < fast.plan.t[-1] - 0.6
+    pts = fast.plan.pos[keep][:, None, :]
+    a, b = demo.plan.pos[None, :-1], demo.plan.pos[None, 1:]   # the path's segments
+    f = np.clip(np.sum((pts - a) * (b - a), axis=2)
+                / np.maximum(np.sum((b - a) ** 2, axis=2), 1e-300), 0.0, 1.0)
+    d = np.min(np.linalg.norm(pts - (a + f[:, :, None] * (b - a)), axis=2), axis=1)
+    assert d.max() < 0.002
+
+
+def test_an_empty_bucket_is_timed_faster_than_a_full_one(planner):
+    full = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL, timing='optimal')
+    empty = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL, timing='optimal',
+                         payload_kg=0.0)
+    assert empty.success and empty.duration < full.duration
+
+
+def test_the_optimal_timing_slowed_down_and_its_refusals(planner):
+    fast = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL, timing='optimal')
+    slow = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL, timing='optimal',
+                        time_scale=2.0)
+    assert slow.success and slow.duration == pytest.approx(2.0 * fast.duration, rel=1e-6)
+    assert 'slowed down 2x' in slow.message
+    faster = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL, timing='optimal',
+                          time_scale=0.5)
+    assert not faster.success and 'within [1, 5]' in faster.message
+    bad = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL, timing='fastest')
+    assert not bad.success and 'demonstration, optimal' in bad.message
+    # A bucket too heavy to hold: refused, saying which limit.
+    heavy = planner.plan('load_left', start=LOADING_START, goal=LOADING_GOAL, timing='optimal',
+                         payload_kg=60000.0)
+    assert not heavy.success and 'effort limit is exceeded at rest' in heavy.message

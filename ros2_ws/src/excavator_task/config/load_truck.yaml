@@ -14,6 +14,9 @@ load_truck:
     motion_timeout: 40.0        # [s] from plan_load to control reporting the motion done
     dump_dwell: 0.8             # [s] after the load motion, for the bucket to empty (0.65 s
                                 # measured on the default truck)
-    return_time_scale: 0.8      # [-] the return's duration over its demonstration's
+    timing: optimal             # plan_load's timing of the load and the return: optimal
+                                # (TOPP-RA along the DMP's path) or demonstration (uniform tau)
+    return_time_scale: 0.8      # [-] the return's duration over its demonstration's (with the
+                                # demonstration's timing only)
     return_pitch: 2.2           # [rad] bucket pitch at the end of the return (opened)
     feedback_rate: 5.0          # [Hz] feedback between the changes of phase (read-only)

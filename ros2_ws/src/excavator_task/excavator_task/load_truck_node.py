@@ -72,8 +72,14 @@ class LoadTruckNode(Node):
                   'reporting the motion done', 's', 1.0, 600.0),
             Param('dump_dwell', d.dump_dwell, 'sim time after the load motion for the bucket to '
                   'empty over the bed', 's', 0.0, 30.0),
-            Param('return_time_scale', d.return_time_scale, "the return's duration over its "
-                  "demonstration's (the bucket is empty: it may swing faster)", '', 0.2, 5.0),
+            Param('timing', d.timing, "plan_load's timing of the load and the return: optimal "
+                  "(TOPP-RA: the fastest within the limits along the DMP's path) or "
+                  "demonstration (the paper's uniform tau)",
+                  check=lambda v: None if v in ('optimal', 'demonstration') else
+                  f"timing must be 'optimal' or 'demonstration', got {v!r}"),
+            Param('return_time_scale', d.return_time_scale, "with the demonstration's timing: "
+                  "the return's duration over its demonstration's (the bucket is empty: it may "
+                  'swing faster)', '', 0.2, 5.0),
             Param('return_pitch', d.return_pitch, 'bucket pitch q at the end of the return: the '
                   'bucket opened for the next cut', 'rad', 0.0, 6.3),
             Param('feedback_rate', 5.0, 'feedback between the changes of phase, in sim time',
@@ -81,7 +87,7 @@ class LoadTruckNode(Node):
         ])
         self.config = seq.TaskConfig(**{k: p[k] for k in (
             'full_bucket_kg', 'max_passes', 'goal_timeout', 'goal_fresh', 'goal_settle',
-            'service_timeout', 'motion_timeout', 'dump_dwell', 'return_time_scale',
+            'service_timeout', 'motion_timeout', 'dump_dwell', 'timing', 'return_time_scale',
             'return_pitch')})
         self.add_post_set_parameters_callback(self._on_params_applied)
         self.run: Optional[seq.LoadSequence] = None   # the goal being executed
@@ -110,7 +116,7 @@ class LoadTruckNode(Node):
                                    cancel_callback=self._on_cancel)
         self.get_logger().info(
             f'load_truck: action excavator/load_truck; full bucket {p["full_bucket_kg"]:g} kg, '
-            f'dump dwell {p["dump_dwell"]:g} s, return time scale {p["return_time_scale"]:g}')
+            f'dump dwell {p["dump_dwell"]:g} s, {p["timing"]} timing')
 
     def _on_params_applied(self, changes) -> None:
         for change in changes:
@@ -259,6 +265,9 @@ class LoadTruckNode(Node):
     def _plan(self, run, plan: seq.Plan) -> None:
         req = PlanLoad.Request(primitive=plan.primitive, use_goal=plan.use_goal,
                                goal=[float(v) for v in plan.goal], execute=True,
+                               timing=(PlanLoad.Request.TIMING_OPTIMAL
+                                       if plan.timing == 'optimal'
+                                       else PlanLoad.Request.TIMING_DEMONSTRATION),
                                time_scale=float(plan.time_scale),
                                bucket_empty=plan.bucket_empty)
 
@@ -272,7 +281,8 @@ class LoadTruckNode(Node):
             start = list(traj.positions[:dims]) if n else []
             duration = float(traj.time_from_start[-1]) if n else 0.0
             self._feed(run.planned(res.success, res.message, res.primitive, res.goal,
-                                   stamp_s(traj.header.stamp), start, duration, self.now()))
+                                   stamp_s(traj.header.stamp), start, duration, self.now(),
+                                   float(res.duration_bound)))
         self._call(self.plan_client, req, 'dmp_planner/plan_load', run, answer)
 
     def _stop(self, run) -> None:
@@ -300,6 +310,7 @@ class LoadTruckNode(Node):
             passes_goal=r.passes_goal, passes=r.passes, primitive=r.primitive,
             goal=[num(v) for v in (list(r.goal) + [float('nan')] * 4)[:4]],
             bed_mass_kg=float(r.bed_mass_kg), cycle_times=[float(v) for v in r.cycle_times],
+            cycle_bounds=[float(v) for v in r.cycle_bounds],
             load_times=[float(v) for v in r.load_times], tracking_rms=num(r.tracking_rms),
             tracking_max=num(r.tracking_max), final_error=num(r.final_error))
 

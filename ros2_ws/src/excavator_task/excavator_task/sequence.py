@@ -7,13 +7,15 @@ pass, as excavator_bringup's load_run did it before the action existed:
     perceive  wait for a fresh dump goal on truck/load_goal (stamped at least goal_settle after
               the pass began, at most goal_fresh old)
     load      control's payload_kg := full_bucket_kg (the feed-forward of a full bucket), then
-              plan_load with execute (the primitive of the goal, or by the truck's side); wait
-              for control's `done` about that plan
+              plan_load with execute (the primitive of the goal, or by the truck's side) and the
+              timing (optimal: TOPP-RA along the DMP's path); wait for control's `done` about
+              that plan
     dump      the dump dwell: dump_dwell [s] of sim time for the bucket to empty over the bed;
               the bed's estimate grows by full_bucket_kg
     return    payload_kg := 0, then plan_load with execute of return_<side> to where the load
-              started, its pitch return_pitch (the bucket opened for the next cut), time_scale
-              return_time_scale, bucket_empty; wait for control's `done`
+              started, its pitch return_pitch (the bucket opened for the next cut), the timing
+              (with the demonstration's: time_scale return_time_scale), bucket_empty; wait for
+              control's `done`
     pass_done the pass is over; the next one begins, or the goal succeeds
 
 Inputs, each with the sim time `now` [s]: start, tick (the clock), load_goal (perception),
@@ -61,7 +63,10 @@ class TaskConfig:
     service_timeout: float = 10.0    # [s] for control to answer payload_kg or the stop
     motion_timeout: float = 40.0     # [s] from plan_load's call to control's `done`
     dump_dwell: float = 0.8          # [s] after the load motion, for the bucket to empty
-    return_time_scale: float = 0.8   # [-] the return's duration over its demonstration's
+    timing: str = 'optimal'          # plan_load's timing of both motions: 'optimal' (TOPP-RA
+    # along the DMP's path, within the limits) or 'demonstration' (the paper's uniform tau)
+    return_time_scale: float = 0.8   # [-] the return's duration over its demonstration's (with
+    # the demonstration's timing only)
     return_pitch: float = 2.2        # [rad] q at the end of the return: the bucket opened
 
 
@@ -82,6 +87,7 @@ class Plan:
     goal: Sequence[float] = (0.0, 0.0, 0.0, 0.0)   # x, y, z [m], q [rad]
     time_scale: float = 0.0
     bucket_empty: bool = False
+    timing: str = 'optimal'         # 'optimal' or 'demonstration'
 
 
 @dataclass
@@ -116,6 +122,8 @@ class Result:
     goal: List[float] = field(default_factory=lambda: [math.nan] * 4)
     bed_mass_kg: float = 0.0        # [kg] estimate
     cycle_times: List[float] = field(default_factory=list)   # [s]
+    cycle_bounds: List[float] = field(default_factory=list)  # [s] the limits' least time for
+    # the load and the return along their paths, plus the dump dwell
     load_times: List[float] = field(default_factory=list)    # [s]
     tracking_rms: float = math.nan  # [m]
     tracking_max: float = math.nan  # [m]
@@ -183,6 +191,7 @@ class LoadSequence:
         self._plan_pending = False    # a plan_load call has not answered yet
         self._status = None           # the newest control status: a dict
         self._t_pass = 0.0            # [s] when the pass's load was planned
+        self._bounds = {}             # label: the plan's duration_bound [s]
         self._t_motion = 0.0          # [s] when the motion was asked for
         self._home = None             # task pose where the pass's load started
         self._motions: List[tuple] = []  # (duration [s], rms [m], max [m])
@@ -317,19 +326,24 @@ class LoadSequence:
             side, goal = self._used
             primitive = self.primitive or f'load_{side}'
             self._say(f'planning the load ({primitive})')
-            self._out.append(Plan('load', primitive=primitive, use_goal=True, goal=list(goal)))
+            self._out.append(Plan('load', primitive=primitive, use_goal=True, goal=list(goal),
+                                  timing=self.config.timing))
         else:
             side = return_side(self.result.primitive, self._used[0])
             goal = [float(v) for v in self._home[:3]] + [self.config.return_pitch]
             self._say(f'planning the return (return_{side})')
+            scale = self.config.return_time_scale if self.config.timing == 'demonstration' \
+                else 0.0
             self._out.append(Plan('return', primitive=f'return_{side}', use_goal=True, goal=goal,
-                                  time_scale=self.config.return_time_scale, bucket_empty=True))
+                                  time_scale=scale, bucket_empty=True,
+                                  timing=self.config.timing))
         return self._out
 
     def planned(self, ok: bool, message: str, primitive: str, goal: Sequence[float],
-                stamp: Any, start: Sequence[float], duration: float, now: float) -> List[Any]:
+                stamp: Any, start: Sequence[float], duration: float, now: float,
+                bound: float = math.nan) -> List[Any]:
         """plan_load's answer: the entry and goal used, the trajectory's stamp, its first point
-        (x, y, z [m], q [rad]) and duration [s]."""
+        (x, y, z [m], q [rad]), duration [s] and duration_bound [s] (the limits' least time)."""
         self._begin()
         self._plan_pending = False
         if self.finished:
@@ -352,6 +366,7 @@ class LoadSequence:
             self._home = [float(v) for v in start]
         self._plan_stamp = stamp
         self._duration = float(duration)
+        self._bounds[label] = float(bound)
         self.feedback.progress = 0.0
         self._step = 'motion'
         self._say(f'{label}: {message}')
@@ -400,6 +415,8 @@ class LoadSequence:
                         f'{st["message"]}); dumping for {self.config.dump_dwell:g} s')
             return
         r.cycle_times.append(now - self._t_pass)
+        r.cycle_bounds.append(self._bounds.get('load', math.nan) + self.config.dump_dwell
+                              + self._bounds.get('return', math.nan))
         r.passes += 1
         fb = self.feedback
         self._enter(PASS_DONE, f'pass {fb.pass_number} of {fb.passes_goal} done in '

@@ -13,6 +13,7 @@ Transitions covered (from -> to: the test):
     stopping (a plan still out) -> stopping -> canceled: test_cancel_while_planning_stops_its_plan
     stopping -> canceled (the stop failed or was not answered): test_a_failed_stop_says_so
 """
+from dataclasses import replace
 import math
 
 from excavator_task import sequence as seq
@@ -59,14 +60,15 @@ class World:
     def payload(self, ok: bool = True):
         return self.take(self.run.payload_set(ok, '' if ok else 'out of range', self.t))
 
-    def planned(self, ok: bool = True, primitive: str = 'load_left', duration: float = 6.0):
+    def planned(self, ok: bool = True, primitive: str = 'load_left', duration: float = 6.0,
+                bound: float = 5.5):
         self.stamp = self.t
         plan = self.last(seq.Plan)
         self.plans.append(plan)
         goal = GOAL if plan.label == 'load' else plan.goal
         return self.take(self.run.planned(ok, 'planned' if ok else 'no such goal',
                                           primitive if plan.label == 'load' else plan.primitive,
-                                          goal, self.stamp, HOME, duration, self.t))
+                                          goal, self.stamp, HOME, duration, self.t, bound))
 
     def status(self, state: str, progress: float = 0.0, stamp='plan', err=0.01, rms=0.02,
                mx=0.04):
@@ -158,20 +160,24 @@ def test_passes_run_every_phase_in_order():
     assert w.last(seq.SetPayload) == seq.SetPayload(0.0)
     w.payload()
     ret = w.last(seq.Plan)
+    # The optimal timing (TOPP-RA) for both motions: no time scale.
     assert ret == seq.Plan('return', primitive='return_left', use_goal=True,
-                           goal=HOME[:3] + [2.2], time_scale=0.8, bucket_empty=True)
-    w.planned()
+                           goal=HOME[:3] + [2.2], time_scale=0.0, bucket_empty=True,
+                           timing='optimal')
+    w.planned(bound=5.0)
     w.motion()
     # return -> pass_done -> perceive (pass 2).
     assert w.phases == ['perceive', 'load', 'dump', 'return', 'pass_done', 'perceive']
     assert fb.pass_number == 2 and w.run.result.passes == 1 and not w.run.finished
     cycle = w.run.result.cycle_times[0]
     assert cycle == pytest.approx(6.0 + 1.0 + 6.0, abs=0.2)
+    # The bound: the load's and the return's least times (plan_load's) and the dump dwell.
+    assert w.run.result.cycle_bounds == [pytest.approx(5.5 + 1.0 + 5.0)]
     w.one_pass()
     r = w.run.result
     assert w.run.finished and r.success and r.error_code == seq.ERROR_NONE
     assert r.passes == 2 and r.passes_goal == 2 and r.bed_mass_kg == 3200.0
-    assert len(r.cycle_times) == 2 and len(r.load_times) == 2
+    assert len(r.cycle_times) == 2 and len(r.load_times) == 2 and len(r.cycle_bounds) == 2
     assert r.tracking_rms == pytest.approx(0.02) and r.tracking_max == pytest.approx(0.04)
     assert r.goal == GOAL and r.primitive == 'load_left'
     assert '2 passes done, about 3200 kg in the bed' in r.message
@@ -374,3 +380,19 @@ def test_a_failed_stop_says_so():
     w.take(w.run.cancel(w.t))
     w.advance(CFG.service_timeout + 0.1)
     assert w.run.finished and 'did not answer the stop' in w.run.result.message
+
+
+def test_the_demonstration_timing_returns_at_return_time_scale():
+    w = World(seq.LoadSequence(1, '', replace(CFG, timing='demonstration',
+                                              return_time_scale=0.8)), 10.0)
+    w.take(w.run.start(w.t))
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    assert w.last(seq.Plan).timing == 'demonstration'
+    w.planned()
+    w.motion()
+    w.advance(CFG.dump_dwell)
+    w.payload()
+    ret = w.last(seq.Plan)
+    assert ret.timing == 'demonstration' and ret.time_scale == 0.8 and ret.bucket_empty
