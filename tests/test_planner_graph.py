@@ -115,6 +115,27 @@ def test_plan_between_given_start_and_goal(graph):
     assert np.all(np.diff(traj.time_from_start) > 0)
 
 
+def test_the_optimal_timing_over_dds(graph):
+    goal = [1.5, 5.5, 4.4, 1.2]
+    ask = dict(primitive='load_left', use_start=True, start=LOADING_START, use_goal=True,
+               goal=goal)
+    demo = _plan(graph['listener'], **ask)
+    fast = _plan(graph['listener'], timing=PlanLoad.Request.TIMING_OPTIMAL, **ask)
+    assert demo.success and fast.success, (demo.message, fast.message)
+    for res in (demo, fast):
+        assert res.duration == pytest.approx(res.trajectory.time_from_start[-1])
+        assert 0.0 < res.duration_bound <= res.duration
+        assert res.time_over_bound == pytest.approx(res.duration / res.duration_bound)
+    assert fast.duration < demo.duration and fast.time_over_bound < 1.15
+    assert 'optimal timing' in fast.message
+    pos = np.asarray(fast.trajectory.positions).reshape(-1, 4)
+    assert np.allclose(pos[0], LOADING_START) and np.linalg.norm(pos[-1, :3] - goal[:3]) < 1e-3
+    # A timing that does not exist: refused with the two that do, and the node keeps serving.
+    bad = _plan(graph['listener'], timing=7, **ask)
+    assert not bad.success and 'TIMING_OPTIMAL (1), got 7' in bad.message
+    assert _plan(graph['listener'], timing=PlanLoad.Request.TIMING_OPTIMAL, **ask).success
+
+
 def test_plan_from_the_current_joints(graph):
     joints = np.asarray(graph['listener'].get('/joint_states')[-1].position)
     res = _plan(graph['listener'], primitive='load_left', use_goal=True, goal=LOADING_GOAL)
@@ -258,6 +279,13 @@ def test_the_users_commands(graph):
     assert out.returncode == 0 and out.stdout.startswith('OK'), out.stdout + out.stderr
     data = json.loads(answer.read_text())
     assert data['success'] and len(data['positions']) == 4 * len(data['time_from_start'])
+    out = subprocess.run([str(ROOT / 'scripts' / 'plan_load.sh'), '--primitive', 'load_left',
+                          '--goal', '1.5', '5.5', '4.4', '1.2', '--timing', 'optimal',
+                          '--json', str(answer)],
+                         env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and 'optimal timing' in out.stdout, out.stdout + out.stderr
+    fast = json.loads(answer.read_text())
+    assert 0.0 < fast['duration_bound'] <= fast['duration'] < data['duration']
     out = subprocess.run([str(ROOT / 'scripts' / 'plan_load.sh'), '--primitive', 'nope',
                           '--goal', '1.5', '5.5', '4.4', '1.2'],
                          env=env, capture_output=True, text=True, timeout=120)
