@@ -5,7 +5,7 @@
 # excavator_dmp_planner; they live in their own venv so that the planner itself
 # keeps depending on numpy only.  bench/bench_dmp.py runs in this venv.
 #
-# bench/bench_ik.py runs here too (ikpy, with pinocchio).
+# bench/bench_ik.py runs here too (ikpy, with pinocchio), and bench/bench_topp.py (toppra).
 # Usage: bench/setup_bench_venv.sh [PYTHON]   (default PYTHON: python3, >= 3.9)
 set -euo pipefail
 
@@ -25,10 +25,13 @@ PIP="${VENV}/bin/pip"
 "${PIP}" install --quiet --no-build-isolation movement-primitives==0.9.1
 # The IK peer (bench/bench_ik.py), beside pinocchio so that both run in one interpreter.
 "${PIP}" install --quiet pin==4.1.0 ikpy==3.4.2
+# The time-optimal timing's peer (bench/bench_topp.py), and what the planner imports beside it
+# (its bag reader: rosbags and PyYAML, at the versions of requirements.txt).
+"${PIP}" install --quiet toppra==0.6.10 rosbags==0.11.9 PyYAML==6.0.4
 "${VENV}/bin/python" - <<'PY'
 import importlib.metadata as md
 for name in ('numpy', 'scipy', 'cython', 'pytransform3d', 'pydmps',
-             'movement_primitives', 'pin', 'ikpy'):
+             'movement_primitives', 'pin', 'ikpy', 'toppra'):
     print(f'{name}=={md.version(name)}')
 try:
     from movement_primitives import dmp_fast  # noqa: F401
