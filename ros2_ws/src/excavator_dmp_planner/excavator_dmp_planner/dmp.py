@@ -103,6 +103,23 @@ def basis_functions(n_basis: int, alpha: float,
     return centers, widths
 
 
+@lru_cache(maxsize=16)
+def _basis(n_basis: int, alpha: float, width_factor: float) -> Tuple[np.ndarray, np.ndarray]:
+    """Memoised basis_functions for fit (read-only arrays; a DMP keeps copies)."""
+    centers, widths = basis_functions(n_basis, alpha, width_factor)
+    centers.setflags(write=False)
+    widths.setflags(write=False)
+    return centers, widths
+
+
+def _dim_names(dims: Sequence[str]) -> List[str]:
+    """dims as a list of str, raising ValueError unless non-empty and unique."""
+    names = [str(d) for d in dims]
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f'dims must be non-empty, unique names, got {list(dims)!r}.')
+    return names
+
+
 def _kernels(s: np.ndarray, centers: np.ndarray, widths: np.ndarray,
              normalised: bool = True) -> np.ndarray:
     """Gaussian activations psi (n_basis x len(s)).
@@ -128,6 +145,98 @@ def _forcing_from_kernels(psi: np.ndarray, s: np.ndarray, weights: np.ndarray) -
     forcing = weights @ psi
     forcing *= s / psi.sum(axis=0)
     return forcing
+
+
+# Learning evaluates a kernel only where psi_i >= e^-50 = 2e-22 (see _KernelBand).
+_KERNEL_CUT = 50.0
+
+
+class _KernelBand:
+    """Unnormalised activations psi_i(s_k) of a demo's samples s_k = exp(coef k), banded.
+
+    Kernel i is evaluated only in the band of samples where psi_i >= e^-50 (within
+    sqrt(50 / h_i) = 4.1 kernel spacings of c_i), and is 0 outside it.  Learning then
+    takes n_basis x L exponentials instead of n_basis x n_samples (np.exp is most of its
+    cost); with 10 % rest padding L = 188 of 1100 samples for 50 kernels on 1000 samples,
+    93 of 605 for the planner's 100 kernels on 550.  A left-out sample would add at most
+    2e-22 of psi_i's peak to the regression's sums, far below their rounding error: the
+    weights are those of the dense regression to ~1e-14 (test_dmp_learning.py compares
+    them).  Within a band the exponent -h (s - c)^2 is formed directly (the dense
+    _kernels expands it, with ~1e-13 rounding) and clipped at the cut against np.exp's
+    slow path for results that underflow.
+
+    The centres are evenly spaced in time, and so are the bands: kernel i's band lies in
+    the window of L samples that starts at start + i stride.  The windows index a padded
+    sample range [first, first + width) (first <= 0), whose samples outside the demo
+    take no part in the sums.
+    """
+
+    def __init__(self, coef: float, n_samples: int, centers: np.ndarray,
+                 widths: np.ndarray) -> None:
+        """Evaluate the bands for phases s_k = exp(coef k), k < n_samples (coef < 0)."""
+        n_basis = centers.shape[0]
+        last = n_samples - 1
+        # Narrow kernels (width_factor > 50) reach at least their neighbours' centres, so
+        # that every sample of the demo lies in some band.
+        cut = max(_KERNEL_CUT, float(np.max(widths[:-1] * np.diff(centers) ** 2)))
+        # The samples where s_k = c_i + reach_i and c_i - reach_i (beyond the end of the
+        # demo where c_i - reach_i <= 0), one more on each side against rounding.
+        reach = np.sqrt(cut / widths)
+        lo = np.ceil(np.log(centers + reach) / coef) - 1.0
+        hi = np.floor(np.log(np.maximum(centers - reach, 1e-300)) / coef) + 1.0
+        slope = 0.5 * (lo[-1] + hi[-1] - lo[0] - hi[0]) / max(1, n_basis - 1)
+        np.minimum(hi, last, out=hi)
+        np.minimum(np.maximum(lo, 0.0, out=lo), hi, out=lo)
+        # The window stride: the integer next to the slope that needs the shorter windows.
+        strides = np.array([max(0, math.floor(slope)), max(0, math.ceil(slope))], dtype=float)
+        shift = np.multiply.outer(strides, np.arange(n_basis))
+        starts = (lo - shift).min(axis=1)
+        lengths = (hi - shift).max(axis=1) - starts + 1.0
+        best = int(np.argmin(lengths))
+        self.stride, self.length = int(strides[best]), int(lengths[best])
+        start = int(starts[best])
+        self.first = min(0, start)
+        self.width = max(n_samples, start + (n_basis - 1) * self.stride + self.length)
+        self.width -= self.first
+        self.n_basis, self.n_samples = n_basis, n_samples
+        self.offset = start - self.first  # where window 0 starts in the padded range
+        phase = np.exp(coef * np.arange(self.first, self.first + self.width))
+        # The demo's phases, bit for bit np.exp(coef * np.arange(n_samples)).
+        self.s = phase[-self.first:n_samples - self.first]
+        exponent = self._windows(phase) - centers[:, None]
+        exponent *= exponent
+        exponent *= -widths[:, None]
+        np.maximum(exponent, -cut, out=exponent)
+        self.values = np.exp(exponent, out=exponent)  # (n_basis, L)
+
+    def _windows(self, padded: np.ndarray) -> np.ndarray:
+        """Read-only view (..., n_basis, L) of the windows of a C-contiguous (..., width)."""
+        item = padded.itemsize
+        view = np.ndarray(padded.shape[:-1] + (self.n_basis, self.length), padded.dtype,
+                          buffer=padded, offset=self.offset * item,
+                          strides=padded.strides[:-1] + (self.stride * item, item))
+        view.flags.writeable = False
+        return view
+
+    def padded_rows(self, count: int) -> Tuple[np.ndarray, np.ndarray]:
+        """A zero (count, width) array and its view (count, n_samples) on the demo."""
+        padded = np.zeros((count, self.width))
+        return padded, padded[:, -self.first:self.n_samples - self.first]
+
+    def sums(self, padded: np.ndarray) -> np.ndarray:
+        """sum_k psi_ik rows[r, k] (count x n_basis) for padded rows (count, width)."""
+        return np.einsum('ij,rij->ri', self.values, self._windows(padded))
+
+    def dense(self, count: int) -> np.ndarray:
+        """psi (n_basis x count) of the first count samples, 0 outside the bands."""
+        n_basis, length = self.values.shape
+        row = self.width + self.stride
+        # Row i of this skewed view starts i (width + stride) into the buffer: at column
+        # offset + i stride of row i of the dense (n_basis, width) matrix.
+        buffer = np.zeros(self.offset + n_basis * row)
+        buffer[self.offset:].reshape(n_basis, row)[:, :length] = self.values
+        psi = buffer[:n_basis * self.width].reshape(n_basis, self.width)
+        return psi[:, -self.first:count - self.first]
 
 
 @dataclass
@@ -523,7 +632,8 @@ class DMP:
     RMS error of the reproduction of the first demo), fit_rms_demos (the same for every
     demo), n_samples (demo samples used by the regression), name and info (set by the
     library: sources, created, metadata, ...).  After fit(), fit_rms and fit_rms_demos
-    are computed on first access (one reproduction per demo, ~0.1 ms each) and cached.
+    are computed on first access (one reproduction per demo, ~0.3 ms for 1000 samples)
+    and cached.
     """
 
     def __init__(self, weights: np.ndarray, centers: np.ndarray, widths: np.ndarray,
@@ -533,27 +643,36 @@ class DMP:
                  demo_gs: Optional[Sequence[ArrayLike]] = None,
                  fit_rms: Optional[ArrayLike] = None, n_samples: int = 0) -> None:
         """Build a primitive from its parameters, validating shapes and values."""
-        self.dims = [str(d) for d in dims]
-        if not self.dims or len(set(self.dims)) != len(self.dims):
-            raise ValueError(f'dims must be non-empty, unique names, got {list(dims)!r}.')
-        n = len(self.dims)
-        self.centers = self._finite_array('centers', centers, None)
-        n_basis = self.centers.shape[0]
-        self.widths = self._finite_array('widths', widths, (n_basis,))
-        self.weights = self._finite_array('weights', weights, (n, n_basis))
-        self.K = _finite_positive('K', K, ' [1/s^2]')
-        self.D = _finite_positive('D', D, ' [1/s]')
-        self.alpha = _finite_positive('alpha', alpha)
-        self.tau = _finite_positive('tau', tau, ' [s]')
-        self.x0 = _vector('x0', x0, self.dims)
-        self.g = _vector('g', g, self.dims)
-        self.demo_x0s = [_vector('demo x0', v, self.dims) for v in (demo_x0s or [self.x0])]
-        self.demo_gs = [_vector('demo g', v, self.dims) for v in (demo_gs or [self.g])]
-        self._fit_rms_demos: Optional[List[np.ndarray]] = [
-            np.full(n, np.nan) if fit_rms is None
-            else self._finite_array('fit_rms', fit_rms, (n,))]
-        self._pending_fit: List[Tuple[Demo, float, np.ndarray, np.ndarray]] = []
-        self.n_samples = int(n_samples)
+        dims = _dim_names(dims)
+        n = len(dims)
+        centers = self._finite_array('centers', centers, None)
+        n_basis = centers.shape[0]
+        widths = self._finite_array('widths', widths, (n_basis,))
+        weights = self._finite_array('weights', weights, (n, n_basis))
+        x0, g = _vector('x0', x0, dims), _vector('g', g, dims)
+        self._set(dims, weights, centers, widths, _finite_positive('K', K, ' [1/s^2]'),
+                  _finite_positive('D', D, ' [1/s]'), _finite_positive('alpha', alpha),
+                  _finite_positive('tau', tau, ' [s]'), x0, g,
+                  [_vector('demo x0', v, dims) for v in (demo_x0s or [x0])],
+                  [_vector('demo g', v, dims) for v in (demo_gs or [g])],
+                  [np.full(n, np.nan) if fit_rms is None
+                   else self._finite_array('fit_rms', fit_rms, (n,))], int(n_samples))
+
+    def _set(self, dims: List[str], weights: np.ndarray, centers: np.ndarray,
+             widths: np.ndarray, K: float, D: float, alpha: float, tau: float,
+             x0: np.ndarray, g: np.ndarray, demo_x0s: List[np.ndarray],
+             demo_gs: List[np.ndarray], fit_rms_demos: Optional[List[np.ndarray]],
+             n_samples: int) -> None:
+        """Assign the attributes from values already checked (by __init__ or fit)."""
+        self.dims = dims
+        self.weights, self.centers, self.widths = weights, centers, widths
+        self.K, self.D, self.alpha, self.tau = K, D, alpha, tau
+        self.x0, self.g = x0, g
+        self.demo_x0s, self.demo_gs = demo_x0s, demo_gs
+        # None: computed on first access from _pending_fit (see fit_rms_demos).
+        self._fit_rms_demos = fit_rms_demos
+        self._pending_fit: List[Tuple[Demo, float, _KernelBand]] = []
+        self.n_samples = n_samples
         self.name = ''
         self.info: Dict[str, object] = {}
 
@@ -608,34 +727,41 @@ class DMP:
         config = config if config is not None else DMPConfig()
         if not isinstance(config, DMPConfig):
             raise ValueError(f'config must be a DMPConfig, got {type(config).__name__}.')
+        dims = _dim_names(dims)
         prepared = _prepare_demos(demos, len(dims), preprocess_kwargs or {})
-        centers, widths = basis_functions(config.n_basis, config.alpha, config.width_factor)
-        numerator = np.zeros((config.n_basis, len(dims)))
-        denominator = np.zeros(config.n_basis)
-        durations, pending = [], []
+        centers, widths = _basis(config.n_basis, config.alpha, config.width_factor)
+        sums, durations, pending = None, [], []
         for demo in prepared:
-            tau, s, psi, target = _forcing_target(demo, config, centers, widths)
-            numerator += psi @ (s[:, None] * target)
-            denominator += psi @ (s * s)
+            tau, kernels, demo_sums = _regression_sums(demo, config, centers, widths)
+            sums = demo_sums if sums is None else sums + demo_sums
             durations.append(tau)
-            pending.append((demo, tau, s, psi))
-        weights = (numerator / (denominator + config.ridge)[:, None]).T
-        dmp = cls(weights, centers, widths, config.K, config.D, config.alpha,
-                  float(np.mean(durations)), prepared[0].pos[0], prepared[0].pos[-1], dims,
-                  [d.pos[0] for d in prepared], [d.pos[-1] for d in prepared],
-                  n_samples=sum(d.t.shape[0] for d in prepared))
+            pending.append((demo, tau, kernels))
+        # Per kernel i: w_i = sum psi_i s f_target / (sum psi_i s^2 + ridge), every dim.
+        weights = sums[:-1] / (sums[-1] + config.ridge)
+        if not np.isfinite(weights).all():
+            raise ValueError('weights contains NaN or inf; expected finite numbers.')
+        # The demos are finite (preprocess or _check_demo), the config was checked when it
+        # was made (and is checked again here in case it was changed since): no __init__.
+        dmp = cls.__new__(cls)
+        dmp._set(dims, weights, centers.copy(), widths.copy(),
+                 _finite_positive('K', config.K, ' [1/s^2]'),
+                 _finite_positive('D', config.D, ' [1/s]'),
+                 _finite_positive('alpha', config.alpha),
+                 _finite_positive('tau', sum(durations) / len(durations), ' [s]'),
+                 prepared[0].pos[0].copy(), prepared[0].pos[-1].copy(),
+                 [d.pos[0].copy() for d in prepared], [d.pos[-1].copy() for d in prepared],
+                 None, sum(d.t.shape[0] for d in prepared))
         # The reproductions reuse the regression's kernels; they run on first access.
-        dmp._fit_rms_demos = None
         dmp._pending_fit = pending
         return dmp
 
-    def _reproduction_rms(self, demo: Demo, tau: float, s: np.ndarray,
-                          psi: np.ndarray) -> np.ndarray:
+    def _reproduction_rms(self, demo: Demo, tau: float,
+                          kernels: _KernelBand) -> np.ndarray:
         """Per-dim RMS of the plan x0 -> g (demo's tau) against the demo samples."""
         dt = float(demo.t[1] - demo.t[0])
         x0, g = demo.pos[0], demo.pos[-1]
         count = demo.t.shape[0]
-        s, psi = s[:count], psi[:, :count]
+        s, psi = kernels.s[:count], kernels.dense(count)
         u = self._input(x0, g, s, _forcing_from_kernels(psi, s, self.weights))
         pos = self._integrator(tau, dt).solve(x0, np.zeros_like(x0), u)[0]
         return np.sqrt(np.mean((pos.T - demo.pos) ** 2, axis=0))
@@ -972,22 +1098,33 @@ def _check_demo(demo: Demo, index: int, n_dims: int) -> None:
                          f'run demo.preprocess() on recorded data first.')
 
 
-def _forcing_target(demo: Demo, config: DMPConfig, centers: np.ndarray,
-                    widths: np.ndarray) -> Tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """(tau, s, psi, f_target) of one demo normalised by its own tau, x0 and g.
+def _regression_sums(demo: Demo, config: DMPConfig, centers: np.ndarray,
+                     widths: np.ndarray) -> Tuple[float, _KernelBand, np.ndarray]:
+    """(tau, kernels, sums) of one demo normalised by its own tau, x0 and g.
 
-    The arrays include config.rest_padding of virtual rest samples after the demo, where
-    x = g and v = a = 0, so there f_target = (g - x0) s exactly.
+    sums (n_dims + 1 x n_basis): the LWR numerators sum_k psi_ik s_k f_target,k of each
+    dimension, then the denominators sum_k psi_ik s_k^2.  The samples include
+    config.rest_padding of virtual rest samples after the demo, where x = g and
+    v = a = 0, so there f_target = (g - x0) s exactly.
     """
-    count = demo.t.shape[0]
+    count, n_dims = demo.pos.shape
     dt = float(demo.t[1] - demo.t[0])
     tau = float(demo.t[-1] - demo.t[0])
     pad = int(round(config.rest_padding * (count - 1)))
-    s = np.exp((-config.alpha * dt / tau) * np.arange(count + pad))
+    kernels = _KernelBand(-config.alpha * dt / tau, count + pad, centers, widths)
+    s = kernels.s
     x0, g = demo.pos[0], demo.pos[-1]
-    target = np.empty((count + pad, demo.pos.shape[1]))
-    target[:count] = ((tau * tau * demo.acc + config.D * tau * demo.vel) / config.K
-                      - (g - demo.pos))
-    target[count:] = 0.0
-    target += np.multiply.outer(s, g - x0)
-    return tau, s, _kernels(s, centers, widths, normalised=False), target
+    # rows[:n_dims] = s f_target (one row per dimension), rows[n_dims] = s^2.  In the
+    # rest padding x = g and v = a = 0: f_target = (g - x0) s there.
+    padded, rows = kernels.padded_rows(n_dims + 1)
+    # In the demo's own (count x n_dims) layout, then transposed once.
+    demo_part = demo.acc * (tau * tau / config.K)
+    demo_part += demo.vel * (config.D * tau / config.K)
+    demo_part += demo.pos
+    demo_part -= g
+    target = rows[:n_dims]
+    target[:, :count] = demo_part.T
+    target *= s
+    np.multiply(s, s, out=rows[n_dims])
+    target += np.multiply.outer(g - x0, rows[n_dims])
+    return tau, kernels, kernels.sums(padded)
