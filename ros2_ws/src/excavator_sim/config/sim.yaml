@@ -6,6 +6,8 @@ mujoco_sim:
     particle_radius: 0.085       # [m]
     particle_mass: 16.0          # [kg]
     command_timeout: 0.2         # [s] of sim time before the brakes hold
+    sleep_tolerance: 0.01        # [m/s] braked and all slower than this for 0.1 s: the physics
+                                 # sleeps until a command, a truck move or a reset (0: never)
     start_joints: [0.0, -0.60, 1.50, 2.20]   # [rad] swing, boom, stick, bucket
     truck_pose: [1.0, 6.0, 0.0]  # x [m], y [m], yaw [rad] in base_link
     clock_rate: 100.0            # [Hz]

@@ -3,6 +3,10 @@
 The scene owns one MjModel/MjData. It applies effort commands with the machine's limits, holds
 the joints with brakes when commands stop, enforces the hydraulic flow (speed) limits, moves the
 truck, and counts where the payload's particles are. The ROS node is a thin layer over it.
+
+Speed (bench/bench_sim.py): the payload's contacts cost most of a step. Two solver options that
+do not change the model are set at load time (Scene._tune), and a site at rest under the brakes
+sleeps: it stops stepping until something can move it (SceneConfig.sleep_tolerance).
 """
 from dataclasses import dataclass, field
 import math
@@ -41,16 +45,26 @@ class SceneConfig:
     arena_radius: float = 20.0       # [m] the truck's origin must stay within it
     settle_time: float = 0.4         # [s] the payload settles in the bucket before t = 0
     fill: bool = True                # start with a full bucket
+    # Sleep: braked, and every dof slower than sleep_tolerance (rad/s times the dof's length
+    # scale for the joints, as MuJoCo's own sleep_tolerance) for sleep_window, the whole site
+    # sleeps: its velocities read 0 and the steps only advance the time until a command, a
+    # truck move, a reset or a write to the state wakes it, as it fell asleep. 0: never.
+    sleep_tolerance: float = 0.01    # [m/s]
+    sleep_window: float = 0.1        # [s] of sim time
     scene_file: Optional[str] = None  # default: excavator_description's scene.xml
     extra: Dict[str, float] = field(default_factory=dict)
 
     def validate(self) -> None:
         if self.n_particles < 0 or self.n_particles > 400:
             raise ValueError(f'n_particles must be in [0, 400], got {self.n_particles}')
-        for name in ('particle_radius', 'particle_mass', 'command_timeout', 'arena_radius'):
+        for name in ('particle_radius', 'particle_mass', 'command_timeout', 'arena_radius',
+                     'sleep_window'):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f'{name} must be a positive finite number, got {value}')
+        if not math.isfinite(self.sleep_tolerance) or self.sleep_tolerance < 0.0:
+            raise ValueError('sleep_tolerance must be a finite speed >= 0 [m/s] (0: never '
+                             f'sleep), got {self.sleep_tolerance}')
         if len(self.start_joints) != 4 or not all(map(math.isfinite, self.start_joints)):
             raise ValueError('start_joints must be 4 finite joint angles [rad]')
 
@@ -100,6 +114,21 @@ def read_velocity_limits(mjcf_file: str) -> np.ndarray:
     return np.array([limits[j] for j in JOINT_NAMES])
 
 
+# A write to any of these wakes a sleeping site: positions, velocities, applied forces, the
+# truck's pose.
+_WATCHED_STATE = (mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL
+                  | mujoco.mjtState.mjSTATE_MOCAP_POS | mujoco.mjtState.mjSTATE_MOCAP_QUAT
+                  | mujoco.mjtState.mjSTATE_QFRC_APPLIED | mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+
+
+def _as_slice(index: np.ndarray):
+    """Return a slice for consecutive indices (a view when indexing), else the indices."""
+    first = int(index[0])
+    if np.array_equal(index, np.arange(first, first + len(index))):
+        return slice(first, first + len(index))
+    return index
+
+
 class Scene:
     """The MuJoCo site. Not thread-safe: the caller serialises access."""
 
@@ -109,6 +138,7 @@ class Scene:
         path = self.config.scene_file or str(scene_path())
         spec = mujoco.MjSpec.from_file(path)
         self._add_particles(spec)
+        self._tune(spec)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -140,12 +170,49 @@ class Scene:
         self.particle_dadr = np.array(
             [m.joint(f'particle_{i}_x').dofadr[0] for i in range(self.config.n_particles)],
             dtype=int)
+        # The joints' addresses as slices where they are adjacent (as here): cheaper to index.
+        self._joint_qpos, self._joint_dofs = _as_slice(self.qadr), _as_slice(self.dadr)
+        self._vel_low = -self.velocity_limit
+        self._effort_low = -self.effort_limit
+        # Sleep (SceneConfig.sleep_tolerance): steps at rest so far, and what a wake looks for.
+        self._sleep_steps = (int(math.ceil(self.config.sleep_window / m.opt.timestep - 1e-9))
+                             if self.config.sleep_tolerance > 0.0 else 0)
+        self._calm_steps = 0
+        self._speed = np.zeros(m.nv)
+        self._dof_length = m.dof_length.copy()
+        self._state_now = np.zeros(mujoco.mj_stateSize(m, _WATCHED_STATE))
+        self._state_slept = b''
+        self._qvel_slept = np.zeros(m.nv)
+        self.asleep = False
         self._command = np.zeros(4)
         self._command_time = -math.inf
         self.braked = True
         self.reset()
 
     # --- construction ---------------------------------------------------------------------------
+    @staticmethod
+    def _tune(spec) -> None:
+        """Set solver options that change the cost of a step but not the model.
+
+        Measured by instruction counts of mj_step (valgrind callgrind, 600 steps with 100
+        particles; bench/bench_sim.py's wall-clock figures agree but are noisy here):
+        - no midphase (bounding-volume trees over the geoms of a body pair): the bucket's 5
+          boxes and the truck's 12 geoms are few, and testing each against a sphere's bounding
+          sphere costs less than walking the trees. The contacts are the same and the
+          trajectories bitwise identical. 14 % fewer instructions a step with the bucket full
+          and swinging, 12 % at rest, 25 % with the load in the bed.
+        - no islands: the payload in the bucket and the machine are one island, and a load in
+          the bed is 100 islands of one sphere each; one solve for all costs less than finding
+          the islands and solving them one by one (a further 9 % swinging, 19 % with the load
+          in the bed). The same equations to the same tolerance; the trajectories differ by
+          rounding, so grain by grain, not in what a dump delivers or how fast.
+        The scene file's solver (CG, iterations, tolerance, pyramidal cones) is kept: elliptic
+        cones cost 12 % less again but hold the load longer in a dump (in a replayed operator
+        load, 17 of 100 particles still in the bucket when pyramidal cones had emptied it).
+        """
+        spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
+        spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
+
     def _add_particles(self, spec) -> None:
         """Add the granular payload: spheres on three slide joints each.
 
@@ -172,12 +239,13 @@ class Scene:
     def joint_state(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return joint positions [rad], velocities [rad/s] and applied efforts [N*m]."""
         d = self.data
-        return (d.qpos[self.qadr].copy(), d.qvel[self.dadr].copy(),
-                d.qfrc_actuator[self.dadr].copy())
+        return (d.qpos[self._joint_qpos].copy(), d.qvel[self._joint_dofs].copy(),
+                d.qfrc_actuator[self._joint_dofs].copy())
 
     def reset(self) -> None:
         """Put the machine, the payload and the truck back in their starting state."""
         m, d, cfg = self.model, self.data, self.config
+        self.wake()
         mujoco.mj_resetData(m, d)
         d.qpos[self.qadr] = cfg.start_joints
         self._place_truck(*cfg.truck_pose)
@@ -227,10 +295,11 @@ class Scene:
         if tau.shape != (4,):
             raise ValueError(f'expected 4 efforts (one per joint: {", ".join(JOINT_NAMES)}), '
                              f'got {tau.size}')
-        if not np.all(np.isfinite(tau)):
+        if not np.isfinite(tau).all():
             raise ValueError(f'efforts must be finite, got {tau.tolist()}')
-        self._command = np.clip(tau, -self.effort_limit, self.effort_limit)
-        self._command_time = self.time
+        # np.minimum(np.maximum()) is np.clip at a third of its cost on 4 values.
+        self._command = np.minimum(np.maximum(tau, self._effort_low), self.effort_limit)
+        self._command_time = self.data.time
         return self._command.copy()
 
     def command_age(self) -> float:
@@ -246,22 +315,93 @@ class Scene:
     def _release_brakes(self) -> None:
         self.data.eq_active[self.brake_ids] = 0
         self.braked = False
+        self.wake()
 
     def step(self, n: int = 1) -> None:
-        """Advance the physics by n fixed steps."""
-        d = self.data
+        """Advance the physics by n fixed steps.
+
+        While the site sleeps (SceneConfig.sleep_tolerance) a step only advances the time.
+        A command, set_truck_pose, reset and apply_state_vector wake it, and so does a write to
+        the data's qpos, qvel, qfrc_applied, xfrc_applied or mocap poses; other writes (to the
+        model, say) need a wake() first.
+        """
+        d, m = self.data, self.model
+        dt = m.opt.timestep
+        timeout = self.config.command_timeout
+        joints = self._joint_dofs
+        checked = False  # nothing else writes to the data between the steps of one call
         for _ in range(n):
-            stale = self.command_age() > self.config.command_timeout
-            if stale and not self.braked:
-                self._engage_brakes()
-            elif not stale:
+            stale = d.time - self._command_time > timeout
+            if stale:
+                if not self.braked:
+                    self._engage_brakes()
+            else:
                 if self.braked:
                     self._release_brakes()
                 d.ctrl[:] = self._command
-            mujoco.mj_step(self.model, d)
+            if self.asleep:
+                if checked or self._untouched():
+                    checked = True
+                    d.time += dt
+                    continue
+                self.asleep = False  # written to: go on from what was written
+                self._calm_steps = 0
+            mujoco.mj_step(m, d)
             # Hydraulic flow limit: a cylinder cannot move faster than its pump delivers.
-            qd = d.qvel[self.dadr]
-            d.qvel[self.dadr] = np.clip(qd, -self.velocity_limit, self.velocity_limit)
+            qd = d.qvel[joints]
+            np.maximum(qd, self._vel_low, out=qd)
+            np.minimum(qd, self.velocity_limit, out=qd)
+            if joints is self.dadr:  # indices, not a slice: qd is a copy
+                d.qvel[joints] = qd
+            if self.braked and self._sleep_steps:
+                checked = self._watch_rest()
+
+    # --- sleep ----------------------------------------------------------------------------------
+    def _watch_rest(self) -> bool:
+        """Count the steps at rest under the brakes; fall asleep after sleep_window of them.
+
+        Returns whether the site fell asleep now. The whole site sleeps or none of it, and it
+        keeps its velocities for the wake (see wake()). MuJoCo's own island sleep
+        (mjENBL_SLEEP) does not fit here: the actuated machine never sleeps, nor the payload in
+        its bucket (one island with it); allowed to, a machine woken under its payload (with
+        the velocities zeroed, as MuJoCo does) set the pile jittering at 0.1 to 0.5 m/s for
+        seconds; and a load in the bed touches the truck, a mocap body, which wakes what it
+        touches. At rest the soft contacts creep (the pile in a braked bucket settles by about
+        6 cm in 10 s); asleep, it holds still.
+        """
+        d = self.data
+        speed = self._speed
+        np.abs(d.qvel, out=speed)
+        speed *= self._dof_length  # rad/s -> m/s for the joints; 1 for the slide joints
+        if speed.max() >= self.config.sleep_tolerance:
+            self._calm_steps = 0
+            return False
+        self._calm_steps += 1
+        if self._calm_steps < self._sleep_steps:
+            return False
+        self._qvel_slept[:] = d.qvel
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, d)  # accelerations and forces of the resting site
+        mujoco.mj_getState(self.model, d, self._state_now, _WATCHED_STATE)
+        self._state_slept = self._state_now.tobytes()
+        self.asleep = True
+        return True
+
+    def _untouched(self) -> bool:
+        """Whether the watched state is bit for bit as it fell asleep (nobody wrote to it)."""
+        mujoco.mj_getState(self.model, self.data, self._state_now, _WATCHED_STATE)
+        return self._state_now.tobytes() == self._state_slept
+
+    def wake(self) -> None:
+        """End the sleep (if any): the next step is a physics step again.
+
+        Unless the state was written to meanwhile, the site wakes as it fell asleep, its
+        velocities (all below sleep_tolerance) included: a sleep only delays the physics.
+        """
+        if self.asleep and self._untouched():
+            self.data.qvel[:] = self._qvel_slept
+        self.asleep = False
+        self._calm_steps = 0
 
     # --- truck ----------------------------------------------------------------------------------
     def check_truck_pose(self, x: float, y: float, yaw: float) -> Optional[str]:
@@ -283,6 +423,7 @@ class Scene:
         reason = self.check_truck_pose(x, y, yaw)
         if reason:
             raise ValueError(reason)
+        self.wake()
         self._place_truck(x, y, yaw)
         mujoco.mj_forward(self.model, self.data)
 
@@ -345,6 +486,7 @@ class Scene:
             raise ValueError(f'state vector has {state.size} values; this scene needs '
                              f'{1 + nq + 7} (n_particles differs between processes?)')
         d = self.data
+        self.wake()
         d.time = state[0]
         d.qpos[:] = state[1:1 + nq]
         d.mocap_pos[self.truck_mocap] = state[1 + nq:4 + nq]

@@ -117,6 +117,10 @@ class SimNode(Node):
                   read_only=True),
             Param('command_timeout', 0.2, 'sim time without an effort command before the brakes '
                   'hold the joints', 's', 0.01, 10.0),
+            Param('sleep_tolerance', 0.01, 'braked, and every joint and particle slower than '
+                  'this (joints: rad/s times their length scale) for 0.1 s of sim time, the site '
+                  'sleeps: the physics stops stepping until a command, a truck move or a reset '
+                  '(0: never sleep)', 'm/s', 0.0, 1.0, read_only=True),
             Param('start_joints', [0.0, -0.60, 1.50, 2.20], 'joint positions at reset, in joint '
                   'order', 'rad', check=length_check(4)),
             Param('truck_pose', [1.0, 6.0, 0.0], 'truck x, y [m] and yaw [rad] in base_link at '
@@ -152,7 +156,8 @@ class SimNode(Node):
         self.scene = Scene(SceneConfig(
             n_particles=p['n_particles'], particle_radius=p['particle_radius'],
             particle_mass=p['particle_mass'], command_timeout=p['command_timeout'],
-            start_joints=tuple(p['start_joints']), truck_pose=tuple(p['truck_pose'])))
+            start_joints=tuple(p['start_joints']), truck_pose=tuple(p['truck_pose']),
+            sleep_tolerance=p['sleep_tolerance']))
         err = self.scene.check_truck_pose(*p['truck_pose'])
         if err:
             raise ValueError(f'parameter truck_pose refused: {err}')

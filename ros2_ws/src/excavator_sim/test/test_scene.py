@@ -29,6 +29,92 @@ def test_brakes_hold_pose_without_commands(scene):
     assert scene.payload_status()['in_bucket'] == scene.config.n_particles
 
 
+def test_the_site_sleeps_at_rest_under_the_brakes(scene):
+    """Braked and still for sleep_window: the steps only advance the time, nothing moves."""
+    scene.reset()
+    dt = scene.model.opt.timestep
+    scene.step(int(0.3 / dt))
+    assert scene.braked and scene.asleep
+    pts, q, t = scene.particle_positions().copy(), scene.joint_state()[0], scene.time
+    scene.step(500)
+    assert scene.time == pytest.approx(t + 500 * dt)
+    assert np.array_equal(scene.particle_positions(), pts)
+    assert np.array_equal(scene.joint_state()[0], q) and not scene.data.qvel.any()
+    assert scene.payload_status()['in_bucket'] == scene.config.n_particles
+
+
+def test_a_command_a_truck_move_or_a_write_to_the_state_wakes_the_site(scene):
+    rest = int(0.3 / scene.model.opt.timestep)
+    scene.reset()
+    scene.step(rest)
+    assert scene.asleep
+    scene.set_command(scene.data.qfrc_bias[scene.dadr])  # hold the arm against gravity
+    scene.step(1)
+    assert not scene.asleep and not scene.braked
+    scene.reset()
+    scene.step(rest)
+    assert scene.asleep
+    scene.set_truck_pose(1.0, 6.5, 0.0)
+    assert not scene.asleep
+    scene.step(rest)
+    assert scene.asleep and scene.truck_pose()[1] == pytest.approx(6.5)
+    # A kick to a particle written straight into the data: it moves on the next steps.
+    z = scene.particle_positions()[0, 2]
+    scene.data.qvel[scene.particle_dadr[0] + 2] = 1.0
+    scene.step(5)
+    assert not scene.asleep
+    assert scene.particle_positions()[0, 2] > z + 0.005
+    scene.reset()
+
+
+def test_the_site_does_not_sleep_while_the_payload_moves(scene):
+    """Dump, then stop commanding: the brakes hold, but the site sleeps only once all is still."""
+    scene.reset()
+    q0 = scene.joint_state()[0]
+    _drive(scene, [q0[0], q0[1], q0[2], scene.lower[3] + 0.05], 2.0)
+    moving = 0
+    for _ in range(int(4.0 / scene.model.opt.timestep)):
+        scene.step(1)
+        speed = np.abs(scene.data.qvel) * scene.model.dof_length
+        if speed.max() > scene.config.sleep_tolerance:
+            moving += 1
+            assert not scene.asleep
+    assert scene.braked and moving > 0
+    scene.reset()
+
+
+def test_a_sleep_only_delays_the_physics():
+    """The same commands after a sleep of 1 s give the same motion, bit for bit."""
+    awake = Scene(SceneConfig(sleep_tolerance=0.0))
+    sleeper = Scene(SceneConfig())
+    window = int(round(sleeper.config.sleep_window / sleeper.model.opt.timestep))
+    awake.step(window)
+    sleeper.step(window)
+    assert sleeper.asleep and not awake.asleep
+    sleeper.step(500)
+    q0, commands = awake.joint_state()[0], []
+    for i in range(500):
+        q, qd, _ = awake.joint_state()
+        target = q0 + [0.2 * i / 500, 0.0, 0.0, 0.0]
+        commands.append(awake.set_command(awake.data.qfrc_bias[awake.dadr] + np.array(
+            [4e5, 6e6, 3e6, 8e5]) * (target - q) - np.array([1e5, 1.5e6, 6e5, 1e5]) * qd))
+        awake.step(1)
+    for tau in commands:
+        sleeper.set_command(tau)
+        sleeper.step(1)
+    assert np.array_equal(sleeper.data.qpos, awake.data.qpos)
+    assert np.array_equal(sleeper.data.qvel, awake.data.qvel)
+
+
+def test_sleep_off_steps_the_resting_physics():
+    scene = Scene(SceneConfig(sleep_tolerance=0.0))
+    scene.step(int(0.5 / scene.model.opt.timestep))
+    assert scene.braked and not scene.asleep
+    assert scene.payload_status()['in_bucket'] == scene.config.n_particles
+    with pytest.raises(ValueError, match='sleep_tolerance'):
+        Scene(SceneConfig(sleep_tolerance=-1.0, n_particles=0))
+
+
 def test_zero_effort_lets_the_arm_fall(scene):
     """Zero efforts are a command like any other: gravity wins, the brakes stay off."""
     scene.reset()
