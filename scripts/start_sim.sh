@@ -4,7 +4,10 @@
 # (mujoco_stereo). Runs in the foreground until Ctrl-C or SIGTERM.
 #
 #   scripts/start_sim.sh [--no-stereo] [--no-lasers] [--fast] [-p NAME:=VALUE ...]
-#     --fast          as fast as the machine can (real_time_factor 0); sim time stays exact
+#     --fast          as fast as the machine can (real_time_factor 0); sim time stays exact. A
+#                     site asleep at rest (braked, still) runs hundreds of times real time, its
+#                     /clock and joint states at 100 Hz of sim time: bound it with
+#                     -p real_time_factor:=N where subscribers must keep up
 #     -p NAME:=VALUE  a parameter of mujoco_sim (see ros2_ws/src/excavator_sim/config/sim.yaml)
 set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"

@@ -1,7 +1,7 @@
 """Recording and replay as a user runs them: scripts/record_demo.sh and scripts/play_bag.sh.
 
-One simulator (--no-stereo --fast) runs for the module. This pytest process listens over DDS
-with raw subscriptions, so that what it got can be compared byte for byte with what the
+One simulator (--no-stereo, at 4x real time) runs for the module. This pytest process listens
+over DDS with raw subscriptions, so that what it got can be compared byte for byte with what the
 recorder wrote. Playback goes to a ROS domain of its own, so that it does not mix with the sim.
 """
 import os
@@ -61,7 +61,10 @@ def sim(tmp_path_factory):
     domain = fresh_domain()
     env = ros_env(domain)
     logs = tmp_path_factory.mktemp('bag_graph')
-    script = Script(['start_sim.sh', '--no-stereo', '--fast'], env, logs / 'start_sim.log')
+    # 4x, not --fast: a site asleep at rest runs hundreds of times real time, and its /clock and
+    # joint states at 100 Hz of sim time would flood a recorder on a loaded machine.
+    script = Script(['start_sim.sh', '--no-stereo', '-p', 'real_time_factor:=4.0'], env,
+                    logs / 'start_sim.log')
     listener = raw_listener(domain, 'bag_test_listener',
                             [('/clock', Clock), ('/joint_states', JointState),
                              ('/diagnostics', DiagnosticArray)])
@@ -265,7 +268,7 @@ def test_a_stopped_or_killed_recorder_leaves_a_readable_bag(sim, sig):
         assert counts['/joint_states'] > 100
         # What the kill cost: sim time between the last joint state this process had when it
         # sent the kill and the last one in the bag (the recorder flushes every 0.2 s of wall
-        # time; --fast runs several times faster than real time).
+        # time; the simulator runs at 4x real time).
         print(f'\nSIGKILL: bag ends {(wire_last - stamps[-1]) * 1e-9:.3f} s of sim time before '
               'the last joint state this process had at the kill')
         return

@@ -137,8 +137,17 @@ def test_the_optimal_timing_over_dds(graph):
 
 
 def test_plan_from_the_current_joints(graph):
+    # The planner's own subscription may match the simulator after this process's did (DDS
+    # discovery on a loaded machine): wait until the planner says it has a joint state.
+    answers = []
+
+    def planned() -> bool:
+        answers.append(_plan(graph['listener'], primitive='load_left', use_goal=True,
+                             goal=LOADING_GOAL))
+        return 'no joint state received yet' not in answers[-1].message
+    graph['listener'].wait_for(planned, 60.0, "the planner's first joint state")
+    res = answers[-1]
     joints = np.asarray(graph['listener'].get('/joint_states')[-1].position)
-    res = _plan(graph['listener'], primitive='load_left', use_goal=True, goal=LOADING_GOAL)
     assert res.success, res.message
     pos0 = np.asarray(res.trajectory.positions[:4])
     assert np.allclose(pos0, graph['kin'].fk(joints), atol=1e-3)
