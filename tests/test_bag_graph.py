@@ -115,6 +115,10 @@ def _record(sim, name: str, sim_seconds: float, sig: int, during=None, stall: fl
         finally:
             rec.proc.send_signal(signal.SIGCONT)
     _wait_sim_ns(listener, start + int(sim_seconds * 1e9), f'{sim_seconds} s of sim time')
+    if sig == signal.SIGKILL:
+        # Before a kill, the recorder must have flushed chunks: the bag file grows with them.
+        listener.wait_for(lambda: sum(f.stat().st_size for f in out.glob('*.mcap')) > 32768,
+                          30.0, f'the recorder to flush chunks to {out}')
     at_stop = max(_stamp_ns(m) for m in listener.get('/joint_states'))
     rc = rec.stop(sig)
     return out, rec, rc, at_stop, held
@@ -256,7 +260,10 @@ def test_the_mcap_package_agrees_with_metadata(recorded):
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM, signal.SIGKILL],
                          ids=['SIGINT', 'SIGTERM', 'SIGKILL'])
 def test_a_stopped_or_killed_recorder_leaves_a_readable_bag(sim, sig):
-    out, rec, rc, wire_last, _ = _record(sim, f'stop_{sig.name}', 2.0, sig)
+    # A kill loses what came after the recorder's last flush (every 0.2 s of wall time): record
+    # long enough for several.
+    out, rec, rc, wire_last, _ = _record(sim, f'stop_{sig.name}',
+                                         8.0 if sig == signal.SIGKILL else 2.0, sig)
     with open_bag(out) as bag:
         counts = {t: i.count for t, i in bag.topics.items()}
         stamps = [_stamp_ns(m.data) for m in bag.messages(['/joint_states'])]
