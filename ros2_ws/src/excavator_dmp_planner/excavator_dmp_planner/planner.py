@@ -60,8 +60,8 @@ class PlannerConfig:
     payload_kg: float = 1600.0       # [kg] in the bucket, for the effort check (full bucket)
     effort_stride: int = 10          # check the efforts every this many points (0.1 s at dt 0.01)
     # The time-optimal timing: the DMP's path is sampled every path_dt [s of its own timing],
-    # and TOPP-RA's grid takes a sample about every timing_grid [s at full speed] of the path's
-    # length (sigma, see _arc; each grid point costs three RNEA).
+    # and TOPP-RA's grid takes every timing_grid [s of that timing] of it, and a sample inside
+    # each segment (each point costs three RNEA).
     path_dt: float = 0.04            # [s]
     timing_grid: float = 0.08        # [s] (the limits are held at a sample inside each too)
     timing_tail: float = 1.0         # [-] every sample over this share of the finishing blend

@@ -35,7 +35,6 @@ there). Nothing here knows about DMPs, ROS or pinocchio: the planner builds the 
 from __future__ import annotations
 
 from dataclasses import dataclass
-import functools
 import math
 from typing import List, Optional, Sequence, Tuple
 
@@ -326,11 +325,6 @@ def parameterize_each(c: Constraints, mid: Optional[Constraints],
         out.append(TimingResult(True, f'timed {n_pts} path points: {t[-1]:.3f} s', s, t, x_arr,
                                 u_arr))
     return out
-
-
-@functools.lru_cache(maxsize=8)
-def _pairs(m: int) -> Tuple[np.ndarray, np.ndarray]:
-    return np.triu_indices(m, 1)
 
 
 def _mvc(al: np.ndarray, bl: np.ndarray, bh: np.ndarray, x: np.ndarray) -> np.ndarray:
