@@ -442,5 +442,6 @@ class TruckGeometry:
         out = []
         for name, pos, rot, half in self.parts:
             centre = rz @ pos + np.array([x, y, dz])
-            out.append(Box(f'truck {name}', centre, rz @ rot, half + inflate))
+            out.append(Box('truck ' + name.replace('truck_', ''), centre, rz @ rot,
+                           half + inflate))
         return out

@@ -2,8 +2,8 @@
 import math
 
 from excavator_description import paths
-from excavator_description.collision import (Box, Cylinder, MachineCollision, TruckGeometry,
-                                             geom_spheres)
+from excavator_description.collision import (Box, Cylinder, geom_spheres, MachineCollision,
+                                             TruckGeometry)
 from excavator_description.kinematics import ExcavatorKinematics, JOINT_NAMES
 import mujoco
 import numpy as np
@@ -152,8 +152,8 @@ def test_truck_boxes_follow_the_pose():
     assert math.isclose(truck.wall_top, 2.5, abs_tol=1e-9)
     a = truck.boxes(0.0, 6.0, 0.0)
     b = truck.boxes(1.0, 6.0, math.pi / 2, wall_top=2.7)
-    cab_a = next(x for x in a if x.name == 'truck truck_cab')
-    cab_b = next(x for x in b if x.name == 'truck truck_cab')
+    cab_a = next(x for x in a if x.name == 'truck cab')
+    cab_b = next(x for x in b if x.name == 'truck cab')
     np.testing.assert_allclose(cab_a.center, [3.45, 6.0, 1.75], atol=1e-12)
     np.testing.assert_allclose(cab_b.center, [1.0, 6.0 + 3.45, 1.95], atol=1e-12)
     assert all(isinstance(x, Box) for x in a)

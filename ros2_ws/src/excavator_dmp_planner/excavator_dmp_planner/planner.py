@@ -24,9 +24,11 @@ from pathlib import Path
 import threading
 from typing import Dict, List, Optional, Sequence, Tuple
 
+from excavator_description.collision import Cylinder, MachineCollision, TruckGeometry
 from excavator_description.kinematics import ExcavatorKinematics
 import numpy as np
 
+from .avoid import AvoidConfig, keep_clear, Verdict
 from .demo_bag import DemoBagError, read_demo
 from .dmp import DMP, DMPConfig, finish, Plan
 from .library import load_library, save_primitive, validate_name
@@ -78,6 +80,9 @@ class PlannerConfig:
     n_basis: int = 100
     K: float = 400.0
     alpha: float = 5.0
+    # Clearance: every plan is checked against the perceived truck and obstacles with the
+    # machine's whole geometry, and bent or refused (avoid.py).
+    avoid: AvoidConfig = field(default_factory=AvoidConfig)
 
 
 @dataclass
@@ -87,6 +92,8 @@ class LoadGoalState:
     goal: np.ndarray                 # x, y, z [m], q [rad]
     side: str                        # 'left' or 'right'
     stamp: float                     # [s] sim time of the data it came from
+    truck: Optional[Tuple[float, float, float, float]] = None   # x, y [m], yaw [rad], walls'
+    # top [m] of the perceived truck in base_link
 
 
 @dataclass
@@ -100,6 +107,9 @@ class PlanResult:
     timing: str = ''                 # 'optimal' or 'demonstration'
     duration: float = math.nan       # [s] of the plan
     duration_bound: float = math.nan  # [s] the least time the limits allow along its path
+    clearance: float = math.inf      # [m] least planned clearance to the truck and obstacles
+    obstacle: str = ''               # the nearest of them
+    bend: str = ''                   # how the path was bent to keep clear ('': not bent)
 
     @property
     def time_over_bound(self) -> float:
@@ -136,6 +146,8 @@ class Planner:
         self.config = config or PlannerConfig()
         self.kin = kinematics or ExcavatorKinematics()
         self.library_dir = Path(library_dir).expanduser()
+        self.collision = MachineCollision()
+        self.truck_geometry = TruckGeometry()
         self.lock = threading.Lock()
         self.primitives: Dict[str, DMP] = {}
         self.load_errors: List[str] = []
@@ -206,7 +218,8 @@ class Planner:
              goal: Optional[Sequence[float]] = None, joints: Optional[Sequence[float]] = None,
              load_goal: Optional[LoadGoalState] = None, now: float = 0.0,
              time_scale: float = 0.0, payload_kg: Optional[float] = None,
-             timing: str = 'demonstration') -> PlanResult:
+             timing: str = 'demonstration',
+             obstacles: Sequence[Cylinder] = ()) -> PlanResult:
         """Plan a load. start/goal None: from the joints (FK) / to the load goal.
 
         timing: 'optimal' (TOPP-RA along the DMP's path) or 'demonstration' (the DMP's own,
@@ -214,7 +227,9 @@ class Planner:
         demonstration's (0: 1, the demonstration's pace), times the config's tau_scale; the plan
         is slowed down from there if the limits need it. With 'optimal': 0 for the fastest
         timing, or >= 1 for that timing slowed down uniformly by this factor. payload_kg: [kg]
-        in the bucket for the effort limits (None: the config's).
+        in the bucket for the effort limits (None: the config's). obstacles: the perceived
+        ones; the plan keeps clear of them and of the perceived truck (load_goal's) with the
+        machine's whole geometry, bent around them if it must be (avoid.py).
         """
         cfg = self.config
         if timing not in TIMINGS:
@@ -289,10 +304,35 @@ class Planner:
             return PlanResult(False, f'the goal {np.round(g, 3).tolist()} cannot be reached: '
                               f'{reach.reason}', primitive, g)
         payload = cfg.payload_kg if payload_kg is None else payload_kg
+        around = self._obstacles(load_goal, obstacles)
         if timing == 'optimal':
-            return self._plan_optimal(dmp, primitive, x0, g, seed, time_scale or 1.0, payload)
+            return self._plan_optimal(dmp, primitive, x0, g, seed, time_scale or 1.0, payload,
+                                      around)
         return self._plan_within_limits(dmp, primitive, x0, g, seed,
-                                        time_scale or 1.0, payload)
+                                        time_scale or 1.0, payload, around)
+
+    # --- clearance --------------------------------------------------------------------------
+    def _obstacles(self, load_goal: Optional[LoadGoalState], obstacles: Sequence[Cylinder]):
+        """The perceived truck's boxes and the perceived obstacles."""
+        out = list(obstacles)
+        if load_goal is not None and load_goal.truck is not None:
+            x, y, yaw, top = load_goal.truck
+            if all(map(math.isfinite, (x, y, yaw, top))):
+                out += self.truck_geometry.boxes(x, y, yaw, top)
+        return out
+
+    def _keep_clear(self, path: Plan, joints: np.ndarray, around, primitive: str) -> Verdict:
+        """The path kept clear of `around` (avoid.keep_clear), with this planner's IK."""
+        cfg = self.config.avoid
+        near = cfg.clearance + 0.3
+
+        def check(q, between):
+            return self.collision.clearance(q, around, near=near, between=between)
+
+        def solve(task, seed):
+            ik = self.kin.ik_trajectory(task, None, seed)
+            return ik.q if ik.success else None
+        return keep_clear(path, joints, check, solve, cfg, primitive)
 
     def _tolerances(self) -> np.ndarray:
         # pos_tol bounds the Euclidean x, y, z error: each axis gets pos_tol / sqrt(3).
@@ -386,7 +426,7 @@ class Planner:
 
     def _plan_optimal(self, dmp: DMP, primitive: str, x0: np.ndarray, g: np.ndarray,
                       seed: Optional[np.ndarray], time_scale: float,
-                      payload_kg: float) -> PlanResult:
+                      payload_kg: float, around=()) -> PlanResult:
         """The DMP's path at the demonstration's tau, re-timed by TOPP-RA (see the module)."""
         cfg = self.config
         tau = dmp.tau * cfg.tau_scale
@@ -398,7 +438,12 @@ class Planner:
         ik, refused = self._reach(path, seed, primitive, g, velocities=False)
         if refused:
             return refused
-        idx, Qsg, timed, bound = self._path_timing(path, ik.q, payload_kg,
+        clear = self._keep_clear(path, ik.q, around, primitive)
+        if clear.path is None:
+            return PlanResult(False, clear.message, primitive, g, path, clearance=clear.clearance,
+                              obstacle=clear.obstacle)
+        path, Q = clear.path, clear.joints
+        idx, Qsg, timed, bound = self._path_timing(path, Q, payload_kg,
                                                    cfg.optimal_finish_time)
         if not timed.success:
             return PlanResult(False, f'{primitive} cannot be timed within the limits with '
@@ -424,12 +469,13 @@ class Planner:
                           f'{len(plan.t)} points over {T:.2f} s, {over:.3f}x the '
                           f'{bound.duration:.2f} s that the limits allow along this path, to '
                           f'{np.round(g, 3).tolist()}, final error '
-                          f'{1000 * np.linalg.norm(path.final_error[:3]):.2f} mm', primitive, g,
-                          plan, ratio, 'optimal', T, bound.duration)
+                          f'{1000 * np.linalg.norm(path.final_error[:3]):.2f} mm; '
+                          f'{_clear_note(clear)}', primitive, g, plan, ratio, 'optimal', T,
+                          bound.duration, clear.clearance, clear.obstacle, clear.bend)
 
     def _plan_within_limits(self, dmp: DMP, primitive: str, x0: np.ndarray, g: np.ndarray,
                             seed: Optional[np.ndarray], time_scale: float = 1.0,
-                            payload_kg: float = 0.0) -> PlanResult:
+                            payload_kg: float = 0.0, around=()) -> PlanResult:
         """The demonstration's timing: tau stretched until the speeds and efforts fit."""
         cfg = self.config
         asked = dmp.tau * cfg.tau_scale * time_scale
@@ -447,6 +493,15 @@ class Planner:
             ik, refused = self._reach(plan, seed, primitive, g, velocities=True)
             if refused:
                 return refused
+            clear = self._keep_clear(plan, ik.q, around, primitive)
+            if clear.path is None:
+                return PlanResult(False, clear.message, primitive, g, plan,
+                                  clearance=clear.clearance, obstacle=clear.obstacle)
+            if clear.bend:
+                plan = clear.path
+                ik, refused = self._reach(plan, seed, primitive, g, velocities=True)
+                if refused:
+                    return refused
             ratio = float(np.max(np.abs(ik.qd) / self.kin.velocity_limit))
             effort = self._effort_ratio(plan.t, ik.q, ik.qd, payload_kg, blend)
             if ratio <= cfg.speed_margin and effort > cfg.effort_margin:
@@ -464,8 +519,9 @@ class Planner:
                                   'limits allow along this path) to '
                                   f'{np.round(g, 3).tolist()}, final error '
                                   f'{1000 * np.linalg.norm(plan.final_error[:3]):.2f} mm'
-                                  f'{note}', primitive, g, plan, ratio, 'demonstration', T,
-                                  bound)
+                                  f'{note}; {_clear_note(clear)}', primitive, g, plan, ratio,
+                                  'demonstration', T, bound, clear.clearance, clear.obstacle,
+                                  clear.bend)
             tau *= ratio / cfg.speed_margin * 1.02
         return PlanResult(False, f'{primitive} exceeds the joint speed or effort limits (speed '
                           f'{ratio:.2f}x, effort {effort:.2f}x of the limits) even slowed down; '
@@ -490,6 +546,14 @@ class Planner:
                                               np.ascontiguousarray(qdd[points]),
                                               payload_kg=payload_kg, include_damping=True)
         return float(np.max(np.abs(tau) / self.kin.effort_limit))
+
+
+def _clear_note(clear: Verdict) -> str:
+    if not math.isfinite(clear.clearance):
+        return 'nothing perceived near its path'
+    if clear.bend:
+        return clear.message
+    return f'{clear.clearance:.2f} m from {clear.obstacle} at the least'
 
 
 def _take(rows: Constraints, part) -> Constraints:

@@ -10,6 +10,7 @@ One single-threaded executor serves everything (a plan_load that arrives during 
 learn_from_bag, well under a second, waits); control/status has a node and thread of its own.
 """
 import array
+import math
 import os
 from pathlib import Path
 import threading
@@ -163,8 +164,12 @@ class PlannerNode(Node):
 
     def _on_goal(self, msg: LoadGoal) -> None:
         with self._lock:
+            o = msg.truck_pose.orientation
+            yaw = math.atan2(2.0 * (o.w * o.z + o.x * o.y), 1.0 - 2.0 * (o.y * o.y + o.z * o.z))
             self._goal = LoadGoalState(np.asarray(msg.goal, dtype=float), msg.side,
-                                       stamp_s(msg.header.stamp))
+                                       stamp_s(msg.header.stamp),
+                                       (msg.truck_pose.position.x, msg.truck_pose.position.y,
+                                        yaw, msg.bed_height))
 
     def _on_status(self, msg: ControlStatus) -> None:
         with self._status_cv:
@@ -203,6 +208,8 @@ class PlannerNode(Node):
         response.success, response.message = result.success, result.message
         response.primitive = result.primitive
         response.goal = np.asarray(result.goal, dtype=float)
+        response.clearance = float(result.clearance)
+        response.obstacle = result.obstacle
         if not result.success:
             self.refused.add(f'plan_load: {result.message}')
             self.get_logger().warning(f'plan_load refused: {result.message}')

@@ -1,0 +1,139 @@
+"""Keeping plans clear: the bend's profile, and plan_load's checks with the shipped library
+against the truck of a load that hit its cab (evaluate.sh 8 --seed 20261217, load 4), poles and
+a blocked swing."""
+import math
+from pathlib import Path
+
+from excavator_description.collision import Cylinder, MachineCollision
+from excavator_dmp_planner.avoid import bend, window
+from excavator_dmp_planner.dmp import Plan
+from excavator_dmp_planner.planner import LoadGoalState, Planner
+import numpy as np
+import pytest
+
+LIBRARY = Path(__file__).resolve().parents[4] / 'library'
+# The load that touched the truck's cab on its way back (issue 13).
+TRUCK = (1.7262932466508218, 5.070004272870537, -0.1758868748458169, 2.5)
+GOAL = np.array([1.597718146346803, 4.698906102490303, 4.758440889997706, 0.6])
+START = np.array([0.0, -0.60, 1.50, 2.20])     # the simulator's start joints [rad]
+
+
+def test_window_is_smooth_and_flat_where_it_must_be():
+    t = np.linspace(0.0, 5.0, 5001)
+    w, dw, ddw = window(t, 2.0, 3.0, 0.5)
+    assert np.all(w[t <= 1.5] == 0.0) and np.all(w[t >= 3.5] == 0.0)
+    assert np.allclose(w[(t >= 2.0) & (t <= 3.0)], 1.0)
+    h = t[1] - t[0]
+    np.testing.assert_allclose(np.gradient(w, h), dw, atol=2e-3)
+    np.testing.assert_allclose(np.gradient(dw, h), ddw, atol=0.2)    # of a peak of 23
+    # Continuous to the second derivative: its steps are bounded by the jerk, 60 / ramp^3.
+    assert np.max(np.abs(np.diff(ddw))) <= 60.0 / 0.5 ** 3 * h * 1.01
+
+
+@pytest.mark.parametrize('kind', ['lift', 'shift'])
+def test_bend_rates_are_the_derivatives_of_its_positions(kind):
+    t = np.linspace(0.0, 4.0, 4001)
+    ang = 1.2 * np.sin(0.5 * t)
+    pos = np.column_stack([6 * np.cos(ang), 6 * np.sin(ang), 4 + 0.2 * t, np.full_like(t, 2.0)])
+    h = t[1] - t[0]
+    vel = np.gradient(pos, h, axis=0)
+    acc = np.gradient(vel, h, axis=0)
+    path = Plan(t, pos, vel, acc, True, np.zeros(4), pos[0], pos[-1], 4.0)
+    out = bend(path, kind, 0.7, 1.5, 2.5, 0.6)
+    np.testing.assert_allclose(out.pos[[0, -1]], pos[[0, -1]])
+    np.testing.assert_allclose(np.gradient(out.pos, h, axis=0)[5:-5], out.vel[5:-5], atol=2e-3)
+    np.testing.assert_allclose(np.gradient(out.vel, h, axis=0)[5:-5], out.acc[5:-5], atol=0.1)
+    mid = np.argmin(np.abs(t - 2.0))
+    if kind == 'lift':
+        assert math.isclose(out.pos[mid, 2] - pos[mid, 2], 0.7)
+    else:
+        r0, r1 = np.hypot(*pos[mid, :2]), np.hypot(*out.pos[mid, :2])
+        assert math.isclose(r1 - r0, 0.7, abs_tol=1e-9)
+
+
+@pytest.fixture(scope='module')
+def planner(kin):
+    if not (LIBRARY / 'return_left.json').is_file():
+        pytest.fail(f'the shipped library is missing from {LIBRARY}')
+    return Planner(str(LIBRARY), kinematics=kin)
+
+
+@pytest.fixture(scope='module')
+def machine():
+    return MachineCollision()
+
+
+def _executed_clearance(planner, machine, result, around, seed):
+    """The least clearance of the plan as control gets it: at every 10 ms sample, IK'd (the
+    bound between samples would take up to 2 cm off)."""
+    ik = planner.kin.ik_trajectory(result.plan.pos, None, seed)
+    assert ik.success
+    return machine.clearance(ik.q, around, near=1.0, between=False).distance
+
+
+@pytest.mark.parametrize('timing', ['optimal', 'demonstration'])
+def test_the_return_that_hit_the_cab_is_bent_over_it(planner, machine, kin, timing):
+    home = kin.fk(START)
+    back = np.r_[home[:3], 2.2]
+    at_goal = kin.ik(GOAL, START).q
+    blind = planner.plan('return_left', joints=at_goal, goal=back, timing=timing,
+                         payload_kg=0.0)
+    assert blind.success and blind.clearance == math.inf and blind.bend == ''
+    cab = planner._obstacles(LoadGoalState(GOAL, 'left', 0.0, TRUCK), [])
+    # As it was planned before, the path comes within a few cm of the cab.
+    assert _executed_clearance(planner, machine, blind, cab, at_goal) < 0.1
+    seen = planner.plan('return_left', joints=at_goal, goal=back, timing=timing,
+                        payload_kg=0.0, load_goal=LoadGoalState(GOAL, 'left', 0.0, TRUCK))
+    assert seen.success, seen.message
+    assert seen.bend.startswith('lift'), seen.message
+    assert seen.clearance >= planner.config.avoid.clearance
+    assert 'truck cab' in seen.message
+    assert _executed_clearance(planner, machine, seen, cab, at_goal) \
+        >= planner.config.avoid.clearance - 0.01
+    np.testing.assert_allclose(seen.plan.pos[-1], back, atol=1e-6)
+    np.testing.assert_allclose(seen.plan.pos[0], kin.fk(at_goal), atol=1e-6)
+
+
+def _swing_point(planner, kin, share):
+    """The bucket pivot's (x, y) at a share of the load's path, and its reach [m]."""
+    result = planner.plan('load_left', joints=START, goal=GOAL, timing='optimal')
+    assert result.success
+    i = int(share * (len(result.plan.t) - 1))
+    p = result.plan.pos[i]
+    return p[:2], float(np.hypot(*p[:2])), float(p[2])
+
+
+@pytest.mark.parametrize('height,how', [(3.5, 'lift'), (4.5, 'shift')])
+def test_a_pole_in_the_swing_is_avoided(planner, machine, kin, height, how):
+    """A pole where the bucket passes: a low one is lifted over, a tall one gone around."""
+    xy, _, _ = _swing_point(planner, kin, 0.45)
+    pole = Cylinder('obstacle 1', float(xy[0]), float(xy[1]), 0.3, height)
+    result = planner.plan('load_left', joints=START, goal=GOAL, timing='optimal',
+                          obstacles=[pole])
+    assert result.success, result.message
+    assert result.bend.startswith(how), result.message
+    assert result.clearance >= planner.config.avoid.clearance
+    assert _executed_clearance(planner, machine, result, [pole], START) \
+        >= planner.config.avoid.clearance - 0.01
+
+
+def test_a_blocked_swing_is_refused_with_the_obstacle_and_its_distance(planner, kin):
+    xy, _, _ = _swing_point(planner, kin, 0.5)
+    u = xy / np.linalg.norm(xy)
+    # A wall of tall poles across the swing, from just off the tracks out past the reach.
+    poles = [Cylinder(f'obstacle {i}', float(u[0] * r), float(u[1] * r), 0.5, 9.0)
+             for i, r in enumerate(np.arange(3.6, 11.0, 0.8))]
+    result = planner.plan('load_left', joints=START, goal=GOAL, timing='optimal',
+                          obstacles=poles)
+    assert not result.success
+    assert 'obstacle' in result.message and 'bends tried' in result.message, result.message
+    assert result.obstacle.startswith('obstacle ')
+    assert result.clearance < planner.config.avoid.clearance
+    assert f'{result.clearance:.2f} m' in result.message
+
+
+def test_an_obstacle_on_the_undercarriage_is_named_so(planner):
+    on_tracks = Cylinder('obstacle 0', 2.0, 1.5, 0.5, 3.0)
+    result = planner.plan('load_left', joints=START, goal=GOAL, obstacles=[on_tracks])
+    assert not result.success
+    assert "undercarriage" in result.message and 'obstacle 0' in result.message, result.message
