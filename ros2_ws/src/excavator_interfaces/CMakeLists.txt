@@ -15,10 +15,12 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ControlStatus.msg"
   "msg/Clearance.msg"
   "msg/TeleopCommand.msg"
+  "msg/Obstacles.msg"
   "srv/PlanLoad.srv"
   "srv/LearnFromBag.srv"
   "srv/ListPrimitives.srv"
   "srv/SetTruckPose.srv"
+  "srv/SetObstacles.srv"
   "action/LoadTruck.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs action_msgs
 )

@@ -136,4 +136,4 @@ def test_an_obstacle_on_the_undercarriage_is_named_so(planner):
     on_tracks = Cylinder('obstacle 0', 2.0, 1.5, 0.5, 3.0)
     result = planner.plan('load_left', joints=START, goal=GOAL, obstacles=[on_tracks])
     assert not result.success
-    assert "undercarriage" in result.message and 'obstacle 0' in result.message, result.message
+    assert 'undercarriage' in result.message and 'obstacle 0' in result.message, result.message
