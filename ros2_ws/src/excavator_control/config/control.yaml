@@ -33,6 +33,14 @@ joint_controller:
     # above 4 times errs.
     expected_joint_state_rate: 100.0  # [Hz] of sim time
     step_latency_warn: 0.01      # [s] wall, joint state in to command out (the 100 Hz period)
+    # The protective field (protective.py): the sweep of the running plan over the next
+    # field_reaction_time + field_stop_time, against perception/obstacles.
+    use_protective_field: true
+    field_stop_time: 1.0         # [s] the arm's stopping time from full swing speed with a full
+    # bucket, to rest under the brakes (measured: docs/SAFETY.md)
+    field_reaction_time: 0.3     # [s] perception's latency plus the check's
+    field_margin: 0.3            # [m] least distance between the machine and an obstacle
+    field_clear_time: 1.0        # [s] of sim time clear before a protective stop ends
 trajectory_follower:
   ros__parameters:
     frame_id: base_link          # frame of the plans and of control/status

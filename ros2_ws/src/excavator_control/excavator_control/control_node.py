@@ -24,7 +24,7 @@ from excavator_common.qos import LATCHED, NEWEST, RELIABLE
 from excavator_common.spin import spin
 from excavator_common.timeutil import now_s, stamp_s
 from excavator_description.kinematics import ExcavatorKinematics
-from excavator_interfaces.msg import ControlStatus, TaskTrajectory, TeleopCommand
+from excavator_interfaces.msg import ControlStatus, Obstacles, TaskTrajectory, TeleopCommand
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -34,6 +34,7 @@ from std_srvs.srv import SetBool, Trigger
 from .defaults import Defaults
 from .follower import FollowerConfig, validate, Validation
 from .pid import FeedForward, gain_problem, PidGains
+from .protective import FieldConfig, Obstacle, poses_ahead, ProtectiveField
 from .supervisor import Note, Output, STATES, Status, Supervisor, SupervisorConfig
 from .teleop_reference import TeleopConfig
 
@@ -56,6 +57,8 @@ TELEOP_PARAMS = {  # parameter name: TeleopConfig field
     'teleop_pitch_rate_limit': 'pitch_rate_limit', 'teleop_accel_limit': 'accel_limit',
     'teleop_limit_margin': 'limit_margin', 'teleop_max_lead': 'max_lead'}
 SUPERVISOR_PARAMS = ('watchdog_timeout', 'estop_stop_time', 'estop_rest_speed')
+FIELD_PARAMS = {'field_stop_time': 'stop_time', 'field_reaction_time': 'reaction_time',
+                'field_margin': 'margin', 'field_clear_time': 'clear_time'}
 GAINS = ('kp', 'ki', 'kd', 'i_limit')
 # The supervisor's states as ControlStatus constants (the same names, in capitals).
 STATE_CODES = {state: getattr(ControlStatus, state.upper()) for state in STATES}
@@ -121,6 +124,17 @@ class JointControllerNode(Node):
             Param('step_latency_warn', d.number('step_latency_warn'), 'control step time (wall, '
                   'joint state in to command out) whose p95 above this warns on /diagnostics, '
                   'above 4 times it errs', 's', 0.0001, 1.0),
+            Param('use_protective_field', d.flag('use_protective_field'), 'stop a running plan '
+                  'when a perceived obstacle (perception/obstacles) enters the field it sweeps '
+                  'in the reaction and stopping time', read_only=True),
+            Param('field_stop_time', d.number('field_stop_time'), "the arm's stopping time from "
+                  'full swing speed with a full bucket', 's', 0.0, 10.0),
+            Param('field_reaction_time', d.number('field_reaction_time'), "perception's latency "
+                  "plus the field check's", 's', 0.0, 5.0),
+            Param('field_margin', d.number('field_margin'), 'least distance between the machine '
+                  'and an obstacle in the field', 'm', 0.0, 5.0),
+            Param('field_clear_time', d.number('field_clear_time'), 'sim time the field must be '
+                  'clear before a protective stop ends', 's', 0.0, 60.0),
         ])
         self.kin = ExcavatorKinematics()
         if list(p['joint_names']) != list(self.kin.joint_names):
@@ -153,6 +167,23 @@ class JointControllerNode(Node):
         self.create_service(Trigger, 'control/stop', self._on_stop)
         self.create_subscription(TeleopCommand, 'teleop/command', self._on_teleop, RELIABLE)
         self.create_timer(0.02, self._check_watchdog)  # 50 Hz of sim time
+        # The protective field: checked in a thread of its own (a few ms a check), the verdict
+        # handed back to this executor's thread, which alone touches the supervisor.
+        self.field: Optional[ProtectiveField] = None
+        self._field_job = None              # (obstacles, poses, times, now) to check
+        self._field_verdict = None          # (trip or None, now) checked
+        self._field_plan = None             # (plan, plan time) of a protective stop
+        self._field_clear_since: Optional[float] = None
+        self._field_cv = threading.Condition()
+        self._field_stop = threading.Event()
+        if p['use_protective_field']:
+            self.field = ProtectiveField(FieldConfig(**{f: p[n] for n, f in
+                                                        FIELD_PARAMS.items()}))
+            self._field_ready = self.create_guard_condition(self._on_field_checked)
+            self._field_thread = threading.Thread(target=self._field_work,
+                                                  name='protective_field', daemon=True)
+            self.create_subscription(Obstacles, 'perception/obstacles', self._on_obstacles,
+                                     NEWEST)
         if not self.get_parameter('use_sim_time').value:
             self.get_logger().warning(
                 'use_sim_time is false: joint states stamped in sim time will look stale and '
@@ -176,6 +207,8 @@ class JointControllerNode(Node):
                 sup.control.feed_forward.set_payload(change.value)
             elif change.name in SUPERVISOR_PARAMS:
                 setattr(sup.config, change.name, float(change.value))
+            elif change.name in FIELD_PARAMS and self.field is not None:
+                setattr(self.field.config, FIELD_PARAMS[change.name], float(change.value))
             elif change.name in TELEOP_PARAMS:
                 value = change.value
                 value = [float(v) for v in value] if change.name == 'teleop_accel_limit' \
@@ -190,7 +223,7 @@ class JointControllerNode(Node):
         """The supervisor's state on /diagnostics: a fault stop (watchdog, emergency stop)
         warns; every other state is OK."""
         status = self.supervisor.status
-        level = WARN if status.state in ('watchdog', 'estop') else OK
+        level = WARN if status.state in ('watchdog', 'estop', 'protective') else OK
         return Health(level, 'supervisor', f'{status.state}: {status.message}',
                       {'state': status.state})
 
@@ -253,6 +286,90 @@ class JointControllerNode(Node):
             self.ignored.add(f'teleop command: {exc!r}')
             self.get_logger().error(f'teleop command not taken: {exc!r}',
                                     throttle_duration_sec=2.0)
+
+    # --- the protective field -----------------------------------------------------------------
+    def _on_obstacles(self, msg: Obstacles) -> None:
+        """Executor thread: what the field must check now (the running plan's coming poses, or
+        those of the plan a protective stop aborted), for the field thread."""
+        try:
+            sup, now = self.supervisor, self.now()
+            n = len(msg.x)
+            if not all(len(a) == n for a in (msg.y, msg.radius, msg.height, msg.vx, msg.vy)):
+                self.ignored.add('perception/obstacles with arrays of different lengths')
+                return
+            obstacles = [Obstacle(f'obstacle {msg.id[i] if i < len(msg.id) else i}', msg.x[i],
+                                  msg.y[i], msg.radius[i], msg.height[i], msg.vx[i], msg.vy[i])
+                         for i in range(n)]
+            if sup.plan is not None and not sup.protective:
+                self._field_plan = (sup.plan, now - sup.plan_start)
+            elif not sup.protective:
+                self._field_plan = None
+                return
+            plan, t_plan = self._field_plan
+            cfg = self.field.config
+            poses, times = poses_ahead(lambda t: plan.sample(t).q, max(t_plan, plan.start),
+                                       cfg.horizon, cfg.step, plan.end)
+            with self._field_cv:
+                self._field_job = (obstacles, poses, times, now)
+                self._field_cv.notify()
+        except Exception as exc:  # noqa: BLE001 - an exception would end the node
+            self.failures.add(f'protective field: {exc!r}')
+            self.get_logger().error(f'protective field check not made: {exc!r}',
+                                    throttle_duration_sec=2.0)
+
+    def _field_work(self) -> None:
+        """The field thread: check the newest job, hand the verdict back."""
+        while not self._field_stop.is_set():
+            with self._field_cv:
+                while self._field_job is None and not self._field_stop.is_set():
+                    self._field_cv.wait(0.5)
+                job, self._field_job = self._field_job, None
+            if job is None:
+                continue
+            obstacles, poses, times, now = job
+            try:
+                trip = self.field.check(poses, times, obstacles)
+            except Exception as exc:  # noqa: BLE001 - report it, keep the thread
+                self.get_logger().error(f'protective field check failed: {exc!r}',
+                                        throttle_duration_sec=2.0)
+                continue
+            with self._field_cv:
+                self._field_verdict = (trip, now)
+            self._field_ready.trigger()
+
+    def _on_field_checked(self) -> None:
+        """Executor thread: a trip stops the plan; a clear field long enough ends the stop."""
+        with self._field_cv:
+            verdict, self._field_verdict = self._field_verdict, None
+        if verdict is None:
+            return
+        trip, _ = verdict
+        sup, now = self.supervisor, self.now()
+        cfg = self.field.config
+        if trip is not None:
+            self._field_clear_since = None
+            if not sup.protective:
+                self.apply(sup.protective_stop(trip.sentence(cfg.margin), now))
+            return
+        if sup.protective:
+            if self._field_clear_since is None:
+                self._field_clear_since = now
+            if now - self._field_clear_since >= cfg.clear_time:
+                self._field_clear_since = None
+                self.apply(sup.field_clear(cfg.clear_time, now))
+
+    def start(self) -> None:
+        """Called by excavator_common.spin before spinning: start the field thread."""
+        if self.field is not None:
+            self._field_thread.start()
+
+    def stop(self) -> None:
+        """Called by excavator_common.spin after spinning: end the field thread."""
+        self._field_stop.set()
+        with self._field_cv:
+            self._field_cv.notify()
+        if self.field is not None and self._field_thread.is_alive():
+            self._field_thread.join(timeout=2.0)
 
     def _check_watchdog(self) -> None:
         try:

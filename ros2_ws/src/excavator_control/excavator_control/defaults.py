@@ -78,6 +78,12 @@ class Defaults:
             raise self._bad(name, f'a list of {n if n is not None else "some"} finite numbers')
         return [float(v) for v in value]
 
+    def flag(self, name: str) -> bool:
+        value = self._get(name)
+        if not isinstance(value, bool):
+            raise self._bad(name, 'true or false')
+        return value
+
     def string(self, name: str) -> str:
         value = self._get(name)
         if not isinstance(value, str):

@@ -13,7 +13,10 @@ time `now` [s] at which they arrive:
 - `stop(now)`: control/stop: abort the plan or teleop, bring the arm to rest as the e-stop does,
   then command nothing (the brakes hold) until the next accepted plan (not latching: plans are
   taken, teleop may take over);
-- `check_watchdog(now)`: the periodic check of the measurement's age.
+- `check_watchdog(now)`: the periodic check of the measurement's age;
+- `protective_stop(reason, now)` / `field_clear(now)`: the protective field (protective.py)
+  tripped while a plan ran: stop as control/stop does, and say why, until the field has been
+  clear long enough; then 'stopped' (the brakes hold until the next plan).
 
 Each returns an Output: the efforts to send (None: send nothing, so that the simulator's brakes
 hold after its command timeout), the statuses to publish in order (the state and a sentence for
@@ -22,7 +25,8 @@ current status for the periodic heartbeat.
 
 States: idle (no joint state yet), holding, executing, done (holding the plan's last point),
 rejected (the last plan was refused; holding), teleop, watchdog, estop, stopped (control/stop:
-brought to rest, then nothing commanded). The node publishes each with its ControlStatus
+brought to rest, then nothing commanded), protective (the same, because something entered the
+arm's field; until it is clear). The node publishes each with its ControlStatus
 constant (the same name in capitals).
 """
 from __future__ import annotations
@@ -40,7 +44,7 @@ from .teleop_reference import command_problem, TeleopConfig, TeleopReference
 # A step longer than this [s] between joint states does not integrate (a stall, not a period).
 MAX_DT = 0.1
 STATES = ('idle', 'holding', 'executing', 'done', 'rejected', 'teleop', 'watchdog', 'estop',
-          'stopped')
+          'stopped', 'protective')
 
 
 @dataclass
@@ -133,6 +137,7 @@ class Supervisor:
         self.stopped = False        # control/stop: no commands (once at rest) until a plan
         self.stop_commanding = False
         self.stop_time = 0.0
+        self.protective = False     # stopped by the protective field, not yet clear
         self._ignored_teleop = ''  # why teleop commands are ignored (said once per reason)
         self._teleop_key = None    # what the teleop status last said
         self._out = Output()
@@ -249,6 +254,7 @@ class Supervisor:
             self.teleop.stop()
         stopped = self.stopped
         self.stopped = self.stop_commanding = False
+        self.protective = False
         self.plan = plan
         self.plan_start = start
         self.status.progress = 0.0
@@ -563,4 +569,37 @@ class Supervisor:
                       f'stop and the brakes hold{note}; the next accepted plan moves it again')
         self._say('warning', out.answer)
         self._set_state('stopped', out.answer)
+        return out
+
+    # --- the protective field -----------------------------------------------------------------
+    def protective_stop(self, reason: str, now: float) -> Output:
+        """The protective field tripped at sim time now [s] (reason: a sentence). A running plan
+        is aborted and the arm brought to rest as control/stop does; then nothing is commanded
+        (the brakes hold) and the state is 'protective' until field_clear. Only plans are
+        stopped: an operator on teleop, the e-stop and the watchdog come first."""
+        out = self._begin()
+        if self.estop or self.watchdog_tripped or self.plan is None or self.protective:
+            return out
+        self.stopped = True
+        self.protective = True
+        self.stop_commanding = self.fresh(now)
+        self.stop_time = self.last_stamp if self.last_stamp is not None else now
+        note = self._abort(reason)
+        out.answer = f'{reason}{note}; the arm is brought to rest, then the brakes hold'
+        self._say('warning', out.answer)
+        self._set_state('protective', out.answer)
+        return out
+
+    def field_clear(self, clear_for: float, now: float) -> Output:
+        """The field has been clear for clear_for [s] of sim time: a protective stop ends in
+        'stopped' (the brakes hold until the next plan, which the load asks for)."""
+        out = self._begin()
+        if not self.protective:
+            return out
+        self.protective = False
+        if self.stopped and self.state == 'protective':
+            out.answer = (f'protective stop cleared at t = {now:.3f} s: the field has been clear '
+                          f'for {clear_for:.1f} s; the brakes hold until the next plan')
+            self._say('info', out.answer)
+            self._set_state('stopped', out.answer)
         return out

@@ -28,6 +28,10 @@ Transitions covered (from -> to: the test):
     stopped -> watchdog -> stopped: test_a_stop_survives_a_watchdog
     stopped -> estop -> holding: test_stop_during_and_before_an_emergency_stop
     stopped -> holding: test_sim_time_jumping_back_drops_the_plan_and_holds (stopped)
+    executing -> protective -> stopped -> executing:
+        test_a_protective_stop_brings_to_rest_until_clear_then_a_plan_moves_again
+    holding, estop -> (no protective stop):
+        test_a_protective_stop_needs_a_running_plan_and_yields_to_the_estop
 """
 import math
 
@@ -632,3 +636,41 @@ def test_stop_during_and_before_an_emergency_stop(sup):
     out = sup.emergency_stop(False, arm.t)
     assert states([out]) == ['holding'] and not sup.stopped
     assert arm.tick()[0].command is not None
+
+
+# --- the protective field ------------------------------------------------------------------------
+def test_a_protective_stop_brings_to_rest_until_clear_then_a_plan_moves_again(arm, kin):
+    """executing -> protective -> stopped -> executing."""
+    sup = arm.sup
+    start_plan(arm, kin)
+    arm.tick(30, follow=True)
+    out = sup.protective_stop('protective stop: obstacle 3 would come within 0.10 m', arm.t)
+    assert states([out]) == ['protective'] and sup.plan is None and sup.stopped
+    assert 'obstacle 3' in out.statuses[0].message and 'aborted at 30 %' in out.answer
+    # A second trip while stopped says nothing new.
+    assert not sup.protective_stop('again', arm.t).statuses
+    # Brought to rest as the stop does, then nothing commanded (the brakes hold).
+    arm.qd = ZERO
+    outs = arm.tick(5)
+    assert outs[0].command is not None and all(o.command is None for o in outs[1:])
+    assert sup.state == 'protective'
+    # The field clear: 'stopped', still nothing commanded until a plan.
+    out = sup.field_clear(1.0, arm.t)
+    assert states([out]) == ['stopped'] and 'protective stop cleared' in out.answer
+    assert arm.tick()[0].command is None and not sup.protective
+    verdict = make_plan(kin, arm.q)
+    out = sup.offer_plan('resumed', arm.t, verdict, arm.t)
+    assert states([out]) == ['executing']
+    assert states(arm.tick(110, follow=True)) == ['done']
+
+
+def test_a_protective_stop_needs_a_running_plan_and_yields_to_the_estop(arm, kin):
+    sup = arm.sup
+    assert not sup.protective_stop('nothing runs', arm.t).statuses   # holding: no motion
+    assert sup.state == 'holding'
+    start_plan(arm, kin)
+    arm.tick(10, follow=True)
+    sup.emergency_stop(True, arm.t)
+    assert not sup.protective_stop('during the e-stop', arm.t).statuses
+    assert sup.state == 'estop'
+    assert not sup.field_clear(1.0, arm.t).statuses

@@ -15,14 +15,15 @@ import os
 from pathlib import Path
 import threading
 import time
-from typing import Optional
+from typing import List, Optional
 
 from excavator_common.diagnostics import Diagnostics, expected_rate
 from excavator_common.params import declare, Param
-from excavator_common.qos import LATCHED, RELIABLE
+from excavator_common.qos import LATCHED, NEWEST, RELIABLE
 from excavator_common.spin import spin
 from excavator_common.timeutil import now_s, stamp_s
-from excavator_interfaces.msg import ControlStatus, LoadGoal, TaskTrajectory
+from excavator_description.collision import Cylinder
+from excavator_interfaces.msg import ControlStatus, LoadGoal, Obstacles, TaskTrajectory
 from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad
 import numpy as np
 import rclpy
@@ -105,11 +106,13 @@ class PlannerNode(Node):
         self.internal = self.diag.drops('internal errors', warn=1, error=1, word='raised')
         self._joints: Optional[np.ndarray] = None
         self._goal: Optional[LoadGoalState] = None
+        self._obstacles: List[Cylinder] = []   # perception's newest (perception/obstacles)
         self._status: Optional[ControlStatus] = None
         self._status_cv = threading.Condition()
         self._lock = threading.Lock()
         self.create_subscription(JointState, 'joint_states', self._on_joints, RELIABLE)
         self.create_subscription(LoadGoal, 'truck/load_goal', self._on_goal, LATCHED)
+        self.create_subscription(Obstacles, 'perception/obstacles', self._on_obstacles, NEWEST)
         # control/status arrives while plan_load's callback waits for it: it needs an executor
         # of its own (the node's executor is single-threaded, for speed).
         self._status_node = rclpy.create_node('dmp_planner_status', context=self.context,
@@ -171,6 +174,16 @@ class PlannerNode(Node):
                                        (msg.truck_pose.position.x, msg.truck_pose.position.y,
                                         yaw, msg.bed_height))
 
+    def _on_obstacles(self, msg: Obstacles) -> None:
+        n = len(msg.x)
+        if not all(len(a) == n for a in (msg.y, msg.radius, msg.height)):
+            self.ignored.add('perception/obstacles with arrays of different lengths')
+            return
+        found = [Cylinder(f'obstacle {msg.id[i] if i < len(msg.id) else i}', msg.x[i], msg.y[i],
+                          msg.radius[i], msg.height[i]) for i in range(n)]
+        with self._lock:
+            self._obstacles = found
+
     def _on_status(self, msg: ControlStatus) -> None:
         with self._status_cv:
             self._status = msg
@@ -189,7 +202,7 @@ class PlannerNode(Node):
 
     def _plan(self, request, response) -> None:
         with self._lock:
-            joints, goal = self._joints, self._goal
+            joints, goal, obstacles = self._joints, self._goal, list(self._obstacles)
         now = now_s(self.get_clock())
         began = time.monotonic()
         if request.timing >= len(TIMINGS):
@@ -204,7 +217,8 @@ class PlannerNode(Node):
             start=list(request.start) if request.use_start else None,
             goal=list(request.goal) if request.use_goal else None,
             joints=joints, load_goal=goal, now=now, time_scale=float(request.time_scale),
-            payload_kg=0.0 if request.bucket_empty else None, timing=TIMINGS[request.timing])
+            payload_kg=0.0 if request.bucket_empty else None, timing=TIMINGS[request.timing],
+            obstacles=obstacles)
         response.success, response.message = result.success, result.message
         response.primitive = result.primitive
         response.goal = np.asarray(result.goal, dtype=float)

@@ -10,11 +10,14 @@ uint8 TELEOP = 5      # an operator drives the arm (teleop/command)
 uint8 WATCHDOG = 6    # no fresh joint states: nothing is commanded, the brakes hold
 uint8 ESTOP = 7       # the emergency stop is engaged: brought to rest, then the brakes hold
 uint8 STOPPED = 8     # control/stop: brought to rest, then the brakes hold until the next plan
+uint8 PROTECTIVE = 9  # protective stop: something entered the field the plan would sweep in the
+                      # arm's stopping time (message: what, where); brought to rest, then the
+                      # brakes hold. Once the field has been clear for a while: STOPPED
 std_msgs/Header header                        # stamp: [sim time]
 uint8 code                                    # the state: one of the constants above
 string state                                  # the same for people: idle | holding | executing
                                               # | done | rejected | teleop | watchdog | estop
-                                              # | stopped
+                                              # | stopped | protective
 string message                                # a sentence: why a plan was rejected, what stopped, ...
 builtin_interfaces/Time trajectory_stamp      # header.stamp of the TaskTrajectory this is about
 float64 progress                              # [0, 1] share of the trajectory's duration executed

@@ -18,6 +18,12 @@ pass, as excavator_bringup's load_run did it before the action existed:
               control's `done`
     pass_done the pass is over; the next one begins, or the goal succeeds
 
+A protective stop (control's `protective`: something entered the field the plan would sweep)
+does not end the goal: the motion waits until control says the field is clear (`stopped`), then
+the same motion is planned again from where the arm stands, to the same goal (the planner bends
+it around what it sees, or refuses: then it is asked again every replan_interval), for up to
+protective_timeout [s] of sim time.
+
 Inputs, each with the sim time `now` [s]: start, tick (the clock), load_goal (perception),
 payload_set and planned (service answers), control (control/status), cancel and stopped (the
 control/stop answer). Each returns the Requests for the node to carry out, in order. `feedback`
@@ -46,7 +52,7 @@ ERROR_NONE, ERROR_INVALID_GOAL, ERROR_BUSY, ERROR_PERCEPTION, ERROR_PLANNING, ER
 # Control's states (ControlStatus's constants, by the supervisor's names). About the plan
 # awaited, any state but these ends it as a failure (rejected, stopped, estop, watchdog, teleop;
 # holding: dropped, e.g. by a reset of the sim).
-EXECUTING, DONE_STATE = 'executing', 'done'
+EXECUTING, DONE_STATE, PROTECTIVE, STOPPED_STATE = 'executing', 'done', 'protective', 'stopped'
 SIDES = ('left', 'right')
 
 
@@ -68,6 +74,9 @@ class TaskConfig:
     return_time_scale: float = 0.8   # [-] the return's duration over its demonstration's (with
     # the demonstration's timing only)
     return_pitch: float = 2.2        # [rad] q at the end of the return: the bucket opened
+    protective_timeout: float = 60.0  # [s] a motion stopped by the protective field may wait
+    # this long for the field to clear and a plan around what is there
+    replan_interval: float = 1.0     # [s] between plan_load calls while none clears
 
 
 @dataclass
@@ -200,6 +209,9 @@ class LoadSequence:
         self._why = ''                # and why (a timeout)
         self._stop_answer = None      # control/stop's answer, once it came
         self._phase_before_stop = PERCEIVE
+        self._protected_until = math.inf  # [s] a protective stop's wait ends (fails) then
+        self._retry_at = math.inf     # [s] the next plan_load after a refusal while protected
+        self.protective_stops = 0     # how many this goal had
         self._out: List[Any] = []
 
     # --- helpers ------------------------------------------------------------------------------
@@ -261,6 +273,9 @@ class LoadSequence:
             self._check_goal(now)
         elif self._step == 'dwell' and now >= self._deadline:
             self._dumped(now)
+        elif self._step == 'protected' and now >= self._retry_at:
+            self._retry_at = math.inf
+            self._ask_plan(' again')
         if not self.finished and now > self._deadline and self._step not in ('dwell', ''):
             self._timeout(now)
         return self._out
@@ -277,6 +292,12 @@ class LoadSequence:
         elif self._step == 'payload':
             self._fail(ERROR_PLANNING, 'control did not answer the payload_kg change within '
                        f'{cfg.service_timeout:g} s of sim time')
+        elif self._step == 'protected' or math.isfinite(self._protected_until):
+            # Stopped already (the protective stop): nothing to stop.
+            label = 'load' if self.feedback.phase == LOAD else 'return'
+            self._fail(ERROR_CONTROL, f'the {label} was stopped by the protective field and '
+                       f'could not go on within {cfg.protective_timeout:g} s of sim time: '
+                       f'{self._status["message"] if self._status else ""}')
         else:  # a motion: stop the arm, then fail
             label = 'load' if self.feedback.phase == LOAD else 'return'
             self._why = (f'the {label} motion was not done within {cfg.motion_timeout:g} s of '
@@ -315,29 +336,35 @@ class LoadSequence:
             return self._out
         if not ok:
             return self._fail(ERROR_PLANNING, f'control refused payload_kg: {why}')
-        self._step = 'plan'
-        self._plan_pending = True
         self._t_motion = now
         self._deadline = now + self.config.motion_timeout
         if self.feedback.phase == LOAD:
             self._t_pass = now
+        self._ask_plan('')
+        return self._out
+
+    def _ask_plan(self, again: str) -> None:
+        """Ask plan_load for the phase's motion from where the arm stands (again: why, when it
+        is asked again after a protective stop)."""
+        self._step = 'plan'
+        self._plan_pending = True
+        if self.feedback.phase == LOAD:
             # The goal and side this pass saw go to the planner explicitly, so that the plan
             # does not depend on whether the planner's own subscription has the goal yet.
             side, goal = self._used
             primitive = self.primitive or f'load_{side}'
-            self._say(f'planning the load ({primitive})')
+            self._say(f'planning the load ({primitive}){again}')
             self._out.append(Plan('load', primitive=primitive, use_goal=True, goal=list(goal),
                                   timing=self.config.timing))
         else:
             side = return_side(self.result.primitive, self._used[0])
             goal = [float(v) for v in self._home[:3]] + [self.config.return_pitch]
-            self._say(f'planning the return (return_{side})')
+            self._say(f'planning the return (return_{side}){again}')
             scale = self.config.return_time_scale if self.config.timing == 'demonstration' \
                 else 0.0
             self._out.append(Plan('return', primitive=f'return_{side}', use_goal=True, goal=goal,
                                   time_scale=scale, bucket_empty=True,
                                   timing=self.config.timing))
-        return self._out
 
     def planned(self, ok: bool, message: str, primitive: str, goal: Sequence[float],
                 stamp: Any, start: Sequence[float], duration: float, now: float,
@@ -358,9 +385,20 @@ class LoadSequence:
         if self._step != 'plan':
             return self._out
         label = 'load' if self.feedback.phase == LOAD else 'return'
+        resumed = math.isfinite(self._protected_until)
+        if not ok and resumed and now < self._protected_until:
+            # After a protective stop the way may still be blocked: ask again in a while.
+            self._step = 'protected'
+            self._retry_at = now + self.config.replan_interval
+            self._say(f'the {label} after the protective stop cannot be planned yet: {message};'
+                      f' asking again in {self.config.replan_interval:g} s')
+            return self._out
         if not ok:
             return self._fail(ERROR_PLANNING, f'plan_load ({label}): {message}')
-        if label == 'load':
+        if resumed:
+            self._protected_until = self._retry_at = math.inf
+            self._deadline = now + self.config.motion_timeout
+        if label == 'load' and not resumed:
             self.result.primitive = primitive
             self.result.goal = [float(v) for v in goal]
             self._home = [float(v) for v in start]
@@ -390,6 +428,9 @@ class LoadSequence:
             fb.progress = float(progress)
         if not self.finished and self._step == 'motion':
             self._check_motion(now)
+        elif not self.finished and self._step == 'protected' and state == STOPPED_STATE \
+                and not math.isfinite(self._retry_at):
+            self._ask_plan(' again, from where the protective stop left the arm')
         return self._out
 
     def _check_motion(self, now: float) -> None:
@@ -398,6 +439,14 @@ class LoadSequence:
             return
         label = 'load' if self.feedback.phase == LOAD else 'return'
         if st['state'] == EXECUTING:
+            return
+        if st['state'] == PROTECTIVE:
+            self.protective_stops += 1
+            self._step = 'protected'
+            self._protected_until = now + self.config.protective_timeout
+            self._deadline = self._protected_until
+            self._say(f'{label} stopped by the protective field ({st["message"]}); waiting for '
+                      'the field to clear, then planning it again from where the arm stands')
             return
         if st['state'] != DONE_STATE:
             self._fail(ERROR_CONTROL, f'control did not finish the {label} ({st["state"]}): '

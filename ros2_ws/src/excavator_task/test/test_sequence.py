@@ -12,6 +12,10 @@ Transitions covered (from -> to: the test):
     perceive, load, dump, return -> stopping -> canceled: test_cancel_in_every_phase_stops_the_arm
     stopping (a plan still out) -> stopping -> canceled: test_cancel_while_planning_stops_its_plan
     stopping -> canceled (the stop failed or was not answered): test_a_failed_stop_says_so
+    load, return -> protected -> load, return (planned again from the stopped arm) -> succeeded:
+        test_a_protective_stop_waits_for_the_field_then_plans_again
+    protected (plan refused) -> protected -> ... -> failed (protective_timeout):
+        test_a_blocked_way_after_a_protective_stop_is_asked_again_then_fails
 """
 from dataclasses import replace
 import math
@@ -396,3 +400,75 @@ def test_the_demonstration_timing_returns_at_return_time_scale():
     w.payload()
     ret = w.last(seq.Plan)
     assert ret.timing == 'demonstration' and ret.time_scale == 0.8 and ret.bucket_empty
+
+
+# --- the protective field ----------------------------------------------------------------------
+@pytest.mark.parametrize('phase', ['load', 'return'])
+def test_a_protective_stop_waits_for_the_field_then_plans_again(phase):
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    if phase == 'return':
+        w.planned()
+        w.motion()
+        w.advance(CFG.dump_dwell)
+        w.payload()
+    w.planned()
+    first = w.last(seq.Plan)
+    w.status('executing')
+    w.advance(2.0)
+    n = len(w.requests)
+    w.status('protective')
+    assert not w.run.finished and w.run.protective_stops == 1
+    assert 'stopped by the protective field' in w.run.feedback.text
+    # While the field is not clear: nothing is asked, however long (within the timeout).
+    w.status('protective')
+    w.advance(10.0)
+    assert len(w.requests) == n and not w.run.finished
+    # Clear: the same motion is planned again from where the arm stands, to the same goal.
+    w.status('stopped')
+    again = w.last(seq.Plan)
+    assert len(w.requests) == n + 1 and again is not first
+    assert again.label == first.label and list(again.goal) == list(first.goal)
+    assert again.primitive == first.primitive and 'again' in w.run.feedback.text
+    w.planned()
+    if phase == 'load':
+        w.motion()
+        w.advance(CFG.dump_dwell)
+        w.payload()
+        # The return goes back to where the pass's load started, not to the stopped pose.
+        w.planned()
+        assert list(w.last(seq.Plan).goal)[:3] == HOME[:3]
+    w.motion()
+    assert w.run.finished and w.run.result.success, w.run.result.message
+
+
+def test_a_blocked_way_after_a_protective_stop_is_asked_again_then_fails():
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    w.planned()
+    w.status('executing')
+    w.advance(1.0)
+    w.status('protective')
+    w.advance(2.0)
+    w.status('stopped')
+    n = len([r for r in w.requests if isinstance(r, seq.Plan)])
+    w.planned(ok=False)            # the planner sees the obstacle still in the way
+    assert not w.run.finished and 'asking again' in w.run.feedback.text
+    w.advance(CFG.replan_interval + 0.1)
+    assert len([r for r in w.requests if isinstance(r, seq.Plan)]) == n + 1
+    # Refused every time: asked again every replan_interval until protective_timeout.
+    asked = n + 1
+    while not w.run.finished:
+        w.planned(ok=False)
+        w.advance(CFG.replan_interval + 0.1)
+        now_asked = len([r for r in w.requests if isinstance(r, seq.Plan)])
+        assert now_asked in (asked, asked + 1)
+        asked = now_asked
+    assert asked >= n + 0.8 * CFG.protective_timeout / (CFG.replan_interval + 0.1)
+    assert not w.run.result.success
+    assert w.run.result.error_code == seq.ERROR_CONTROL
+    assert 'protective field' in w.run.result.message
