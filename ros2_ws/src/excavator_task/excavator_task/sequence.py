@@ -18,6 +18,11 @@ pass, as excavator_bringup's load_run did it before the action existed:
               control's `done`
     pass_done the pass is over; the next one begins, or the goal succeeds
 
+A truck that moves during the load (a dump goal goal_moved or farther from the one being
+loaded to) stops the arm (control/stop); once perception's goal is steady again (two in a row
+within goal_steady, stamped goal_settle after the stop), the load is planned again from where
+the arm stands, to the new goal.
+
 A protective stop (control's `protective`: something entered the field the plan would sweep)
 does not end the goal: the motion waits until control says the field is clear (`stopped`), then
 the same motion is planned again from where the arm stands, to the same goal (the planner bends
@@ -54,6 +59,7 @@ ERROR_NONE, ERROR_INVALID_GOAL, ERROR_BUSY, ERROR_PERCEPTION, ERROR_PLANNING, ER
 # holding: dropped, e.g. by a reset of the sim).
 EXECUTING, DONE_STATE, PROTECTIVE, STOPPED_STATE = 'executing', 'done', 'protective', 'stopped'
 SIDES = ('left', 'right')
+FOLLOW = -1   # after the stop: the truck moved, load to where it is now
 
 
 @dataclass
@@ -77,6 +83,9 @@ class TaskConfig:
     protective_timeout: float = 60.0  # [s] a motion stopped by the protective field may wait
     # this long for the field to clear and a plan around what is there
     replan_interval: float = 1.0     # [s] between plan_load calls while none clears
+    goal_moved: float = 0.3          # [m] a dump goal this far from the one being loaded to
+    # (the truck moved) stops the load, which is planned again once the goal is steady
+    goal_steady: float = 0.03        # [m] ... steady: two goals in a row this close
 
 
 @dataclass
@@ -209,9 +218,13 @@ class LoadSequence:
         self._why = ''                # and why (a timeout)
         self._stop_answer = None      # control/stop's answer, once it came
         self._phase_before_stop = PERCEIVE
+        self._stop_time = 0.0         # [s] when the stop was asked for
         self._protected_until = math.inf  # [s] a protective stop's wait ends (fails) then
         self._retry_at = math.inf     # [s] the next plan_load after a refusal while protected
         self.protective_stops = 0     # how many this goal had
+        self.truck_moves = 0          # loads stopped because the truck moved
+        self._following = False       # the load is planned again after the truck moved
+        self._previous_goal = None    # the goal before the newest (steadiness)
         self._out: List[Any] = []
 
     # --- helpers ------------------------------------------------------------------------------
@@ -307,9 +320,18 @@ class LoadSequence:
     def load_goal(self, stamp: float, side: str, goal: Sequence[float], now: float) -> List[Any]:
         """truck/load_goal: perception's dump goal, stamped stamp [s], the truck's side."""
         self._begin()
+        self._previous_goal = self._goal
         self._goal = (stamp, side, [float(v) for v in goal])
         if self._step == 'goal' and not self.finished:
             self._check_goal(now)
+        elif (not self.finished and self.feedback.phase == LOAD and self._used is not None
+              and self._step in ('motion', 'plan')):
+            moved = float(np.linalg.norm(np.subtract(goal[:3], self._used[1][:3])))
+            if moved > self.config.goal_moved:
+                self.truck_moves += 1
+                self._why = (f'the dump goal moved {moved:.2f} m during the load (the truck '
+                             'moved)')
+                self._stop(now, after=FOLLOW)
         return self._out
 
     def _check_goal(self, now: float) -> None:
@@ -321,6 +343,11 @@ class LoadSequence:
         # (+ goal_settle) may see the truck where it was before it was moved.
         if not (stamp >= self._asked + cfg.goal_settle and 0.0 <= now - stamp <= cfg.goal_fresh):
             return
+        if self._following:   # after the truck moved: two goals in a row close together
+            prev = self._previous_goal
+            if prev is None or prev[0] < self._asked or \
+                    np.linalg.norm(np.subtract(goal[:3], prev[2][:3])) > cfg.goal_steady:
+                return
         self._used = (side, goal)
         self.result.goal = list(goal)
         self._step = 'payload'
@@ -338,9 +365,9 @@ class LoadSequence:
             return self._fail(ERROR_PLANNING, f'control refused payload_kg: {why}')
         self._t_motion = now
         self._deadline = now + self.config.motion_timeout
-        if self.feedback.phase == LOAD:
+        if self.feedback.phase == LOAD and not self._following:
             self._t_pass = now
-        self._ask_plan('')
+        self._ask_plan(' again, to where the truck is now' if self._following else '')
         return self._out
 
     def _ask_plan(self, again: str) -> None:
@@ -398,7 +425,8 @@ class LoadSequence:
         if resumed:
             self._protected_until = self._retry_at = math.inf
             self._deadline = now + self.config.motion_timeout
-        if label == 'load' and not resumed:
+        following, self._following = self._following, False
+        if label == 'load' and not resumed and not following:
             self.result.primitive = primitive
             self.result.goal = [float(v) for v in goal]
             self._home = [float(v) for v in start]
@@ -498,6 +526,7 @@ class LoadSequence:
 
     def _stop(self, now: float, after: int) -> None:
         self._after_stop = after
+        self._stop_time = now
         self._stop_answer = None
         self._step = 'stop'
         self._deadline = now + self.config.service_timeout
@@ -522,6 +551,16 @@ class LoadSequence:
         return self._out
 
     def _end_stop(self) -> None:
+        if self._after_stop == FOLLOW:
+            # The truck moved: wait for its new goal to be steady, then load there.
+            self._following = True
+            self._used = None
+            self._asked = self._stop_time
+            self._step = 'goal'
+            self._deadline = self._stop_time + self.config.goal_timeout
+            self._enter(LOAD, f'{self._why}; the arm stopped ({self._stop_answer}); waiting '
+                        'for a steady dump goal on truck/load_goal')
+            return
         if self._after_stop == ERROR_CANCELED:
             self._finish(False, ERROR_CANCELED, f'canceled in pass {self.feedback.pass_number} '
                          f'({PHASES[self._phase_before_stop]}): {self._stop_answer}; '

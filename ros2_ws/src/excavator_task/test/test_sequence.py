@@ -472,3 +472,45 @@ def test_a_blocked_way_after_a_protective_stop_is_asked_again_then_fails():
     assert not w.run.result.success
     assert w.run.result.error_code == seq.ERROR_CONTROL
     assert 'protective field' in w.run.result.message
+
+
+# --- a truck that moves during the load --------------------------------------------------
+def test_a_truck_that_moves_during_the_load_stops_it_then_it_loads_where_the_truck_is():
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    w.planned()
+    w.status('executing')
+    w.advance(1.0)
+    # The truck drives off 1 m: perception's goal follows it.
+    moved = [GOAL[0] + 1.0, GOAL[1], GOAL[2], GOAL[3]]
+    w.take(w.run.load_goal(w.t - 0.05, 'left', [GOAL[0] + 0.1] + GOAL[1:], w.t))
+    assert w.phases[-1] == 'load'                     # 0.1 m: within goal_moved
+    w.take(w.run.load_goal(w.t - 0.05, 'left', moved, w.t))
+    assert w.phases[-1] == 'stopping' and isinstance(w.requests[-1], seq.Stop)
+    assert w.run.truck_moves == 1
+    w.take(w.run.stopped(True, 'stopped at t', w.t))
+    assert w.phases[-1] == 'load' and not w.run.finished
+    assert 'waiting for a steady dump goal' in w.run.feedback.text
+    n = len(w.requests)
+    # Goals while the truck still moves are not used; two steady ones in a row are.
+    w.advance(0.6)
+    w.take(w.run.load_goal(w.t - 0.05, 'left', [moved[0] - 0.2] + moved[1:], w.t))
+    w.advance(0.05)
+    w.take(w.run.load_goal(w.t - 0.05, 'left', moved, w.t))
+    assert len(w.requests) == n
+    w.advance(0.05)
+    w.take(w.run.load_goal(w.t - 0.05, 'left', [moved[0] + 0.01] + moved[1:], w.t))
+    assert isinstance(w.requests[-1], seq.SetPayload)
+    w.payload()
+    plan = w.last(seq.Plan)
+    assert plan.label == 'load' and plan.goal[0] == pytest.approx(moved[0] + 0.01)
+    assert 'to where the truck is now' in w.run.feedback.text
+    w.planned()
+    w.motion()
+    w.advance(CFG.dump_dwell)
+    w.payload()
+    w.planned()
+    w.motion()
+    assert w.run.finished and w.run.result.success, w.run.result.message
