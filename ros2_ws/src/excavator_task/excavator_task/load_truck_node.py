@@ -148,7 +148,8 @@ class LoadTruckNode(Node):
         self._feed(self.run.start(self.now()))
         if self._goal_msg is not None:
             g = self._goal_msg
-            self._feed(self.run.load_goal(stamp_s(g.header.stamp), g.side, g.goal, self.now()))
+            self._feed(self.run.load_goal(stamp_s(g.header.stamp), g.side, g.goal, self.now(),
+                                          (g.truck_pose.position.x, g.truck_pose.position.y)))
         if self._status is not None:
             self._on_status(self._status, rate=False)
         await self._done
@@ -201,7 +202,8 @@ class LoadTruckNode(Node):
         self._goal_msg = msg
         if self.run is not None:
             self._feed(self.run.load_goal(stamp_s(msg.header.stamp), msg.side, msg.goal,
-                                          self.now()))
+                                          self.now(), (msg.truck_pose.position.x,
+                                                       msg.truck_pose.position.y)))
 
     def _on_status(self, msg: ControlStatus, rate: bool = True) -> None:
         self._status = msg

@@ -18,10 +18,10 @@ pass, as excavator_bringup's load_run did it before the action existed:
               control's `done`
     pass_done the pass is over; the next one begins, or the goal succeeds
 
-A truck that moves during the load (a dump goal goal_moved or farther from the one being
-loaded to) stops the arm (control/stop); once perception's goal is steady again (two in a row
-within goal_steady, stamped goal_settle after the stop), the load is planned again from where
-the arm stands, to the new goal.
+A truck that moves during the load (perceived goal_moved or farther from where it was when
+the load was planned) stops the arm (control/stop); once perception's goal is steady again (two
+in a row within goal_steady, stamped goal_settle after the stop), the load is planned again
+from where the arm stands, to the new goal.
 
 A protective stop (control's `protective`: something entered the field the plan would sweep)
 does not end the goal: the motion waits until control says the field is clear (`stopped`), then
@@ -83,8 +83,8 @@ class TaskConfig:
     protective_timeout: float = 60.0  # [s] a motion stopped by the protective field may wait
     # this long for the field to clear and a plan around what is there
     replan_interval: float = 1.0     # [s] between plan_load calls while none clears
-    goal_moved: float = 0.3          # [m] a dump goal this far from the one being loaded to
-    # (the truck moved) stops the load, which is planned again once the goal is steady
+    goal_moved: float = 0.3          # [m] the perceived truck this far from where it was when
+    # the load was planned stops the load, which is planned again once the goal is steady
     goal_steady: float = 0.03        # [m] ... steady: two goals in a row this close
 
 
@@ -317,20 +317,22 @@ class LoadSequence:
                          'sim time; the arm was stopped')
             self._stop(now, after=ERROR_CONTROL)
 
-    def load_goal(self, stamp: float, side: str, goal: Sequence[float], now: float) -> List[Any]:
-        """truck/load_goal: perception's dump goal, stamped stamp [s], the truck's side."""
+    def load_goal(self, stamp: float, side: str, goal: Sequence[float], now: float,
+                  truck_xy: Optional[Sequence[float]] = None) -> List[Any]:
+        """truck/load_goal: perception's dump goal, stamped stamp [s], the truck's side, and the
+        perceived truck's x, y [m] (None: not given; then the goal's move is watched)."""
         self._begin()
         self._previous_goal = self._goal
-        self._goal = (stamp, side, [float(v) for v in goal])
+        where = [float(v) for v in (truck_xy if truck_xy is not None else goal[:2])]
+        self._goal = (stamp, side, [float(v) for v in goal], where)
         if self._step == 'goal' and not self.finished:
             self._check_goal(now)
         elif (not self.finished and self.feedback.phase == LOAD and self._used is not None
               and self._step in ('motion', 'plan')):
-            moved = float(np.linalg.norm(np.subtract(goal[:3], self._used[1][:3])))
+            moved = float(np.linalg.norm(np.subtract(where, self._used[2])))
             if moved > self.config.goal_moved:
                 self.truck_moves += 1
-                self._why = (f'the dump goal moved {moved:.2f} m during the load (the truck '
-                             'moved)')
+                self._why = f'the truck moved {moved:.2f} m during the load'
                 self._stop(now, after=FOLLOW)
         return self._out
 
@@ -338,7 +340,7 @@ class LoadSequence:
         cfg = self.config
         if self._goal is None:
             return
-        stamp, side, goal = self._goal
+        stamp, side, goal, where = self._goal
         # Stamps after now come from before a reset of the sim; stamps before the pass began
         # (+ goal_settle) may see the truck where it was before it was moved.
         if not (stamp >= self._asked + cfg.goal_settle and 0.0 <= now - stamp <= cfg.goal_fresh):
@@ -348,7 +350,7 @@ class LoadSequence:
             if prev is None or prev[0] < self._asked or \
                     np.linalg.norm(np.subtract(goal[:3], prev[2][:3])) > cfg.goal_steady:
                 return
-        self._used = (side, goal)
+        self._used = (side, goal, where)
         self.result.goal = list(goal)
         self._step = 'payload'
         self._deadline = now + cfg.service_timeout
@@ -378,7 +380,7 @@ class LoadSequence:
         if self.feedback.phase == LOAD:
             # The goal and side this pass saw go to the planner explicitly, so that the plan
             # does not depend on whether the planner's own subscription has the goal yet.
-            side, goal = self._used
+            side, goal, _ = self._used
             primitive = self.primitive or f'load_{side}'
             self._say(f'planning the load ({primitive}){again}')
             self._out.append(Plan('load', primitive=primitive, use_goal=True, goal=list(goal),
