@@ -16,6 +16,7 @@
   <!-- The simulator is not a dependency: run.gif is rendered by its render_gif when it is
        installed (the main job runs against it), and skipped otherwise. -->
   <exec_depend>excavator_dmp_planner</exec_depend>
+  <exec_depend>excavator_perception</exec_depend>  <!-- evaluate_obstacles: the goal oracle -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <test_depend>python3-pytest</test_depend>

@@ -24,6 +24,7 @@ setup(
             'wait_ready = excavator_bringup.ready:main',
             'demo = excavator_bringup.demo:main',
             'evaluate = excavator_bringup.evaluate:main',
+            'evaluate_obstacles = excavator_bringup.evaluate_obstacles:main',
         ],
     },
 )

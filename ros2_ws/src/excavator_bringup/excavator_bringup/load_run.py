@@ -81,7 +81,8 @@ class Observer:
         self.truck_true: Optional[PoseStamped] = None
         self.truck_est: Optional[PoseWithCovarianceStamped] = None
         self.trajectories: List[TaskTrajectory] = []
-        self.clearance = {'bucket': math.inf, 'arm': math.inf, 'contacts': 0}
+        self.clearance = {'bucket': math.inf, 'arm': math.inf, 'contacts': 0,
+                          'obstacle': math.inf, 'obstacle_contacts': 0}
         self.recording = False
         node.create_subscription(Clock, '/clock', self._on_clock, 10)
         node.create_subscription(JointState, '/joint_states', self._on_joints, RELIABLE)
@@ -143,11 +144,14 @@ class Observer:
             c['bucket'] = min(c['bucket'], msg.bucket_truck)
             c['arm'] = min(c['arm'], msg.arm_truck)
             c['contacts'] = max(c['contacts'], msg.machine_truck_contacts)
+            c['obstacle'] = min(c['obstacle'], msg.machine_obstacle)
+            c['obstacle_contacts'] = max(c['obstacle_contacts'], msg.machine_obstacle_contacts)
 
     def start(self) -> None:
         with self.lock:
             self.joints, self.states, self.statuses, self.trajectories = [], [], [], []
-            self.clearance = {'bucket': math.inf, 'arm': math.inf, 'contacts': 0}
+            self.clearance = {'bucket': math.inf, 'arm': math.inf, 'contacts': 0,
+                              'obstacle': math.inf, 'obstacle_contacts': 0}
             self.recording = True
 
     def stop(self) -> None:
@@ -396,6 +400,8 @@ class LoadRunner:
         m.least_clearance = clearance['bucket']
         m.least_arm_clearance = clearance['arm']
         m.max_contacts = clearance['contacts']
+        m.least_obstacle_clearance = clearance['obstacle']
+        m.obstacle_contacts = clearance['obstacle_contacts']
         if joints and trajs:
             times = np.array([j[0] for j in joints])
             task = self.kin.fk_batch(np.vstack([j[1] for j in joints]))

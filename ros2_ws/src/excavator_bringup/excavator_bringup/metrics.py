@@ -45,6 +45,8 @@ class LoadMetrics:
     least_clearance: float = math.nan  # [m] bucket to truck
     least_arm_clearance: float = math.nan  # [m] boom or stick to truck
     max_contacts: int = 0
+    least_obstacle_clearance: float = math.inf  # [m] machine to any placed obstacle (sim's)
+    obstacle_contacts: int = 0        # MuJoCo contacts between the machine and any obstacle
     task: Dict = field(default_factory=dict)  # the LoadTruck result: the autonomy's own figures
 
     def to_dict(self) -> Dict:
@@ -80,6 +82,8 @@ def judge(m: LoadMetrics, th: Thresholds) -> LoadMetrics:
          f'(limit {th.max_final_error * 100:.1f} cm)'),
         ('clearance', not (m.max_contacts <= th.max_contacts),
          f'{m.max_contacts} contacts between the machine and the truck'),
+        ('clearance', not (m.obstacle_contacts <= th.max_contacts),
+         f'{m.obstacle_contacts} contacts between the machine and an obstacle'),
         ('clearance', not (m.least_clearance >= th.min_clearance),
          f'the bucket came within {m.least_clearance:.3f} m of the truck '
          f'(limit {th.min_clearance:.3f} m)'),
