@@ -281,7 +281,8 @@ def main() -> int:
     os.environ['ROS_DOMAIN_ID'] = str(ns.domain)
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     tmp = Path(tempfile.mkdtemp(prefix='eval_perception_'))
-    sim = start('start_sim.sh', [], env, tmp / 'sim.log')
+    # The truck moves at once: the settle and the transients are measured from the move.
+    sim = start('start_sim.sh', ['-p', 'truck_move_time:=0.0'], env, tmp / 'sim.log')
     time.sleep(3.0)
     perc = start('start_perception.sh', [], env, tmp / 'perception.log')
     wire = Wire()

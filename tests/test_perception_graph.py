@@ -344,7 +344,10 @@ def test_bad_input_is_warned_about_once_and_survived(perception):
 # --- live, with the simulator ----------------------------------------------------------------
 @pytest.fixture(scope='module')
 def live(perception):
-    sim = Script(['start_sim.sh', '-p', 'truck_pose:=[1.0, 6.0, 0.0]'], perception['env'],
+    # The truck moves at once (truck_move_time 0): the test reads the estimate right after a
+    # move.
+    sim = Script(['start_sim.sh', '-p', 'truck_pose:=[1.0, 6.0, 0.0]', '-p',
+                  'truck_move_time:=0.0'], perception['env'],
                  perception['tmp'] / 'sim.log')
     listener = perception['listener']
     listener.record(LaserScan, '/scan/upper', qos_profile_sensor_data, keep=400)

@@ -25,6 +25,7 @@ setup(
             'stereo_node = excavator_sim.stereo_node:main',
             'topic_monitor = excavator_sim.topic_monitor:main',
             'render_gif = excavator_sim.render:main',
+            'set_obstacles = excavator_sim.set_obstacles:main',
             'record_demo = excavator_bags.recorder:main',
             'play_bag = excavator_bags.player:main',
             'bag_info = excavator_bags.bagio:main',

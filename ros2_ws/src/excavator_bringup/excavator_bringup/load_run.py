@@ -254,6 +254,19 @@ class LoadRunner:
             res = self.call(SetTruckPose, '/mujoco_sim/set_truck_pose', req)
             if not res.success:
                 raise RuntimeError(f'set_truck_pose refused: {res.message}')
+            # The truck glides there (truck_move_time): the load begins once it has arrived.
+
+            def arrived() -> bool:
+                p = self.obs.truck_true
+                if p is None:
+                    return False
+                p = p.pose
+                yaw = yaw_of(p.orientation.w, p.orientation.z)
+                return (math.hypot(p.position.x - truck[0], p.position.y - truck[1]) < 1e-3
+                        and abs(math.remainder(yaw - truck[2], 2.0 * math.pi)) < 1e-3)
+            if not self.wait_sim(arrived, 10.0):
+                raise RuntimeError(f'the truck did not arrive at {list(truck)} within 10 s of '
+                                   'sim time (/sim/truck_pose)')
 
     # --- one load: a LoadTruck goal ---------------------------------------------------------
     def _on_feedback(self, msg) -> None:

@@ -1,7 +1,9 @@
 <!--
   The simulated site: flat ground, the excavator (excavator.xml, the one machine model), and a
   dump truck on a mocap body so that its pose can be set at run time. The granular payload is
-  added by excavator_sim.scene at load time (N spheres; see its parameters).
+  added by excavator_sim.scene at load time (N spheres; see its parameters), and so are the
+  obstacle slots: upright cylinders of class "obstacle" on mocap bodies, sized and placed at run
+  time (/mujoco_sim/set_obstacles), parked under the ground while unused.
 
   truck frame: origin on the ground under the bed's centre, x along the truck (towards the cab).
   Patterned on a 3-axle, 15 to 20 t on-highway dump truck loaded by a 20 t excavator:
@@ -34,11 +36,21 @@
     <texture name="cab_tex" type="2d" builtin="flat" rgb1="0.2 0.3 0.7" width="256"
              height="256" mark="random" random="0.25" markrgb="0.9 0.9 0.9"/>
     <material name="cab_mat" texture="cab_tex" texrepeat="2 2"/>
+    <!-- Obstacles (poles, people): high-visibility green with a random texture to match. -->
+    <texture name="obstacle_tex" type="2d" builtin="flat" rgb1="0.55 0.85 0.15" width="128"
+             height="128" mark="random" random="0.25" markrgb="0.1 0.1 0.1"/>
+    <material name="obstacle_mat" texture="obstacle_tex" texrepeat="2 4"/>
   </asset>
 
   <default>
     <default class="truck">
       <geom contype="1" conaffinity="1" friction="0.8 0.01 0.001" material="truck_mat"/>
+    </default>
+    <!-- An obstacle slot's cylinder: it collides with the machine and the payload (a mocap body:
+         kinematic, so nothing pushes it back). Its size is set at run time. -->
+    <default class="obstacle">
+      <geom type="cylinder" size="0.01 0.01" contype="1" conaffinity="1"
+            friction="0.8 0.01 0.001" material="obstacle_mat"/>
     </default>
   </default>
 

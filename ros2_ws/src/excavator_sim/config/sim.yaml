@@ -10,6 +10,8 @@ mujoco_sim:
                                  # sleeps until a command, a truck move or a reset (0: never)
     start_joints: [0.0, -0.60, 1.50, 2.20]   # [rad] swing, boom, stick, bucket
     truck_pose: [1.0, 6.0, 0.0]  # x [m], y [m], yaw [rad] in base_link
+    truck_move_time: 1.0         # [s] of sim time a set_truck_pose glide takes; 0: at once
+    max_obstacles: 8             # cylinder slots of set_obstacles (read-only)
     clock_rate: 100.0            # [Hz]
     joint_state_rate: 100.0      # [Hz]
     ground_truth_rate: 10.0      # [Hz] /sim/truck_pose, /sim/payload

@@ -9,19 +9,27 @@ the scene; the bringup writes the states and calls this.
 import argparse
 from pathlib import Path
 import sys
-from typing import List
+from typing import List, Optional
 
 import numpy as np
 
-from .scene import Scene, SceneConfig
+from .scene import Scene, SceneConfig, state_layout
 
 
 def write_gif(path: Path, states: List[np.ndarray], n_particles: int, fps: float = 5.0,
-              width: int = 480, height: int = 360, camera: str = 'overview') -> Path:
-    """Render state vectors (see Scene.state_vector) from a scene camera into a GIF."""
+              width: int = 480, height: int = 360, camera: str = 'overview',
+              obstacle_slots: Optional[int] = None) -> Path:
+    """Render state vectors (see Scene.state_vector) from a scene camera into a GIF.
+
+    obstacle_slots: as many as the states hold (default: the first state's, state_layout; a
+    state from before the obstacles holds none).
+    """
     import mujoco
     from PIL import Image
-    scene = Scene(SceneConfig(n_particles=n_particles, settle_time=0.0))
+    if obstacle_slots is None:
+        obstacle_slots = state_layout(states[0])[1] if len(states) else 0
+    scene = Scene(SceneConfig(n_particles=n_particles, max_obstacles=obstacle_slots,
+                              settle_time=0.0))
     renderer = mujoco.Renderer(scene.model, height=height, width=width)
     frames = []
     try:
@@ -40,8 +48,9 @@ def write_gif(path: Path, states: List[np.ndarray], n_particles: int, fps: float
 
 
 def n_particles_of(state: np.ndarray) -> int:
-    """Particles in a state vector: time, the truck's free joint (7), 4 joints, then 3 each."""
-    return (int(state.size) - 1 - 7 - 4) // 3
+    """Particles in a state vector: time, 4 joints and 3 a particle, the truck's pose (7), then
+    the obstacle slots if any (scene.state_layout)."""
+    return state_layout(state)[0]
 
 
 def main(argv=None) -> int:

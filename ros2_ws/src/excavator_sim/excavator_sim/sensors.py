@@ -29,7 +29,8 @@ class PlanarLaser:
 
     The site's x axis is the 0-angle beam and its z axis the scan plane's normal, so a site
     aligned with the turret scans parallel to the ground. The turret (the laser's own mount) is
-    excluded; everything else, the arm, the truck and the payload included, returns echoes.
+    excluded; everything else, the arm, the truck, the payload and the obstacles included,
+    returns echoes (every geom group; a free obstacle slot lies under the ground).
     """
 
     def __init__(self, model: mujoco.MjModel, site: str, config: Optional[LaserConfig] = None,

@@ -17,8 +17,8 @@ from excavator_common.params import declare, length_check, Param
 from excavator_common.qos import LATCHED, RELIABLE, reliable, SENSOR
 from excavator_common.spin import spin
 from excavator_common.timeutil import to_stamp
-from excavator_interfaces.msg import Clearance, PayloadStatus
-from excavator_interfaces.srv import SetTruckPose
+from excavator_interfaces.msg import Clearance, Obstacles, PayloadStatus
+from excavator_interfaces.srv import SetObstacles, SetTruckPose
 from geometry_msgs.msg import PoseStamped
 import rclpy
 from rclpy.node import Node
@@ -103,7 +103,8 @@ class LaserNode(Node):
 
 
 class SimNode(Node):
-    """Physics: /clock, joint states, ground truth, payload; efforts in; reset and truck pose."""
+    """Physics: /clock, joint states, ground truth, payload; efforts in; reset, truck pose and
+    obstacles."""
 
     def __init__(self):
         super().__init__('mujoco_sim')
@@ -125,13 +126,18 @@ class SimNode(Node):
                   'order', 'rad', check=length_check(4)),
             Param('truck_pose', [1.0, 6.0, 0.0], 'truck x, y [m] and yaw [rad] in base_link at '
                   'reset', '', check=length_check(3)),
+            Param('truck_move_time', 1.0, 'sim time over which mujoco_sim/set_truck_pose moves '
+                  'the truck (a quintic smoothstep of x, y and yaw; the load in its bed rides '
+                  'along); 0: at once', 's', 0.0, 60.0),
+            Param('max_obstacles', 8, 'obstacle slots for mujoco_sim/set_obstacles (upright '
+                  'cylinders on mocap bodies)', '', 0, 64, read_only=True),
             Param('clock_rate', 100.0, '/clock publishing rate in sim time', 'Hz', 10.0, 500.0),
             Param('joint_state_rate', 100.0, '/joint_states rate in sim time', 'Hz', 10.0,
                   500.0),
-            Param('ground_truth_rate', 10.0, '/sim/truck_pose and /sim/payload rate', 'Hz', 0.1,
-                  100.0),
-            Param('clearance_rate', 50.0, '/sim/clearance rate (bucket and arm to truck, '
-                  'contacts)', 'Hz', 0.0, 500.0),
+            Param('ground_truth_rate', 10.0, '/sim/truck_pose, /sim/payload and /sim/obstacles '
+                  'rate', 'Hz', 0.1, 100.0),
+            Param('clearance_rate', 50.0, '/sim/clearance rate (bucket and arm to truck, machine '
+                  'to obstacles, contacts)', 'Hz', 0.0, 500.0),
             Param('state_rate', 10.0, 'rate of the render state sent to the stereo process',
                   'Hz', 0.0, 100.0),
             Param('lockstep', True, 'while a controller is sending efforts, wait for its command '
@@ -157,7 +163,8 @@ class SimNode(Node):
             n_particles=p['n_particles'], particle_radius=p['particle_radius'],
             particle_mass=p['particle_mass'], command_timeout=p['command_timeout'],
             start_joints=tuple(p['start_joints']), truck_pose=tuple(p['truck_pose']),
-            sleep_tolerance=p['sleep_tolerance']))
+            sleep_tolerance=p['sleep_tolerance'], max_obstacles=p['max_obstacles'],
+            truck_move_time=p['truck_move_time']))
         err = self.scene.check_truck_pose(*p['truck_pose'])
         if err:
             raise ValueError(f'parameter truck_pose refused: {err}')
@@ -170,6 +177,7 @@ class SimNode(Node):
         self.truck_pub = self.create_publisher(PoseStamped, 'sim/truck_pose', LATCHED)
         self.payload_pub = self.create_publisher(PayloadStatus, 'sim/payload', RECORDED)
         self.clearance_pub = self.create_publisher(Clearance, 'sim/clearance', RELIABLE)
+        self.obstacles_pub = self.create_publisher(Obstacles, 'sim/obstacles', LATCHED)
         self.state_pub = self.create_publisher(Float64MultiArray, STATE_TOPIC, STATE_QOS)
         self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command, RELIABLE)
         self.lockstep = p['lockstep']
@@ -188,6 +196,7 @@ class SimNode(Node):
         self.create_subscription(Float64, ACK_TOPIC, self._on_ack, RELIABLE)
         self.create_service(Trigger, 'mujoco_sim/reset', self._on_reset)
         self.create_service(SetTruckPose, 'mujoco_sim/set_truck_pose', self._on_set_truck)
+        self.create_service(SetObstacles, 'mujoco_sim/set_obstacles', self._on_set_obstacles)
         self.schedules = {
             'clock': Schedule(p['clock_rate']), 'joints': Schedule(p['joint_state_rate']),
             'truth': Schedule(p['ground_truth_rate']), 'state': Schedule(p['state_rate']),
@@ -217,7 +226,8 @@ class SimNode(Node):
             f'MuJoCo {self.scene.model.nq} qpos, {self.scene.config.n_particles} payload '
             f'particles, step {self.scene.model.opt.timestep * 1e3:.1f} ms, real-time factor '
             f'{"max" if self.rtf == 0 else self.rtf}, lasers '
-            f'{list(self.lasers.lasers) if self.lasers else "off"}')
+            f'{list(self.lasers.lasers) if self.lasers else "off"}, '
+            f'{self.scene.config.max_obstacles} obstacle slots')
 
     def start(self) -> None:
         self._thread.start()
@@ -258,6 +268,9 @@ class SimNode(Node):
                     self._ack_cv.notify_all()
             elif change.name == 'lockstep_timeout':
                 self.lockstep_timeout = float(change.value)
+            elif change.name == 'truck_move_time':
+                with self.lock:
+                    self.scene.config.truck_move_time = float(change.value)
 
     # --- the physics thread ---------------------------------------------------------------------
     def _on_ack(self, msg: Float64) -> None:
@@ -395,10 +408,13 @@ class SimNode(Node):
         if s['truth'].due(t):
             out.append((self.truck_pub, self._truck_msg(t)))
             out.append((self.payload_pub, self._payload_msg(t)))
+            out.append((self.obstacles_pub, self._obstacles_msg(t)))
         if s['clearance'].due(t):
             c = self.scene.clearance()
             msg = Clearance(bucket_truck=c['bucket_truck'], arm_truck=c['arm_truck'],
-                            machine_truck_contacts=c['contacts'])
+                            machine_truck_contacts=c['contacts'],
+                            machine_obstacle=c['machine_obstacle'],
+                            machine_obstacle_contacts=c['obstacle_contacts'])
             msg.header.stamp = to_stamp(t)
             msg.header.frame_id = 'world'
             out.append((self.clearance_pub, msg))
@@ -428,6 +444,19 @@ class SimNode(Node):
         msg.pose.position.x, msg.pose.position.y = x, y
         w, _, _, z = yaw_to_quat(yaw)
         msg.pose.orientation.w, msg.pose.orientation.z = float(w), float(z)
+        return msg
+
+    def _obstacles_msg(self, t: float) -> Obstacles:
+        """The placed cylinders as they are (ground truth: every height is known)."""
+        o = self.scene.obstacles()
+        msg = Obstacles()
+        msg.header.stamp = to_stamp(t)
+        msg.header.frame_id = self.frame_id
+        msg.id = [int(i) for i in o['id']]
+        msg.x, msg.y = o['x'].tolist(), o['y'].tolist()
+        msg.radius, msg.height = o['radius'].tolist(), o['height'].tolist()
+        msg.height_measured = [True] * len(msg.id)
+        msg.vx, msg.vy = o['vx'].tolist(), o['vy'].tolist()
         return msg
 
     def _payload_msg(self, t: float) -> PayloadStatus:
@@ -472,8 +501,28 @@ class SimNode(Node):
             if self.lasers:
                 self.lasers.schedule.restart()
         response.success = True
-        response.message = 'machine, payload and truck are back in their starting state; t = 0'
+        response.message = ('machine, payload and truck are back in their starting state, no '
+                            'obstacles; t = 0')
         self.get_logger().info(response.message)
+        return response
+
+    def _on_set_obstacles(self, request, response):
+        arrays = [list(request.x), list(request.y), list(request.radius), list(request.height),
+                  list(request.vx), list(request.vy)]
+        try:
+            with self.lock:
+                self.scene.set_obstacles(*arrays)
+                placed = self.scene.describe_obstacles()
+            response.success = True
+            response.message = (f'placed {placed}' if arrays[0] else
+                                'every obstacle removed')
+        except ValueError as exc:
+            response.success = False
+            response.message = f'{exc}; nothing was changed'
+        if response.success:  # rclpy refuses two severities at one call site
+            self.get_logger().info(f'set_obstacles: {response.message}')
+        else:
+            self.get_logger().warning(f'set_obstacles refused: {response.message}')
         return response
 
     def _on_set_truck(self, request, response):
@@ -497,10 +546,9 @@ class SimNode(Node):
             yaw = quat_to_yaw([v / norm for v in q])
             try:
                 with self.lock:
-                    self.scene.set_truck_pose(pose.position.x, pose.position.y, yaw)
+                    response.message = self.scene.move_truck(pose.position.x, pose.position.y,
+                                                             yaw)
                 response.success = True
-                response.message = (f'truck moved to x={pose.position.x:.3f} m, '
-                                    f'y={pose.position.y:.3f} m, yaw={math.degrees(yaw):.2f} deg')
             except ValueError as exc:
                 response.success = False
                 response.message = str(exc)

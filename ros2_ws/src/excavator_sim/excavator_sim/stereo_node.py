@@ -1,9 +1,10 @@
 """The MuJoCo bridge's stereo process: the `mujoco_stereo` node.
 
 It renders the left and right cameras of the same scene offscreen (MUJOCO_GL=egl) from the state
-that the physics process publishes on mujoco_sim/state, and stamps each pair with the sim time of
-the state it shows. Rendering is the heaviest part of the simulator, so it has a process of its
-own; when it cannot keep up it renders the newest state and drops older ones.
+that the physics process publishes on mujoco_sim/state (the machine, the payload, the truck and
+the obstacles), and stamps each pair with the sim time of the state it shows. Rendering is the
+heaviest part of the simulator, so it has a process of its own; when it cannot keep up it
+renders the newest state and drops older ones.
 """
 import threading
 import time
@@ -20,7 +21,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Float64, Float64MultiArray
 
-from .scene import Scene, SceneConfig
+from .scene import Scene, SceneConfig, state_layout
 from .sensors import StereoRig
 from .sim_node import ACK_TOPIC, STATE_QOS, STATE_TOPIC
 
@@ -70,14 +71,17 @@ class StereoNode(Node):
             self._cv.notify()
 
     def _ensure_scene(self, state: np.ndarray) -> None:
-        """Build the scene once, with as many particles as the physics process has."""
+        """Build the scene once, with as many particles and obstacle slots as the physics
+        process has (the state vector says: scene.state_layout)."""
         if self.scene is not None:
             return
-        n_particles = (state.size - 1 - 7 - 4) // 3
-        self.scene = Scene(SceneConfig(n_particles=n_particles, settle_time=0.0))
+        n_particles, slots = state_layout(state)
+        self.scene = Scene(SceneConfig(n_particles=n_particles, max_obstacles=slots,
+                                       settle_time=0.0))
         self.rig = StereoRig(self.scene.model, self.p['width'], self.p['height'])
-        self.get_logger().info(f'scene built with {n_particles} particles; baseline '
-                               f'{self.rig.baseline:.3f} m, fx {self.rig.camera.fx:.1f} px')
+        self.get_logger().info(f'scene built with {n_particles} particles and {slots} obstacle '
+                               f'slots; baseline {self.rig.baseline:.3f} m, fx '
+                               f'{self.rig.camera.fx:.1f} px')
 
     def _render_loop(self) -> None:
         period = 1.0 / self.p['rate']
