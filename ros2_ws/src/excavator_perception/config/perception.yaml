@@ -45,3 +45,19 @@ truck_pose_estimator:
     expected_joint_state_rate: 100.0  # [Hz]
     expected_scan_rate: 40.0          # [Hz] each scan topic
     expected_image_rate: 5.0          # [Hz] stereo/left/image_raw (the newest is kept: stereo_rate's worth)
+    # perception/obstacles: laser points that are neither ground (ground_height), truck nor
+    # machine, within max_range, as tracked upright cylinders (excavator_perception/obstacles.py)
+    obstacle_cluster_gap: 0.3       # [m] laser points closer than this are one obstacle
+    obstacle_min_points: 3          # laser points an obstacle needs (fewer: noise)
+    obstacle_max_radius: 1.0        # [m] wider clusters (a wall) are cut into cylinders this size
+    obstacle_truck_margin: 0.3      # [m] growth of the perceived truck's footprint (its points)
+    obstacle_radius_margin: 0.1     # [m] growth of each published radius
+    obstacle_gate: 1.0              # [m] a detection this near a track's prediction is that track
+    obstacle_timeout: 1.0           # [s] sim: a track unseen this long is dropped
+    obstacle_min_hits: 3            # laser cycles a track is seen in before it is published
+    obstacle_accel_noise: 2.0       # [m/s^2] white acceleration of the velocity filter
+    obstacle_position_noise: 0.03   # [m] std of a fitted centre
+    obstacle_assumed_height: 10.0   # [m] where no sensor saw the top (height_measured false)
+    obstacle_stereo_max_age: 1.0    # [s] sim: older stereo clouds give no heights
+    obstacle_stereo_min_points: 10  # stereo points over the footprint needed for a height
+    obstacle_height_margin: 0.25    # [m] added to the top that stereo saw (it loses ~0.1 m)

@@ -8,6 +8,11 @@ Publishes:
   truck/pose        geometry_msgs/PoseWithCovarianceStamped, RELIABLE + TRANSIENT_LOCAL depth 1
   truck/load_goal   excavator_interfaces/LoadGoal, RELIABLE + TRANSIENT_LOCAL depth 1
   ~/lasers/pose, ~/stereo/pose   each sensor's own estimate (same type; for evaluation)
+  perception/obstacles   excavator_interfaces/Obstacles, RELIABLE volatile depth 1: what the
+                    lasers see that is neither ground, truck nor machine, as tracked upright
+                    cylinders (obstacles.ObstacleTracker), heights from the stereo cloud;
+                    one message per laser cycle the laser thread processes, empty when
+                    nothing is there, stamped with the scans' stamp
 
 This node is wiring only. What the threads share (pending scans and images, joint history,
 each sensor's last estimate, what was published, the counters) has one owner, a
@@ -26,6 +31,14 @@ work does not hold up the lasers. Each thread has its own machine model and fitt
 
 When no truck is seen, or the fit fails a check, nothing is published (the latched messages
 keep their old stamps: a reader sees them age) and the reason is logged, throttled.
+
+Obstacles. After the truck's estimate is out (so that they do not delay it), the laser thread
+hands the same points (base_link, self-filtered) to its ObstacleTracker with the truck's pose
+(the new estimate, else the prior the fit was given, else none: then the truck is an obstacle
+like any other) and the newest stereo cloud, and publishes perception/obstacles, also when the
+truck fit failed. The stereo thread keeps its cloud for the heights; while the truck is out of
+the cameras' view (the pair would be skipped) it still makes the cloud, without a truck fit,
+when a reported obstacle of unmeasured height is in view.
 """
 import math
 import os
@@ -38,7 +51,7 @@ from excavator_common.params import declare, length_check, Param
 from excavator_common.qos import LATCHED, NEWEST, reliable, SENSOR
 from excavator_common.spin import spin
 from excavator_common.timeutil import stamp_s, to_stamp
-from excavator_interfaces.msg import LoadGoal
+from excavator_interfaces.msg import LoadGoal, Obstacles
 from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 import numpy as np
 import rclpy
@@ -50,8 +63,9 @@ from tf2_msgs.msg import TFMessage
 from .goal import GoalConfig, GoalPlanner
 from .laser import Beams, check_ranges, check_scan, scan_beams
 from .machine import joints_from_state, MachineModel
+from .obstacles import CameraView, ObstacleConfig, ObstacleTracker, StereoCloud
 from .stereo import camera_from_info, cloud_fields, image_to_gray, MatcherConfig
-from .stereo import footprint_in_view, stereo_cloud, StereoMatcher
+from .stereo import footprint_in_view, machine_masks, stereo_cloud, StereoMatcher
 from .tracker import Pair, Sweep, TrackerConfig, TruckTracker
 from .truck import Estimate, laser_config, stereo_config, TruckFitter
 from .truck_model import TruckModel
@@ -63,6 +77,12 @@ TILT_VAR = math.radians(1.0) ** 2
 TRACKER_PARAMS = ('rate', 'max_latency', 'scan_sync', 'scan_timeout', 'stereo_rate',
                   'stereo_max_age', 'prior_max_age', 'view_max_age', 'stereo_skip_out_of_view',
                   'fuse_gate', 'joint_timeout')
+# The obstacle parameters: node parameter -> ObstacleConfig field (ground_height and max_range
+# are shared with the truck fits, and read at start).
+OBSTACLE_PARAMS = {f'obstacle_{name}': name for name in (
+    'cluster_gap', 'min_points', 'max_radius', 'truck_margin', 'radius_margin', 'gate',
+    'timeout', 'min_hits', 'accel_noise', 'position_noise', 'assumed_height',
+    'stereo_max_age', 'stereo_min_points', 'height_margin')}
 
 
 class EstimatorNode(Node):
@@ -160,6 +180,35 @@ class EstimatorNode(Node):
                   '', 1.0, 1000.0),
             Param('truck_model_spacing', [0.01, 0.04], 'model sample spacing: laser outline, '
                   'stereo surface', 'm', check=length_check(2)),
+            # perception/obstacles (obstacles.ObstacleConfig's fields without the prefix)
+            Param('obstacle_cluster_gap', 0.3, 'laser points closer than this are one '
+                  'obstacle', 'm', 0.01, 5.0),
+            Param('obstacle_min_points', 3, 'laser points an obstacle needs (fewer: noise)', '',
+                  1, 1000),
+            Param('obstacle_max_radius', 1.0, 'wider clusters are cut into cylinders of this '
+                  'radius', 'm', 0.05, 10.0),
+            Param('obstacle_truck_margin', 0.3, "growth of the perceived truck's footprint: "
+                  'points in it are the truck, not obstacles', 'm', 0.0, 3.0),
+            Param('obstacle_radius_margin', 0.1, 'growth of each published radius', 'm', 0.0,
+                  2.0),
+            Param('obstacle_gate', 1.0, "a detection this near a track's prediction is that "
+                  'track', 'm', 0.05, 10.0),
+            Param('obstacle_timeout', 1.0, 'a track unseen this long (sim time) is dropped', 's',
+                  0.01, 60.0),
+            Param('obstacle_min_hits', 3, 'laser cycles a track must be seen in before it is '
+                  'published', '', 1, 100),
+            Param('obstacle_accel_noise', 2.0, "std of the tracks' white acceleration (the "
+                  'velocity filter)', 'm/s^2', 0.0, 50.0),
+            Param('obstacle_position_noise', 0.03, "std of a fitted cylinder's centre", 'm',
+                  0.001, 1.0),
+            Param('obstacle_assumed_height', 10.0, 'height published where no sensor saw an '
+                  "obstacle's top", 'm', 0.1, 100.0),
+            Param('obstacle_stereo_max_age', 1.0, 'older stereo clouds (sim time) give no '
+                  'heights', 's', 0.0, 10.0),
+            Param('obstacle_stereo_min_points', 10, "stereo points over an obstacle's footprint "
+                  'needed for its height', '', 1, 100000),
+            Param('obstacle_height_margin', 0.25, 'added to the top seen by stereo (its cloud '
+                  'loses about 0.1 m of the top edge)', 'm', 0.0, 2.0),
         ])
         self.p = p
         self.base_frame = p['base_frame']
@@ -194,6 +243,11 @@ class EstimatorNode(Node):
             max_raise=p['max_raise'], max_shift=p['max_shift'],
             comfort_radius=p['comfort_radius']), truck=self.laser_fitter.model)
         self.wall_top = self.laser_fitter.model.wall_top
+        # Used by the laser thread; the stereo thread only looks at it, under _obstacle_lock.
+        self.obstacles = ObstacleTracker(self._obstacle_config(),
+                                         footprint=self.laser_fitter.model.footprint)
+        self._obstacle_lock = threading.Lock()
+        self._stereo_cloud: Optional[StereoCloud] = None  # the newest, for the heights
         for cam in (p['left_camera'], p['right_camera']):
             try:
                 self.laser_machine.optical_pose(cam)
@@ -226,6 +280,8 @@ class EstimatorNode(Node):
             'stereo': self.create_publisher(PoseWithCovarianceStamped, '~/stereo/pose',
                                             LATCHED)}
         self.points_pub = self.create_publisher(PointCloud2, 'stereo/points', SENSOR)
+        self.obstacles_pub = self.create_publisher(Obstacles, 'perception/obstacles',
+                                                   reliable(1))
         self.create_subscription(JointState, 'joint_states', self._on_joints, SENSOR)
         for topic in self.scan_topics:
             self.create_subscription(LaserScan, topic,
@@ -249,6 +305,8 @@ class EstimatorNode(Node):
                                                 error_s=1.0) if self.scan_topics else None)
         self.stereo_latency = (self.diag.latency('stereo estimate latency', warn_s=1.0,
                                                  error_s=5.0) if p['use_stereo'] else None)
+        self.obstacle_time = (self.diag.latency('obstacle extraction time', warn_s=0.02,
+                                                error_s=0.1) if self.scan_topics else None)
         self.ignored = self.diag.drops('inputs ignored', word='ignored')
         self.late = self.diag.drops('late sweeps dropped (machine too busy)')
         self._threads: List[threading.Thread] = []
@@ -288,6 +346,15 @@ class EstimatorNode(Node):
                 self.p[change.name] = change.value
             if change.name in TRACKER_PARAMS:
                 self.tracker.configure(**{change.name: change.value})
+        if any(change.name in OBSTACLE_PARAMS for change in changes):
+            cfg = self._obstacle_config()
+            with self._obstacle_lock:
+                self.obstacles.cfg = cfg
+
+    def _obstacle_config(self) -> ObstacleConfig:
+        p = self.p
+        return ObstacleConfig(ground_height=p['ground_height'], max_range=p['max_range'],
+                              **{field: p[name] for name, field in OBSTACLE_PARAMS.items()})
 
     # --- warnings ---------------------------------------------------------------------------
     def warn(self, key: str, text: str, period: float = 5.0, dropped: bool = True) -> None:
@@ -372,6 +439,7 @@ class EstimatorNode(Node):
         if turn.forgot:
             self.get_logger().info(f'sim time jumped back to {t:.3f} s; forgetting the '
                                    'previous estimates')
+            self._stereo_cloud = None  # (the obstacle tracks forget by themselves)
         if turn.reason == 'late':
             self.late.add(f'scans at t = {t:.3f} s waited {turn.waited * 1e3:.0f} ms')
             self.warn('late', f'scans at t = {t:.3f} s waited {turn.waited * 1e3:.0f} ms (more '
@@ -406,16 +474,71 @@ class EstimatorNode(Node):
         if est is None:
             self.tracker.count('lasers', 'rejected')
             self.note('laser-none', f'lasers: no truck estimate at t = {t:.2f} s: {why}')
+            truck = turn.prior
+        else:
+            self._publish_sensor(est)
+            with self._out_lock:
+                fused, how = self.tracker.laser_estimate(est)
+                if 'disagree' in how:
+                    self.warn('disagree', f'truck estimates: {how}', dropped=False)
+                self._publish(fused)
+            took = time.monotonic() - sweep.arrival
+            self.laser_latency.add(took)
+            self.tracker.count('lasers', 'count', took)
+            truck = fused
+        beam_angle = max(abs(msg.angle_increment) for _, msg, _ in scans)
+        self._obstacle_step(t, points, np.array([b.origin for b in beams]), truck, beam_angle)
+
+    def _obstacle_step(self, t: float, points: np.ndarray, origins: np.ndarray,
+                       truck: Optional[Estimate], beam_angle: float) -> None:
+        """Obstacles from this cycle's laser points; publish perception/obstacles."""
+        start = time.monotonic()
+        pose = None if truck is None else (truck.x, truck.y, truck.yaw)
+        try:
+            with self._obstacle_lock:
+                found = self.obstacles.update(t, points, origins, pose, self._stereo_cloud,
+                                              beam_angle if beam_angle > 0.0 else None)
+        except Exception as exc:  # noqa: BLE001 - the truck's estimate is out; say what failed
+            self.warn('obstacles', f'no obstacles at t = {t:.3f} s: {type(exc).__name__}: '
+                      f'{exc}')
             return
-        self._publish_sensor(est)
-        with self._out_lock:
-            fused, how = self.tracker.laser_estimate(est)
-            if 'disagree' in how:
-                self.warn('disagree', f'truck estimates: {how}', dropped=False)
-            self._publish(fused)
-        took = time.monotonic() - sweep.arrival
-        self.laser_latency.add(took)
-        self.tracker.count('lasers', 'count', took)
+        msg = Obstacles()
+        msg.header.stamp = to_stamp(t)
+        msg.header.frame_id = self.base_frame
+        msg.id = [int(o.id) for o in found]
+        msg.x = [o.x for o in found]
+        msg.y = [o.y for o in found]
+        msg.radius = [o.radius for o in found]
+        msg.height = [o.height for o in found]
+        msg.height_measured = [o.height_measured for o in found]
+        msg.vx = [o.vx for o in found]
+        msg.vy = [o.vy for o in found]
+        self.obstacles_pub.publish(msg)
+        self.obstacle_time.add(time.monotonic() - start)
+
+    def _keep_stereo(self, t: float, cloud: np.ndarray, cam, m: MachineModel,
+                     left: Tuple[np.ndarray, np.ndarray],
+                     right: Tuple[np.ndarray, np.ndarray]) -> None:
+        """Keep the cloud for the obstacles' heights, with what each camera could see: the
+        machine's masked outline (the same masks stereo_cloud matched without). Only while
+        there are tracks (the masks cost a few ms)."""
+        with self._obstacle_lock:
+            wanted = bool(self.obstacles.tracks)
+        if not wanted:
+            self._stereo_cloud = None
+            return
+        hidden = machine_masks(m, cam, (left, right), margin=self.p['image_mask_margin'])
+        cams = [CameraView(cam.fx, cam.fy, cx, cam.cy, cam.width, cam.height, pos, rot, mask)
+                for cx, (pos, rot), mask in zip((cam.cx, cam.cx_right), (left, right), hidden)]
+        self._stereo_cloud = StereoCloud(t, cloud, cams)
+
+    def _obstacles_in_view(self, cam, pos: np.ndarray, rot: np.ndarray) -> bool:
+        """Is a published obstacle of unmeasured height in the camera's view?"""
+        with self._obstacle_lock:
+            wanted = self.obstacles.unmeasured()
+            top = self.obstacles.cfg.assumed_height
+        return any(footprint_in_view(x, y, 0.0, np.array([[-r, r], [-r, r]]), top, cam, pos,
+                                     rot) for x, y, r in wanted)
 
     def _checked(self, topic: str, msg: LaserScan) -> Tuple[str, LaserScan, Optional[np.ndarray]]:
         """(topic, msg, ranges), ranges None (and a throttled warning) if the scan is unusable."""
@@ -499,12 +622,15 @@ class EstimatorNode(Node):
         pl, rl = m.optical_pose(self.p['left_camera'])
         pr, rr = m.optical_pose(self.p['right_camera'])
         known = turn.view
+        heights_only = False  # the truck is out of view: a cloud for obstacle heights only
         if known is not None:
             model = self.stereo_fitter.model
             if not footprint_in_view(known.x, known.y, known.yaw, model.footprint, model.top,
                                      cam, pl, rl):
-                self.tracker.count('stereo', 'skipped')
-                return
+                if not self._obstacles_in_view(cam, pl, rl):
+                    self.tracker.count('stereo', 'skipped')
+                    return
+                heights_only = True
         model_b = float(np.linalg.norm(pl - pr))
         if abs(model_b - cam.baseline) > 0.01:
             self.warn('baseline', f'camera_info baseline {cam.baseline:.3f} m differs from the '
@@ -516,6 +642,15 @@ class EstimatorNode(Node):
         if self.p['publish_points']:
             self._publish_points(t, cloud, colours)
         cloud = cloud[~m.self_mask(cloud, self.p['self_filter_margin'])]
+        try:
+            self._keep_stereo(t, cloud, cam, m, (pl, rl), (pr, rr))
+        except Exception as exc:  # noqa: BLE001 - never at the truck fit's expense
+            self._stereo_cloud = None
+            self.warn('obstacles-stereo', f'stereo cloud at t = {t:.3f} s not kept for the '
+                      f'obstacle heights: {type(exc).__name__}: {exc}', dropped=False)
+        if heights_only:
+            self.tracker.count('stereo', 'skipped')
+            return
         est, why = self.stereo_fitter.fit(cloud, [(pl, pl[2])], [view], turn.prior, t)
         if est is None:
             self.tracker.count('stereo', 'rejected')
