@@ -28,7 +28,8 @@ RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CHAIN = ('base_link', 'turret', 'boom', 'stick', 'bucket')
-SENSORS = ('laser_upper', 'laser_lower', 'stereo_left_optical', 'stereo_right_optical')
+SENSORS = ('laser_upper', 'laser_lower', 'laser_low',
+           'stereo_left_optical', 'stereo_right_optical')
 TYPES = {'/tf': 'tf2_msgs/msg/TFMessage', '/tf_static': 'tf2_msgs/msg/TFMessage',
          '/robot_description': 'std_msgs/msg/String'}
 # The arm's motion: centre [rad], amplitude [rad], period [s] of sim time, per joint.

@@ -11,8 +11,9 @@ to the truck's bearing. Kinds, drawn in turn:
     person   a person (radius 0.3 m, height 1.8 m) walking at 1.4 m/s across the swing, on a
              line at 4.5 to 7.5 m from the axis, crossing the swing's middle bearing 3 to 7 s
              after the load begins (it starts 4.2 to 9.8 m before the crossing)
-    blocked  a wall of tall poles (radius 0.5 m, height 8 m, 0.8 m apart) across the swing's
-             middle from 3.6 m to 11 m out: no path exists; the load must be refused or stopped
+    blocked  a wall of tall poles (radius 0.5 m, height 8 m, 1.0 m apart: touching) across the
+             swing's middle from 3.6 m to 8.1 m out, under the boom and the stick: nothing of
+             the arm can pass; the load must be refused or stopped
 
 Nothing is placed on the machine (within 3.1 m of the axis: the tracks' corners and the tail
 swing) or on the truck (its footprint grown by 0.5 m); such draws are moved out or dropped.
@@ -99,7 +100,7 @@ def draw(rng: np.random.Generator, kind: str, truck: Tuple[float, float, float])
                 sc.add(start[0], start[1], 0.3, 1.8, 1.4 * t[0], 1.4 * t[1])
                 break
     else:
-        for dist in np.arange(3.6, 11.0 + 1e-9, 0.8):
+        for dist in np.arange(3.6, 8.0, 1.0):
             x, y = dist * math.cos(mid), dist * math.sin(mid)
             if _free(x, y, 0.5, truck):
                 sc.add(x, y, 0.5, 8.0)

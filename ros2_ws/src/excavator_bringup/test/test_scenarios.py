@@ -28,7 +28,7 @@ def test_scenarios_stay_off_the_machine_and_the_truck(kind):
             assert all(1.0 <= h <= 2.0 for h in sc.height)
     assert np.mean(np.array(counts) > 0) > 0.9     # nearly every draw places something
     if kind == 'blocked':
-        assert min(counts) >= 3     # up to the truck, where it stands across the line
+        assert min(counts) >= 2 and max(counts) <= 5
 
 
 def test_the_person_crosses_the_swing_in_3_to_7_s():

@@ -39,7 +39,8 @@ joint_controller:
     field_stop_time: 1.0         # [s] the arm's stopping time from full swing speed with a full
     # bucket, to rest under the brakes (measured: docs/SAFETY.md)
     field_reaction_time: 0.3     # [s] perception's latency plus the check's
-    field_margin: 0.3            # [m] least distance between the machine and an obstacle
+    field_margin: 0.1            # [m] least distance between the machine and an obstacle (under
+    # the planner's clearance, 0.15 m, so that a plan kept clear is not stopped)
     field_clear_time: 1.0        # [s] of sim time clear before a protective stop ends
 trajectory_follower:
   ros__parameters:

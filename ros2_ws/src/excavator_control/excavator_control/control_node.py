@@ -172,7 +172,6 @@ class JointControllerNode(Node):
         self.field: Optional[ProtectiveField] = None
         self._field_job = None              # (obstacles, poses, times, now) to check
         self._field_verdict = None          # (trip or None, now) checked
-        self._field_plan = None             # (plan, plan time) of a protective stop
         self._field_clear_since: Optional[float] = None
         self._field_cv = threading.Condition()
         self._field_stop = threading.Event()
@@ -290,7 +289,7 @@ class JointControllerNode(Node):
     # --- the protective field -----------------------------------------------------------------
     def _on_obstacles(self, msg: Obstacles) -> None:
         """Executor thread: what the field must check now (the running plan's coming poses, or
-        those of the plan a protective stop aborted), for the field thread."""
+        after a protective stop the pose the brakes hold), for the field thread."""
         try:
             sup, now = self.supervisor, self.now()
             n = len(msg.x)
@@ -300,15 +299,18 @@ class JointControllerNode(Node):
             obstacles = [Obstacle(f'obstacle {msg.id[i] if i < len(msg.id) else i}', msg.x[i],
                                   msg.y[i], msg.radius[i], msg.height[i], msg.vx[i], msg.vy[i])
                          for i in range(n)]
-            if sup.plan is not None and not sup.protective:
-                self._field_plan = (sup.plan, now - sup.plan_start)
-            elif not sup.protective:
-                self._field_plan = None
-                return
-            plan, t_plan = self._field_plan
             cfg = self.field.config
-            poses, times = poses_ahead(lambda t: plan.sample(t).q, max(t_plan, plan.start),
-                                       cfg.horizon, cfg.step, plan.end)
+            if sup.protective and sup.q is not None:
+                # Stopped: is anything coming at the arm where the brakes hold it? Once not,
+                # for field_clear_time, the load plans again (around what is there).
+                times = np.arange(0.0, cfg.horizon + 1e-9, 0.1)
+                poses = np.tile(np.asarray(sup.q, dtype=float), (len(times), 1))
+            elif sup.plan is not None:
+                plan, t_plan = sup.plan, now - sup.plan_start
+                poses, times = poses_ahead(lambda t: plan.sample(t).q, max(t_plan, plan.start),
+                                           cfg.horizon, cfg.step, plan.end)
+            else:
+                return
             with self._field_cv:
                 self._field_job = (obstacles, poses, times, now)
                 self._field_cv.notify()

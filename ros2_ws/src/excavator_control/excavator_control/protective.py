@@ -30,16 +30,20 @@ class FieldConfig:
     stop_time: float = 1.0         # [s] from full swing speed with a full bucket to rest under
     # the brakes (measured: docs/SAFETY.md, bench/bench_stop.py)
     reaction_time: float = 0.3     # [s] perception's latency (scan to obstacles) plus this check
-    margin: float = 0.3            # [m] least distance between the machine's cover and an
+    margin: float = 0.1            # [m] least distance between the machine's cover and an
     # obstacle grown by its speed x reaction_time
-    step: float = 0.1              # [s] of the plan between the poses checked
+    step: float = 0.02             # [s] of the plan between the poses checked (the bound
+    # between two of them takes half the most a point moves in a step: 3 cm at 3 m/s)
+    still_speed: float = 0.2       # [m/s] an obstacle slower than this stands still (the
+    # velocity filter's noise): it is not grown for its motion
     clear_time: float = 1.0        # [s] the field must stay clear this long before a stopped
     # load may go on
     pieces: int = 3                # the horizon is checked in this many intervals, each
     # obstacle grown over each to where it goes during it
 
     def __post_init__(self) -> None:
-        for name in ('stop_time', 'reaction_time', 'margin', 'step', 'clear_time'):
+        for name in ('stop_time', 'reaction_time', 'margin', 'step', 'clear_time',
+                     'still_speed'):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v >= 0.0) or (name == 'step' and v <= 0.0):
                 raise ValueError(f'{name} must be finite and >= 0 (step > 0), got {v}')
@@ -113,6 +117,9 @@ class ProtectiveField:
             cyls = []
             for ob in obstacles:
                 speed = math.hypot(ob.vx, ob.vy)
+                if speed < cfg.still_speed:
+                    cyls.append(Cylinder(ob.name, ob.x, ob.y, ob.radius, ob.height))
+                    continue
                 grown = ob.radius + speed * (cfg.reaction_time + 0.5 * (t1 - t0))
                 cyls.append(Cylinder(ob.name, ob.x + ob.vx * mid, ob.y + ob.vy * mid, grown,
                                      ob.height))

@@ -66,6 +66,11 @@
              The site's x axis is the scan's 0-angle direction. -->
         <site class="sensor" name="laser_upper" pos="1.45 1.25 1.4"/>
         <site class="sensor" name="laser_lower" pos="1.45 -1.25 0.9"/>
+        <!-- A low safety laser on the house's front, 1.1 m above the ground, under the boom's
+             foot: the two above scan at 1.9 and 2.4 m, over a person's head and over a low
+             object; this one sees people, low objects and poles (as safety scanners on the
+             machine's front do, a metre or less up). -->
+        <site class="sensor" name="laser_low" pos="1.45 0 0.1"/>
         <!-- Stereo pair on the cab roof, 0.5 m baseline, looking forward, pitched 12 deg down.
              MuJoCo cameras look along -z with +y up; fovy 73.74 deg gives fx = fy = 320 px at
              640x480, i.e. a 90 deg horizontal field of view. -->

@@ -7,7 +7,7 @@ truck_pose_estimator:
     truck_frame: truck       # the estimate on /tf: base_frame -> truck_frame
     use_lasers: true
     use_stereo: true
-    scan_topics: [scan/upper, scan/lower]
+    scan_topics: [scan/upper, scan/lower, scan/low]
     rate: 20.0               # [Hz] of sim time, laser estimates (the scans come at 40 Hz)
     max_latency: 0.1         # [s] wall: scans that waited longer are dropped
     scan_timeout: 0.5        # [s] sim: then stereo estimates are published on their own

@@ -96,8 +96,9 @@ class EstimatorNode(Node):
                   'truck_frame)'),
             Param('use_lasers', True, 'use the planar lasers', read_only=True),
             Param('use_stereo', True, 'use the stereo camera', read_only=True),
-            Param('scan_topics', ['scan/upper', 'scan/lower'], 'laser scan topics; each '
-                  "scan's frame_id names its site in the description model", read_only=True),
+            Param('scan_topics', ['scan/upper', 'scan/lower', 'scan/low'], 'laser scan topics; '
+                  "each scan's frame_id names its site in the description model",
+                  read_only=True),
             Param('rate', 20.0, 'highest rate of laser estimates, in sim time', 'Hz', 0.5,
                   100.0),
             Param('max_latency', 0.1, 'scans that waited longer than this (wall time) before '

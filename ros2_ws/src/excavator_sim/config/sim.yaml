@@ -24,7 +24,7 @@ mujoco_sim:
     stereo_sync: true            # wait for each render as long as the stereo process is in the
                                  # graph, however slow; no timeout (false: never wait)
     enable_lasers: true
-    laser_names: [upper, lower]
+    laser_names: [upper, lower, low]   # sites laser_<name>; low: 1.1 m up, for people
     laser_rate: 40.0             # [Hz]
     laser_noise_std: 0.01        # [m]
     seed: 0

@@ -738,6 +738,24 @@ class Scene:
         reason = self.check_obstacles(x, y, radius, height, vx, vy)
         if reason:
             raise ValueError(reason)
+        before = self.obstacles()
+        self._place_all(x, y, radius, height, vx, vy)
+        # Nor where the arm is now: the contact would throw the arm off its brakes.
+        for i in np.nonzero(self._obs_used)[0]:
+            g = int(self.obstacle_geoms[i])
+            d, k = min((mujoco.mj_geomDistance(self.model, self.data, g, int(k), 0.5, None),
+                        int(k)) for k in self.machine_geoms)
+            if d < 0.05:
+                name = self.model.geom(k).name
+                b = before
+                self._place_all(b['x'], b['y'], b['radius'], b['height'], b['vx'], b['vy'])
+                raise ValueError(
+                    f'cylinder {i} at ({float(np.asarray(x).reshape(-1)[i]):.2f}, '
+                    f'{float(np.asarray(y).reshape(-1)[i]):.2f}) m would stand in the arm '
+                    f'where it is now ({d:.2f} m from its {name}); place it clear of the arm, '
+                    'or move the arm first; nothing was changed')
+
+    def _place_all(self, x, y, radius, height, vx, vy) -> None:
         self.wake()
         self._clear_obstacles()
         values = np.column_stack([np.asarray(a, dtype=float).reshape(-1)

@@ -152,8 +152,8 @@ class SimNode(Node):
                   'is waited for as long as it is in the graph (false, also while running: '
                   'never wait)'),
             Param('enable_lasers', True, 'cast and publish the planar lasers'),
-            Param('laser_names', ['upper', 'lower'], 'lasers to publish: sites laser_<name> of '
-                  'the model, topics scan/<name>'),
+            Param('laser_names', ['upper', 'lower', 'low'], 'lasers to publish: sites '
+                  'laser_<name> of the model, topics scan/<name>'),
             Param('laser_rate', 40.0, 'laser scan rate in sim time', 'Hz', 1.0, 100.0),
             Param('laser_noise_std', 0.01, 'Gaussian range noise of the lasers', 'm', 0.0, 1.0),
             Param('seed', 0, 'seed of the sensor noise', '', 0, 2**31 - 1),

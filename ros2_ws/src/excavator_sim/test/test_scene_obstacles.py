@@ -179,13 +179,18 @@ def test_the_arm_swung_into_a_pole_touches_it_and_is_held(bare):
     scene.reset()
 
 
-def test_a_pole_placed_through_the_bucket_makes_contacts(bare):
+def test_a_pole_placed_through_the_arm_is_refused_and_nothing_changes(bare):
+    """(The contact would throw the arm off its brakes. Contacts with a pole the arm swings
+    into are counted: test_the_arm_swung_into_a_pole_touches_it_and_is_held.)"""
     scene = bare
     scene.reset()
+    _place(scene, (0.0, -6.0, 0.3, 3.0))
     lip = scene.data.site_xpos[scene.model.site('bucket_tip').id]
-    _place(scene, (lip[0], lip[1], 0.3, lip[2] + 0.5))
-    c = scene.clearance()
-    assert c['obstacle_contacts'] > 0 and c['machine_obstacle'] < 0.0
+    with pytest.raises(ValueError, match='would stand in the arm where it is now'):
+        scene.set_obstacles([lip[0]], [lip[1]], [0.3], [lip[2] + 0.5], [0.0], [0.0])
+    o = scene.obstacles()
+    assert list(o['x']) == [0.0] and list(o['y']) == [-6.0]     # the one before is kept
+    assert scene.clearance()['obstacle_contacts'] == 0
     scene.reset()
 
 
@@ -204,7 +209,7 @@ def test_clearance_matches_a_hand_computation(bare):
     _place(scene, (-15.0, -12.0, 0.5, 3.0))
     assert scene.clearance(distmax=5.0)['machine_obstacle'] == pytest.approx(5.0)
     # The pruned search (by bounding spheres) finds the minimum over every pair.
-    ring = [(7.0 * math.cos(a), 7.0 * math.sin(a), 0.3, 3.0) for a in np.linspace(-2.8, 0.4, 8)]
+    ring = [(9.5 * math.cos(a), 9.5 * math.sin(a), 0.3, 3.0) for a in np.linspace(-2.8, 0.4, 8)]
     _place(scene, *ring)
     rng = np.random.default_rng(3)
     m, d = scene.model, scene.data

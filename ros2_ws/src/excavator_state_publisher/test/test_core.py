@@ -38,8 +38,9 @@ def test_the_tree_is_the_graphs_chain(tree):
     assert tree.root == 'base_link'
     assert set(tree.moving_joints) == set(JOINT_NAMES)
     assert [j.name for j in tree.chain('bucket')] == list(JOINT_NAMES)
-    assert {t.child for t in tree.static()} == {'laser_upper', 'laser_lower', 'bucket_tip',
-                                                'stereo_left_optical', 'stereo_right_optical'}
+    assert {t.child for t in tree.static()} == {'laser_upper', 'laser_lower', 'laser_low',
+                                                'bucket_tip', 'stereo_left_optical',
+                                                'stereo_right_optical'}
 
 
 def test_transforms_from_joint_angles_equal_the_kinematics_fk(kin, tree):
@@ -85,7 +86,7 @@ def test_pose_of_follows_the_chain(kin, tree):
 def test_static_frames_are_the_mjcf_mounts(tree):
     model = load_model()
     static = {t.child: t for t in tree.static()}
-    for name in ('laser_upper', 'laser_lower'):
+    for name in ('laser_upper', 'laser_lower', 'laser_low'):
         site = model.site(name)
         assert static[name].parent == 'turret'
         np.testing.assert_allclose(static[name].translation, site.pos, atol=TOL)

@@ -41,7 +41,7 @@ from . import sequence as seq
 # what is compared; its `state` string is for people).
 CONTROL_STATES = {getattr(ControlStatus, name.upper()): name for name in (
     'idle', 'holding', 'executing', 'done', 'rejected', 'teleop', 'watchdog', 'estop',
-    'stopped')}
+    'stopped', 'protective')}
 TERMINAL = (GoalStatus.STATUS_SUCCEEDED, GoalStatus.STATUS_ABORTED, GoalStatus.STATUS_CANCELED)
 
 

@@ -86,6 +86,8 @@ class TaskConfig:
     goal_moved: float = 0.3          # [m] the perceived truck this far from where it was when
     # the load was planned stops the load, which is planned again once the goal is steady
     goal_steady: float = 0.03        # [m] ... steady: two goals in a row this close
+    stop_settle: float = 0.5         # [s] after the stop, before goal_settle begins (the arm
+    # comes to rest within about 0.85 s of a stop from full swing speed)
 
 
 @dataclass
@@ -557,7 +559,9 @@ class LoadSequence:
             # The truck moved: wait for its new goal to be steady, then load there.
             self._following = True
             self._used = None
-            self._asked = self._stop_time
+            # The arm comes to rest within about 0.85 s of the stop (docs/SAFETY.md): the goal
+            # used is stamped stop_settle + goal_settle after it, and the plan starts from rest.
+            self._asked = self._stop_time + self.config.stop_settle
             self._step = 'goal'
             self._deadline = self._stop_time + self.config.goal_timeout
             self._enter(LOAD, f'{self._why}; the arm stopped ({self._stop_answer}); waiting '

@@ -495,7 +495,7 @@ def test_a_truck_that_moves_during_the_load_stops_it_then_it_loads_where_the_tru
     assert 'waiting for a steady dump goal' in w.run.feedback.text
     n = len(w.requests)
     # Goals while the truck still moves are not used; two steady ones in a row are.
-    w.advance(0.6)
+    w.advance(CFG.stop_settle + 0.6)   # the arm at rest, then goal_settle
     w.take(w.run.load_goal(w.t - 0.05, 'left', [moved[0] - 0.2] + moved[1:], w.t))
     w.advance(0.05)
     w.take(w.run.load_goal(w.t - 0.05, 'left', moved, w.t))
