@@ -488,17 +488,19 @@ class EstimatorNode(Node):
             self.tracker.count('lasers', 'count', took)
             truck = fused
         beam_angle = max(abs(msg.angle_increment) for _, msg, _ in scans)
-        self._obstacle_step(t, points, np.array([b.origin for b in beams]), truck, beam_angle)
+        self._obstacle_step(t, points, np.array([b.origin for b in beams]), truck, beam_angle,
+                            [(b.origin, b.dirs, b.ranges) for b in beams])
 
     def _obstacle_step(self, t: float, points: np.ndarray, origins: np.ndarray,
-                       truck: Optional[Estimate], beam_angle: float) -> None:
+                       truck: Optional[Estimate], beam_angle: float, scans=None) -> None:
         """Obstacles from this cycle's laser points; publish perception/obstacles."""
         start = time.monotonic()
         pose = None if truck is None else (truck.x, truck.y, truck.yaw)
         try:
             with self._obstacle_lock:
                 found = self.obstacles.update(t, points, origins, pose, self._stereo_cloud,
-                                              beam_angle if beam_angle > 0.0 else None)
+                                              beam_angle if beam_angle > 0.0 else None,
+                                              scans)
         except Exception as exc:  # noqa: BLE001 - the truck's estimate is out; say what failed
             self.warn('obstacles', f'no obstacles at t = {t:.3f} s: {type(exc).__name__}: '
                       f'{exc}')

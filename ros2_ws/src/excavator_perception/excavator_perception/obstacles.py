@@ -47,9 +47,13 @@ Pipeline, once per laser cycle (`ObstacleTracker.update`):
    pole is short (seen in the simulator: an 8 m pole behind the boom in the right camera
    gave points up to 1.5 m only). A track keeps the largest height measured. A track never
    measured has `assumed_height` (tall, 10 m by default: nothing plans to lift over an
-   obstacle whose top nobody saw), and height_measured false. What this cannot tell: a top
-   without texture against the sky gives no points, so a pole whose upper part is uniform
-   and the sky behind it would be measured too short.
+   obstacle whose top nobody saw), and height_measured false; unless a laser plane higher
+   than every echo on it passed over it (its beams aimed at the middle of it went on past
+   its far side, `passes_over`): then its top is below that plane, and the plane's height is
+   published (height_measured still false: a bound, not a measurement). A low object (1 to
+   2 m) seen by the 1.1 m laser under the 1.9 m and 2.4 m planes is 1.9 m high at most.
+   What this cannot tell: a top without texture against the sky gives no points, so a pole
+   whose upper part is uniform and the sky behind it would be measured too short.
 
 The reported cylinder's radius is grown by `radius_margin`; its centre and velocity are the
 filter's at the scans' stamp (predicted, for a track unseen in this cycle).
@@ -138,6 +142,7 @@ class Detection:
     radius: float                     # [m] as fitted (no margin)
     points: int                       # laser points it was fitted to
     circle_fit: bool                  # True: the circle fit; False: the width's fallback
+    top_seen: float = 0.0             # [m] the highest laser echo on it (a laser plane's height)
 
 
 @dataclass
@@ -195,6 +200,8 @@ class Track:
     first_seen: float = 0.0           # [s]
     last_seen: float = 0.0            # [s]
     height: Optional[float] = None    # [m] largest measured top; None: never measured
+    top_seen: float = 0.0             # [m] the highest laser plane that hit it
+    below: Optional[float] = None     # [m] a laser plane that passed over it: its top is lower
     stereo_t: Optional[float] = None  # [s] stamp of the last stereo cloud looked at
 
 
@@ -367,6 +374,7 @@ def detect(points: np.ndarray, eyes: np.ndarray, truck: Optional[Tuple[float, fl
     the lasers' positions `eyes` (K, 3) [m], the truck's (x, y, yaw) or None."""
     keep = obstacle_mask(points, truck, footprint, cfg)
     xy = points[keep, :2]
+    zs = points[keep, 2]
     eyes_xy = eyes[:, :2]
     out: List[Detection] = []
     for idx in clusters(xy, cfg.cluster_gap, cfg.min_points):
@@ -379,8 +387,29 @@ def detect(points: np.ndarray, eyes: np.ndarray, truck: Optional[Tuple[float, fl
             if len(p) < min(cfg.min_points, 2):
                 continue
             eye = eyes_xy[np.argmin(np.linalg.norm(eyes_xy - p.mean(axis=0), axis=1))]
-            out.append(fit_cylinder(p, eye, cfg, beam_angle))
+            det = fit_cylinder(p, eye, cfg, beam_angle)
+            det.top_seen = float(np.max(zs[idx][part]))
+            out.append(det)
     return out
+
+
+def passes_over(scan: Tuple[np.ndarray, np.ndarray, np.ndarray], x: float, y: float,
+                radius: float, min_beams: int = 2) -> bool:
+    """Did this laser's plane pass over a cylinder at (x, y) of radius [m]? scan: the laser's
+    origin (3,), unit beam directions (N, 3) and ranges (N,) [m] (inf: no echo). True when at
+    least min_beams of its beams aim at the middle of the cylinder (within 0.7 of its angular
+    half-width) and every one of them went on past it (no echo short of its far side)."""
+    origin, dirs, ranges = scan
+    dx, dy = x - origin[0], y - origin[1]
+    dist = math.hypot(dx, dy)
+    if dist <= radius:
+        return False
+    half = math.asin(min(1.0, 0.7 * radius / dist))
+    ang = np.arctan2(dirs[:, 1], dirs[:, 0])
+    off = np.abs((ang - math.atan2(dy, dx) + math.pi) % (2.0 * math.pi) - math.pi)
+    aimed = off <= half
+    return int(np.count_nonzero(aimed)) >= min_beams and \
+        bool(np.all(ranges[aimed] > dist + radius))
 
 
 def project(camera: CameraView,
@@ -493,13 +522,18 @@ class ObstacleTracker:
     # --- one cycle ---------------------------------------------------------------------------
     def update(self, t: float, points: np.ndarray, eyes: Sequence[Sequence[float]],
                truck=None, stereo: Optional[StereoCloud] = None,
-               beam_angle: Optional[float] = None) -> List[Obstacle]:
+               beam_angle: Optional[float] = None,
+               scans: Optional[Sequence[Tuple[np.ndarray, np.ndarray, np.ndarray]]] = None
+               ) -> List[Obstacle]:
         """Take one laser cycle and return the obstacles to report at `t`.
 
         t: [s] sim time of the scans. points: (N, 3) [m] laser echoes in base_link after the
         machine's self filter. eyes: the lasers' positions (K, 3) [m] (K >= 1). truck: the
         perceived truck's (x [m], y [m], yaw [rad]) in base_link, or None. stereo: the newest
         stereo cloud, or None. beam_angle: [rad] the scans' angular step (None: the config's).
+        scans: each laser's (origin (3,), beam directions (N, 3), ranges (N,) [m], inf: no
+        echo), or None: a laser plane higher than every echo on a track that passes over it
+        bounds its top (passes_over), so that a low object is not taken as tall.
         """
         t = float(t)
         if not math.isfinite(t):
@@ -543,6 +577,9 @@ class ObstacleTracker:
             self._correct(tr, d.x, d.y)
             tr.hits += 1
             tr.last_seen = t
+            tr.top_seen = max(tr.top_seen, d.top_seen)
+            if tr.below is not None and tr.top_seen >= tr.below - 1e-6:
+                tr.below = None          # a plane it was under has hit it since
             w = max(1.0 / tr.hits, cfg.radius_smoothing)
             tr.radius = (1.0 - w) * tr.radius + w * d.radius
         self.tracks = [tr for tr in self.tracks if t - tr.last_seen <= cfg.timeout]
@@ -551,6 +588,13 @@ class ObstacleTracker:
                 self.tracks.append(self._new_track(d, t))
         if stereo is not None and 0.0 <= t - stereo.t <= cfg.stereo_max_age:
             self._heights(stereo, pose)
+        for scan in scans or ():
+            z = float(scan[0][2])
+            for tr in self.tracks:
+                if tr.last_seen == t and z > tr.top_seen + 0.1 and \
+                        (tr.below is None or z < tr.below) and \
+                        passes_over(scan, tr.state[0], tr.state[1], tr.radius):
+                    tr.below = z
         return self.reported()
 
     def reported(self) -> List[Obstacle]:
@@ -561,9 +605,10 @@ class ObstacleTracker:
             if tr.hits < cfg.min_hits:
                 continue
             measured = tr.height is not None
+            height = tr.height if measured else (tr.below if tr.below is not None
+                                                 else cfg.assumed_height)
             out.append(Obstacle(tr.id, float(tr.state[0]), float(tr.state[1]),
-                                tr.radius + cfg.radius_margin,
-                                tr.height if measured else cfg.assumed_height, measured,
+                                tr.radius + cfg.radius_margin, height, measured,
                                 float(tr.state[2]), float(tr.state[3]), tr.hits,
                                 tr.last_seen))
         return out

@@ -12,7 +12,8 @@ from excavator_bags.bagio import open_bag
 from excavator_perception.laser import Beams, scan_beams
 from excavator_perception.machine import JointHistory, joints_from_state
 from excavator_perception.obstacles import CameraView, cast_scan, detect, ObstacleConfig
-from excavator_perception.obstacles import ObstacleTracker, project, StereoCloud, top_in_view
+from excavator_perception.obstacles import ObstacleTracker, passes_over, project, StereoCloud
+from excavator_perception.obstacles import top_in_view
 from excavator_perception.truck import laser_config, TruckFitter
 from excavator_perception.truck_model import TruckModel
 import numpy as np
@@ -434,3 +435,42 @@ def test_recorded_scans_against_the_simulators_truth(machine, truck_model):
     assert max(radius) <= 0.03
     assert max(speed_err) <= 0.3
     assert max(latency) <= 0.15  # min_hits 3 at 20 Hz: two cycles after the first sighting
+
+
+def test_a_low_object_under_a_laser_plane_is_bounded_by_it_a_tall_one_is_not():
+    """The 1.1 m laser sees both; the planes at 1.9 and 2.4 m pass over the 1.5 m box (its top
+    is below 1.9 m) and hit the 4 m pole (its top unknown: assumed tall)."""
+    eyes = [(1.45, 1.25, 2.4), (1.45, -1.25, 1.9), (1.45, 0.0, 1.1)]
+    things = [(5.0, 3.0, 0.5, 1.5), (5.0, -3.0, 0.3, 4.0)]
+    tracker = ObstacleTracker(ObstacleConfig())
+    found = []
+    for k in range(6):
+        scans = [cast_scan(e, things, beams=True, rng=np.random.default_rng(k)) for e in eyes]
+        points = np.concatenate([b.points for b in scans])
+        found = tracker.update(0.05 * k, points, np.array(eyes), None,
+                               scans=[(b.origin, b.dirs, b.ranges) for b in scans])
+    by_y = sorted(found, key=lambda o: o.y)
+    assert len(by_y) == 2
+    pole, box = by_y
+    assert not box.height_measured and box.height == pytest.approx(1.9)
+    assert not pole.height_measured and pole.height == ObstacleConfig().assumed_height
+    # Without the beams, nothing bounds it: assumed tall.
+    tracker = ObstacleTracker(ObstacleConfig())
+    for k in range(6):
+        scans = [cast_scan(e, things, beams=True, rng=np.random.default_rng(k)) for e in eyes]
+        found = tracker.update(0.05 * k, np.concatenate([b.points for b in scans]),
+                               np.array(eyes), None)
+    assert all(o.height == ObstacleConfig().assumed_height for o in found)
+
+
+def test_passes_over_needs_beams_aimed_at_it_that_went_past():
+    origin = np.array([0.0, 0.0, 1.9])
+    a = np.radians(np.arange(-10.0, 10.01, 0.25))
+    dirs = np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)])
+    far = np.full(len(a), np.inf)
+    assert passes_over((origin, dirs, far), 5.0, 0.0, 0.5)
+    blocked = far.copy()
+    blocked[np.abs(a) < 0.05] = 4.6        # an echo on it
+    assert not passes_over((origin, dirs, blocked), 5.0, 0.0, 0.5)
+    # Not aimed at it at all: no bound.
+    assert not passes_over((origin, dirs, far), -5.0, 0.0, 0.5)
