@@ -27,7 +27,10 @@ A protective stop (control's `protective`: something entered the field the plan 
 does not end the goal: the motion waits until control says the field is clear (`stopped`), then
 the same motion is planned again from where the arm stands, to the same goal (the planner bends
 it around what it sees, or refuses: then it is asked again every replan_interval), for up to
-protective_timeout [s] of sim time.
+protective_timeout [s] of sim time. A plan refused for something in the way (a person at the
+start, an obstacle the path cannot be bent around) is asked for again the same way, for up to
+obstacle_wait [s]: a person walks on; a pole stays, and the goal then fails with the
+planner's message.
 
 Inputs, each with the sim time `now` [s]: start, tick (the clock), load_goal (perception),
 payload_set and planned (service answers), control (control/status), cancel and stopped (the
@@ -60,6 +63,8 @@ ERROR_NONE, ERROR_INVALID_GOAL, ERROR_BUSY, ERROR_PERCEPTION, ERROR_PLANNING, ER
 EXECUTING, DONE_STATE, PROTECTIVE, STOPPED_STATE = 'executing', 'done', 'protective', 'stopped'
 SIDES = ('left', 'right')
 FOLLOW = -1   # after the stop: the truck moved, load to where it is now
+# plan_load's refusals for something in the way (avoid.py) say this: asked again a while.
+OBSTACLE_REFUSAL = ' m from '
 
 
 @dataclass
@@ -83,6 +88,8 @@ class TaskConfig:
     protective_timeout: float = 60.0  # [s] a motion stopped by the protective field may wait
     # this long for the field to clear and a plan around what is there
     replan_interval: float = 1.0     # [s] between plan_load calls while none clears
+    obstacle_wait: float = 10.0      # [s] a plan refused for an obstacle in the way is asked
+    # for again (every replan_interval) this long before the goal fails (0: at once)
     goal_moved: float = 0.3          # [m] the perceived truck this far from where it was when
     # the load was planned stops the load, which is planned again once the goal is steady
     goal_steady: float = 0.03        # [m] ... steady: two goals in a row this close
@@ -224,6 +231,8 @@ class LoadSequence:
         self._protected_until = math.inf  # [s] a protective stop's wait ends (fails) then
         self._retry_at = math.inf     # [s] the next plan_load after a refusal while protected
         self.protective_stops = 0     # how many this goal had
+        self._waiting = ''            # what the wait in 'protected' is for (a sentence)
+        self._refusal = ''            # plan_load's last refusal
         self.truck_moves = 0          # loads stopped because the truck moved
         self._following = False       # the load is planned again after the truck moved
         self._previous_goal = None    # the goal before the newest (steadiness)
@@ -271,6 +280,7 @@ class LoadSequence:
     def _next_pass(self, now: float) -> None:
         fb = self.feedback
         fb.pass_number += 1
+        self._home = None
         self._asked = now
         self._used = None
         self._step = 'goal'
@@ -308,11 +318,11 @@ class LoadSequence:
             self._fail(ERROR_PLANNING, 'control did not answer the payload_kg change within '
                        f'{cfg.service_timeout:g} s of sim time')
         elif self._step == 'protected' or math.isfinite(self._protected_until):
-            # Stopped already (the protective stop): nothing to stop.
+            # Stopped already (the protective stop), or never started: nothing to stop.
             label = 'load' if self.feedback.phase == LOAD else 'return'
-            self._fail(ERROR_CONTROL, f'the {label} was stopped by the protective field and '
-                       f'could not go on within {cfg.protective_timeout:g} s of sim time: '
-                       f'{self._status["message"] if self._status else ""}')
+            last = self._refusal or (self._status['message'] if self._status else '')
+            self._fail(ERROR_CONTROL if 'protective' in self._waiting else ERROR_PLANNING,
+                       f'the {label}: {self._waiting}: {last}')
         else:  # a motion: stop the arm, then fail
             label = 'load' if self.feedback.phase == LOAD else 'return'
             self._why = (f'the {label} motion was not done within {cfg.motion_timeout:g} s of '
@@ -416,6 +426,14 @@ class LoadSequence:
         if self._step != 'plan':
             return self._out
         label = 'load' if self.feedback.phase == LOAD else 'return'
+        if not ok and OBSTACLE_REFUSAL in message and not math.isfinite(self._protected_until) \
+                and self.config.obstacle_wait > 0.0:
+            # Refused for what stands in the way (a person may walk on): wait and ask again.
+            self._protected_until = now + self.config.obstacle_wait
+            self._deadline = self._protected_until
+            self._waiting = f'plan_load ({label}) refused it for {self.config.obstacle_wait:g} s'
+        if not ok:
+            self._refusal = message
         resumed = math.isfinite(self._protected_until)
         if not ok and resumed and now < self._protected_until:
             # After a protective stop the way may still be blocked: ask again in a while.
@@ -429,8 +447,9 @@ class LoadSequence:
         if resumed:
             self._protected_until = self._retry_at = math.inf
             self._deadline = now + self.config.motion_timeout
-        following, self._following = self._following, False
-        if label == 'load' and not resumed and not following:
+            self._refusal = self._waiting = ''
+        self._following = False
+        if label == 'load' and self._home is None:   # the pass's first load plan
             self.result.primitive = primitive
             self.result.goal = [float(v) for v in goal]
             self._home = [float(v) for v in start]
@@ -475,6 +494,8 @@ class LoadSequence:
         if st['state'] == PROTECTIVE:
             self.protective_stops += 1
             self._step = 'protected'
+            self._waiting = ('it was stopped by the protective field and could not go on within '
+                             f'{self.config.protective_timeout:g} s of sim time')
             self._protected_until = now + self.config.protective_timeout
             self._deadline = self._protected_until
             self._say(f'{label} stopped by the protective field ({st["message"]}); waiting for '

@@ -514,3 +514,35 @@ def test_a_truck_that_moves_during_the_load_stops_it_then_it_loads_where_the_tru
     w.planned()
     w.motion()
     assert w.run.finished and w.run.result.success, w.run.result.message
+
+
+def test_a_plan_refused_for_an_obstacle_is_asked_again_a_while():
+    """A person at the start: refused, asked again, planned once it has walked on; a pole that
+    stays: the goal fails after obstacle_wait with the planner's message."""
+    refusal = 'bucket 0.08 m from obstacle 3 at t = 0.04 s of load_left; obstacle 3 is near'
+    for walks_on in (True, False):
+        w = start()
+        w.advance(0.7)
+        w.goal()
+        w.payload()
+        w.stamp = w.t
+        w.take(w.run.planned(False, refusal, 'load_left', GOAL, None, HOME, 0.0, w.t))
+        assert not w.run.finished and 'asking again' in w.run.feedback.text
+        if walks_on:
+            w.advance(CFG.replan_interval + 0.1)
+            w.planned()
+            w.motion()
+            w.advance(CFG.dump_dwell)
+            w.payload()
+            w.planned()
+            w.motion()
+            assert w.run.result.success, w.run.result.message
+            continue
+        while not w.run.finished:
+            w.advance(CFG.replan_interval + 0.1)
+            if not w.run.finished and w.run._plan_pending:
+                w.stamp = w.t
+                w.take(w.run.planned(False, refusal, 'load_left', GOAL, None, HOME, 0.0, w.t))
+        r = w.run.result
+        assert not r.success and r.error_code == seq.ERROR_PLANNING
+        assert 'refused it for 10 s' in r.message and 'obstacle 3' in r.message, r.message
