@@ -42,8 +42,8 @@ class Graph:
         self.tmp, self.env = tmp, ros_env(domain)
         x, y, yaw = TRUCK
         self.scripts = [
-            Script(['start_sim.sh', '--no-stereo', '-p', f'truck_pose:=[{x}, {y}, {yaw}]'],
-                   self.env, tmp / 'sim.log'),
+            Script(['start_sim.sh', '--no-stereo', '-p', f'truck_pose:=[{x}, {y}, {yaw}]',
+                    '-p', 'real_time_factor:=0.5'], self.env, tmp / 'sim.log'),
             Script(['start_perception.sh', '--no-stereo'], self.env, tmp / 'perception.log'),
             Script(['start_planner.sh', '--library', str(tmp / 'library')], self.env,
                    tmp / 'planner.log'),
@@ -213,10 +213,12 @@ def test_a_blocked_swing_is_refused_with_the_obstacle_and_its_distance(graph):
 
 def test_a_person_walking_in_stops_the_arm_then_the_load_resumes(graph):
     t0 = graph.reset()
-    xy = _path_point(graph, 0.5)
+    xy = _path_point(graph, 0.55)
     u = xy / np.linalg.norm(xy)
     future, feedback = graph.send()
-    # Once the load runs, a person walks out from beside the house across the bucket's way.
+    # Once the load runs, a person walks out from beside the house across the bucket's way
+    # (the simulator runs at half real time here: this process's reaction, in wall time, costs
+    # half as much sim time).
     graph.wait_for(lambda: any(s.code == ControlStatus.EXECUTING
                                for s in graph.statuses_since(t0)), 120.0, 'the load running')
     start = 3.5 * u

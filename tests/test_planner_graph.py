@@ -178,6 +178,8 @@ def test_plan_to_the_perceived_goal_chooses_by_side(graph):
     left = [1.5, 5.5, 4.4, 1.2]
     msg = LoadGoal(goal=np.array(left), side='left', bed_height=2.5)
     msg.header.frame_id = 'base_link'
+    msg.truck_pose.position.x, msg.truck_pose.position.y = 1.0, 6.0   # the goal's truck
+    msg.truck_pose.orientation.w = 1.0
     res = _plan_on_goal(listener, pub, msg, 0.0, lambda r: r.success, 'a fresh left goal')
     assert res.primitive == 'load_left'
     assert list(res.goal) == pytest.approx(left)
@@ -193,6 +195,7 @@ def test_plan_to_the_perceived_goal_chooses_by_side(graph):
     # No primitive for the right side yet.
     right = [1.5, -5.5, 4.4, 1.2]
     msg.side, msg.goal = 'right', np.array(right)
+    msg.truck_pose.position.y = -6.0
     res = _plan_on_goal(listener, pub, msg, 0.0, lambda r: r.primitive == 'load_right',
                         'the right goal')
     assert not res.success and 'unknown primitive' in res.message, res.message

@@ -8,8 +8,11 @@ obstacle (an upright cylinder) is predicted along its measured ground velocity: 
 into `pieces` intervals, and in each the machine's poses of that interval (every `step` of the
 plan) are checked against each obstacle grown to cover where it goes during it, plus its speed
 times `reaction_time` (it may turn) (excavator_description.collision: the machine's whole
-geometry, and the bound between poses). Anything closer than the
-margin trips the field; the reason names the obstacle, the machine's part and the time to it.
+geometry, and the bound between poses). A moving obstacle (faster than `still_speed`: a person,
+a vehicle) counts as reaching up to the sky: nothing moving may pass under the suspended bucket,
+which may drop material. A still one counts with its height (the plan may lift over it).
+Anything closer than the margin trips the field; the reason names the obstacle, the machine's
+part and the time to it.
 
 Like nav2_collision_monitor's stop zone, but the zone is the machine's own sweep along its plan,
 not a fixed polygon (ISO 17757 asks an autonomous earth-moving machine to stop for a person in
@@ -21,6 +24,8 @@ from typing import Optional, Sequence, Tuple
 
 from excavator_description.collision import Cylinder, MachineCollision
 import numpy as np
+
+OVERHEAD = 1000.0   # [m] the height a moving obstacle is given: nothing moving under the bucket
 
 
 @dataclass
@@ -120,9 +125,11 @@ class ProtectiveField:
                 if speed < cfg.still_speed:
                     cyls.append(Cylinder(ob.name, ob.x, ob.y, ob.radius, ob.height))
                     continue
+                # Moving (a person, a vehicle): nothing moving may pass under the suspended
+                # bucket, whatever its height: it counts as reaching up to the sky.
                 grown = ob.radius + speed * (cfg.reaction_time + 0.5 * (t1 - t0))
                 cyls.append(Cylinder(ob.name, ob.x + ob.vx * mid, ob.y + ob.vy * mid, grown,
-                                     ob.height))
+                                     OVERHEAD))
             c = self.collision.clearance(Q[sel], cyls, near=cfg.margin + 0.1)
             if c.distance < cfg.margin and (worst is None or c.distance < worst.distance):
                 worst = Trip(c.obstacle, c.body, c.distance, float(times[sel][max(c.index, 0)]))

@@ -80,3 +80,16 @@ def test_bad_configs_are_refused():
         FieldConfig(pieces=0)
     with pytest.raises(ValueError, match='joints_ahead'):
         ProtectiveField().check(np.zeros((3, 4)), np.zeros(2), [])
+
+
+def test_a_person_walking_under_the_bucket_trips_a_box_standing_there_does_not(field):
+    """Nothing moving may pass under the suspended bucket; a still low object may (the plan
+    lifts over it)."""
+    t, Q = swing()
+    sample = sample_of(t, Q)
+    cfg = field.config
+    poses, ahead = poses_ahead(sample, 0.0, cfg.horizon, cfg.step, t[-1])
+    under = bucket_xy(field, sample(0.6))
+    assert field.check(poses, ahead, [Obstacle('box', *under, 0.3, 0.3)]) is None
+    walking = Obstacle('person', *under, 0.3, 0.3, 0.0, 1.0)
+    assert field.check(poses, ahead, [walking]) is not None

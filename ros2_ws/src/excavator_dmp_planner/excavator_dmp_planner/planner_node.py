@@ -35,6 +35,9 @@ from sensor_msgs.msg import JointState
 from .demo_bag import JOINT_NAMES
 from .planner import LoadGoalState, Planner, PlannerConfig, position_rms, TIMINGS
 
+# [m] a truck nearer the swing axis than this would stand on the machine: a hand-made goal.
+TRUCK_MIN_DISTANCE = 3.0
+
 
 def default_library_dir() -> str:
     root = os.environ.get('EXCAVATOR_ROOT')
@@ -169,10 +172,21 @@ class PlannerNode(Node):
         with self._lock:
             o = msg.truck_pose.orientation
             yaw = math.atan2(2.0 * (o.w * o.z + o.x * o.y), 1.0 - 2.0 * (o.y * o.y + o.z * o.z))
+            # A goal without a truck (bed_height 0, or a truck on the machine: a hand-made
+            # goal) gives no truck to keep clear of; said once.
+            x, y = msg.truck_pose.position.x, msg.truck_pose.position.y
+            truck = (x, y, yaw, msg.bed_height)
+            if not msg.bed_height > 0.0 or math.hypot(x, y) < TRUCK_MIN_DISTANCE:
+                truck = None
+                self.ignored.add(f'truck/load_goal without a truck (truck at ({x:.2f}, '
+                                 f'{y:.2f}) m, bed_height {msg.bed_height:.2f} m): the plans '
+                                 'are not checked against a truck')
+                self.get_logger().warning(
+                    f'truck/load_goal without a truck (at ({x:.2f}, {y:.2f}) m, bed_height '
+                    f'{msg.bed_height:.2f} m): plans are not checked against a truck',
+                    throttle_duration_sec=10.0)
             self._goal = LoadGoalState(np.asarray(msg.goal, dtype=float), msg.side,
-                                       stamp_s(msg.header.stamp),
-                                       (msg.truck_pose.position.x, msg.truck_pose.position.y,
-                                        yaw, msg.bed_height))
+                                       stamp_s(msg.header.stamp), truck)
 
     def _on_obstacles(self, msg: Obstacles) -> None:
         n = len(msg.x)
