@@ -3,7 +3,7 @@
 
     python bench/bench_collision.py [--repeat 20]
 
-The path: load_left of the shipped library (library/) from the simulator's start pose to the
+The path: load_left (learned from bags/demo_load_left) from the simulator's start pose to the
 dump goal over the truck of evaluate.sh 8 --seed 20261217's load 4 (the one that touched the
 cab), sampled every 0.04 s of the DMP's time as the planner samples it (about 130 samples), and
 its IK. Timed, interleaved, in this process:
@@ -17,6 +17,7 @@ Both give the least clearance; the table says how far apart they are.
 """
 import argparse
 from pathlib import Path
+import tempfile
 import time
 
 from excavator_description import paths
@@ -48,7 +49,9 @@ def main():
     ap.add_argument('--repeat', type=int, default=20)
     args = ap.parse_args()
     kin = ExcavatorKinematics()
-    planner = Planner(str(ROOT / 'library'), kinematics=kin)
+    planner = Planner(tempfile.mkdtemp(prefix='bench_collision_'), kinematics=kin)
+    learned = planner.learn(str(ROOT / 'bags' / 'demo_load_left'), 'load_left')
+    assert learned.success, learned.message
     dmp = planner.primitives['load_left']
     path, _ = planner._dmp_path(dmp, 'load_left', kin.fk(START), GOAL, dmp.tau, 0.04, 0.5)
     Q = kin.ik_trajectory(path.pos, None, START).q

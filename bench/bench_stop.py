@@ -5,9 +5,9 @@ must cover.
     python bench/bench_stop.py [--stops 5] [--out runs/bench_stop.json]
 
 Starts scripts/start_sim.sh (physics; its bucket starts full, 1600 kg), scripts/start_control.sh
-(payload_kg 1600) and scripts/start_planner.sh with the shipped library. For each stop: resets
-the sim, plans and executes a full load (load_left, the optimal timing, to the default truck's
-goal), and calls /control/stop (the same stop as a protective stop: supervisor._rest_step, then
+(payload_kg 1600) and scripts/start_planner.sh (load_left learned from bags/demo_load_left).
+For each stop: resets the sim, plans and executes a full load (load_left, the optimal timing,
+to the default truck's goal), and calls /control/stop (the same stop as a protective stop: supervisor._rest_step, then
 the brakes) when the swing rate first passes a share of the plan's peak swing rate (0.5, 0.7,
 0.9, 0.97 and its peak itself). From /joint_states in sim time: the time from the stop call to
 rest (every joint under 0.01 rad/s) and until no more commands (the brakes), the swing angle
@@ -21,13 +21,14 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
 from excavator_common.spin import background_node
 from excavator_common.timeutil import stamp_s
 from excavator_description.collision import MachineCollision
-from excavator_interfaces.srv import PlanLoad
+from excavator_interfaces.srv import LearnFromBag, PlanLoad
 import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -138,14 +139,20 @@ def main():
     ap.add_argument('--out', default=str(ROOT / 'runs' / 'bench_stop.json'))
     args = ap.parse_args()
     env = dict(os.environ)
+    library = tempfile.mkdtemp(prefix='bench_stop_')
     procs = [subprocess.Popen(['bash', str(ROOT / 'scripts' / s)] + a, env=env,
                               start_new_session=True, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL)
              for s, a in (('start_sim.sh', []), ('start_control.sh', []),
-                          ('start_planner.sh', ['--library', str(ROOT / 'library')]))]
+                          ('start_planner.sh', ['--library', library]))]
     rows = []
     try:
         with background_node('bench_stop') as node:
+            learn = node.create_client(LearnFromBag, '/dmp_planner/learn_from_bag')
+            assert learn.wait_for_service(timeout_sec=60.0), 'the planner did not start'
+            res = learn.call(LearnFromBag.Request(
+                bag_path=str(ROOT / 'bags' / 'demo_load_left'), name='load_left'), 60.0)
+            assert res.success, res.message
             watch = Watch(node)
             mc = MachineCollision()
             for i in range(args.stops):

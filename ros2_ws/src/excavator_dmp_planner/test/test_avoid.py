@@ -1,6 +1,6 @@
-"""Keeping plans clear: the bend's profile, and plan_load's checks with the shipped library
-against the truck of a load that hit its cab (evaluate.sh 8 --seed 20261217, load 4), poles and
-a blocked swing."""
+"""Keeping plans clear: the bend's profile, and plan_load's checks (with primitives learned from
+the shipped demonstrations) against the truck of a load that hit its cab (evaluate.sh 8 --seed
+20261217, load 4), poles and a blocked swing."""
 import math
 from pathlib import Path
 
@@ -11,7 +11,7 @@ from excavator_dmp_planner.planner import LoadGoalState, Planner
 import numpy as np
 import pytest
 
-LIBRARY = Path(__file__).resolve().parents[4] / 'library'
+BAGS = Path(__file__).resolve().parents[4] / 'bags'
 # The load that touched the truck's cab on its way back (issue 13).
 TRUCK = (1.7262932466508218, 5.070004272870537, -0.1758868748458169, 2.5)
 GOAL = np.array([1.597718146346803, 4.698906102490303, 4.758440889997706, 0.6])
@@ -52,10 +52,14 @@ def test_bend_rates_are_the_derivatives_of_its_positions(kind):
 
 
 @pytest.fixture(scope='module')
-def planner(kin):
-    if not (LIBRARY / 'return_left.json').is_file():
-        pytest.fail(f'the shipped library is missing from {LIBRARY}')
-    return Planner(str(LIBRARY), kinematics=kin)
+def planner(kin, tmp_path_factory):
+    """load_left and return_left learned from the shipped demonstrations, as run_demo.sh
+    learns them."""
+    p = Planner(str(tmp_path_factory.mktemp('library')), kinematics=kin)
+    for name in ('load_left', 'return_left'):
+        res = p.learn(str(BAGS / f'demo_{name}'), name)
+        assert res.success, res.message
+    return p
 
 
 @pytest.fixture(scope='module')
