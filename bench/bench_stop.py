@@ -7,11 +7,12 @@ must cover.
 Starts scripts/start_sim.sh (physics; its bucket starts full, 1600 kg), scripts/start_control.sh
 (payload_kg 1600) and scripts/start_planner.sh (load_left learned from bags/demo_load_left).
 For each stop: resets the sim, plans and executes a full load (load_left, the optimal timing,
-to the default truck's goal), and calls /control/stop (the same stop as a protective stop: supervisor._rest_step, then
-the brakes) when the swing rate first passes a share of the plan's peak swing rate (0.5, 0.7,
-0.9, 0.97 and its peak itself). From /joint_states in sim time: the time from the stop call to
-rest (every joint under 0.01 rad/s) and until no more commands (the brakes), the swing angle
-and the distance the bucket's farthest point travelled after the call. All figures in sim time.
+to the default truck's goal), and calls /control/stop (the same stop as a protective stop:
+supervisor._rest_step, then the brakes) when the swing rate first passes a share of the
+plan's peak swing rate (0.5, 0.7, 0.9, 0.97 and its peak itself). From /joint_states: the
+time from the stop call to rest (every joint under 0.01 rad/s) and until no more commands
+(the brakes), the swing angle and the distance the bucket's farthest point travelled after
+the call. All figures in sim time.
 """
 import argparse
 import json
