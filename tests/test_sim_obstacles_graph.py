@@ -112,8 +112,11 @@ def test_placed_obstacles_are_on_the_wire_in_the_scans_the_images_and_the_cleara
     assert answer.message.startswith('placed 2 cylinders') and 'moving at (1.40, 0.00) m/s' \
         in answer.message
     # /sim/obstacles: the ground truth, slot ids, every height known; the walker walks.
-    msgs = [m for m in _wait_after(listener, '/sim/obstacles', t0, 3) if len(m.id) == 2]
-    assert len(msgs) >= 2
+
+    def placed():
+        return [m for m in _after(listener, '/sim/obstacles', t0) if len(m.id) == 2]
+    listener.wait_for(lambda: len(placed()) >= 2, 60.0, 'two /sim/obstacles with both placed')
+    msgs = placed()
     first, last = msgs[0], msgs[-1]
     assert first.header.frame_id == 'base_link'
     assert list(first.id) == [0, 1] and list(first.height_measured) == [True, True]
