@@ -118,36 +118,36 @@ def path_clearance(path: Plan, joints: np.ndarray, check: Check, solve: Solve,
                    cfg: AvoidConfig):
     """The least clearance of a path: at its samples, and between them by the bound; where the
     bound is below the clearance but both samples are not, the segment is checked at cfg.refine
-    points inside it and bounded again. Returns (distance, the Clearance of the worst part)."""
+    points inside it and bounded again. Returns (distance, the Clearance of the worst part,
+    the whole path's Clearance with the bound)."""
     full = check(joints, True)
     if full.distance >= cfg.clearance or not math.isfinite(full.distance):
-        return full.distance, full
+        return full.distance, full, full
     at = check(joints, False)
     if at.distance < cfg.clearance:
-        return full.distance, full           # a sample itself is too close
+        return full.distance, full, full     # a sample itself is too close
     seg = np.flatnonzero(full.per_sample[:-1] < cfg.clearance)
     worst = at
     for j in seg:
         inner = hermite_between(path, int(j), cfg.refine)
         q = solve(inner, joints[j])
         if q is None:
-            return -math.inf, full
+            return -math.inf, full, full
         part = check(np.vstack([joints[j], q, joints[j + 1]]), True)
         if part.distance < worst.distance:
             worst = part
-    return worst.distance, worst
+    return worst.distance, worst, full
 
 
 def keep_clear(path: Plan, joints: np.ndarray, check: Check, solve: Solve,
                cfg: AvoidConfig, name: str) -> Verdict:
     """The path as it is if it keeps cfg.clearance, else the first bend that does, else a
     refusal naming the nearest obstacle and its distance."""
-    dist, worst = path_clearance(path, joints, check, solve, cfg)
+    dist, worst, first = path_clearance(path, joints, check, solve, cfg)
     if dist >= cfg.clearance:
         return Verdict(path, joints, dist, worst.obstacle, worst.body, '',
                        'clear' if not math.isfinite(dist) else
                        f'{dist:.2f} m from {worst.obstacle} at the least')
-    first = check(joints, True)
     low = np.flatnonzero(first.per_sample < cfg.clearance)
     t = path.t
     ta, tb = float(t[low[0]]), float(t[min(low[-1] + 1, len(t) - 1)])
@@ -177,7 +177,7 @@ def keep_clear(path: Plan, joints: np.ndarray, check: Check, solve: Solve,
             if q is None:
                 tried.append(f'{label}: out of reach')
                 continue
-            d, w = path_clearance(bent, q, check, solve, cfg)
+            d, w, _ = path_clearance(bent, q, check, solve, cfg)
             if d >= cfg.clearance:
                 return Verdict(bent, q, d, w.obstacle, w.body, label,
                                f'{span}; bent ({label} from t = {ta:.2f} to {tb:.2f} s): '

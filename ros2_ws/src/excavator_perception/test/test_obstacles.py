@@ -385,8 +385,8 @@ def truth_at(truths, t):
              m.vy[i]) for i in range(len(m.id))]
 
 
-@pytest.mark.skipif(not BAG.exists(), reason='bags/obstacle_scans is not there')
 def test_recorded_scans_against_the_simulators_truth(machine, truck_model):
+    assert BAG.exists(), f'the shipped bag {BAG} is missing (tools/make_obstacle_bag.py makes it)'
     cycles, truck, truths, truck_truth, seen = replay(machine, truck_model)
     margin = ObstacleConfig().radius_margin
     # The truck pose the extraction was given came from the lasers (the truth only checks it).
