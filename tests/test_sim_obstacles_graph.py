@@ -68,7 +68,13 @@ def _set(listener, *cylinders):
 
 
 def _after(listener, topic: str, t: float) -> list:
-    return [m for m in listener.get(topic) if stamp_s(m.header.stamp) > t]
+    """Messages of the newest time base stamped after sim time t. A reset restarts sim time at
+    0, and a message stamped before it may still arrive after it: in arrival order, the newest
+    time base starts after the last stamp that went back."""
+    msgs = listener.get(topic)
+    stamps = [stamp_s(m.header.stamp) for m in msgs]
+    start = max([i for i in range(1, len(stamps)) if stamps[i] < stamps[i - 1]], default=0)
+    return [m for m, s in zip(msgs[start:], stamps[start:]) if s > t]
 
 
 def _wait_after(listener, topic: str, t: float, n: int = 1, what: str = '') -> list:
