@@ -132,11 +132,25 @@ class Listener:
         self.messages: Dict[str, list] = {}
 
     def record(self, msg_type, topic: str, qos, keep: Optional[int] = None,
-               raw: bool = False) -> None:
-        """Keep every message of a topic (or the last `keep`); `raw`: the serialized bytes."""
+               raw: bool = False, time_base: bool = False) -> None:
+        """Keep every message of a topic (or the last `keep`); `raw`: the serialized bytes.
+
+        `time_base`: keep only the newest time base. A sim reset starts sim time again at 0,
+        and a message stamped before it can still arrive after a test cleared the topic; when
+        a message is stamped more than 0.5 s earlier than the one before it (header.stamp, or
+        a Clock's clock), what was kept is dropped. (Two publishers' stamps can cross by a
+        little; a reset goes back by the seconds the run had.)
+        """
+        last = [None]
+
         def callback(msg) -> None:
             with self.lock:
                 box = self.messages.setdefault(topic, [])
+                if time_base:
+                    t = stamp_s(msg.clock if hasattr(msg, 'clock') else msg.header.stamp)
+                    if last[0] is not None and t < last[0] - 0.5:
+                        box.clear()
+                    last[0] = t
                 box.append(bytes(msg) if raw else msg)
                 if keep and len(box) > keep:
                     del box[0]

@@ -51,12 +51,12 @@ class Graph:
             Script(['start_task.sh'], self.env, tmp / 'task.log')]
         self.listener = lst = Listener('obstacle_test', domain)
         lst.record(Clock, '/clock', RELIABLE, keep=5000)
-        lst.record(JointState, '/joint_states', RELIABLE, keep=6000)
-        lst.record(ControlStatus, '/control/status', LATCHED, keep=3000)
-        lst.record(Clearance, '/sim/clearance', RELIABLE, keep=5000)
-        lst.record(Obstacles, '/perception/obstacles', RELIABLE, keep=50)
-        lst.record(LoadGoal, '/truck/load_goal', LATCHED, keep=20)
-        lst.record(PayloadStatus, '/sim/payload', RELIABLE, keep=50)
+        lst.record(JointState, '/joint_states', RELIABLE, keep=6000, time_base=True)
+        lst.record(ControlStatus, '/control/status', LATCHED, keep=3000, time_base=True)
+        lst.record(Clearance, '/sim/clearance', RELIABLE, keep=5000, time_base=True)
+        lst.record(Obstacles, '/perception/obstacles', RELIABLE, keep=50, time_base=True)
+        lst.record(LoadGoal, '/truck/load_goal', LATCHED, keep=20, time_base=True)
+        lst.record(PayloadStatus, '/sim/payload', RELIABLE, keep=50, time_base=True)
         lst.record(LoadTruck.Impl.FeedbackMessage, FEEDBACK_TOPIC, RELIABLE, keep=3000)
         self.action = ActionClient(lst.node, LoadTruck, '/excavator/load_truck')
 

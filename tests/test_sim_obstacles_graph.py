@@ -43,12 +43,12 @@ def sim(tmp_path_factory):
     script = Script(['start_sim.sh', '-p', f'truck_pose:=[{TRUCK[0]}, {TRUCK[1]}, {TRUCK[2]}]'],
                     env, log)
     listener = Listener('sim_obstacles_test', domain)
-    listener.record(Clock, '/clock', RELIABLE, keep=200)
+    listener.record(Clock, '/clock', RELIABLE, keep=200, time_base=True)
     listener.record(JointState, '/joint_states', RELIABLE, keep=200)
     listener.record(LaserScan, '/scan/upper', SENSOR_DEEP, keep=100)
-    listener.record(Obstacles, '/sim/obstacles', RELIABLE, keep=200)
-    listener.record(Clearance, '/sim/clearance', RELIABLE, keep=400)
-    listener.record(PoseStamped, '/sim/truck_pose', RELIABLE, keep=400)
+    listener.record(Obstacles, '/sim/obstacles', RELIABLE, keep=200, time_base=True)
+    listener.record(Clearance, '/sim/clearance', RELIABLE, keep=400, time_base=True)
+    listener.record(PoseStamped, '/sim/truck_pose', RELIABLE, keep=400, time_base=True)
     try:
         listener.wait_for(lambda: listener.get('/sim/obstacles') and listener.get('/scan/upper'),
                           90.0, 'the simulator (is it starting?)\n' + script.output()[-3000:])
@@ -68,13 +68,7 @@ def _set(listener, *cylinders):
 
 
 def _after(listener, topic: str, t: float) -> list:
-    """Messages of the newest time base stamped after sim time t. A reset restarts sim time at
-    0, and a message stamped before it may still arrive after it: in arrival order, the newest
-    time base starts after the last stamp that went back."""
-    msgs = listener.get(topic)
-    stamps = [stamp_s(m.header.stamp) for m in msgs]
-    start = max([i for i in range(1, len(stamps)) if stamps[i] < stamps[i - 1]], default=0)
-    return [m for m, s in zip(msgs[start:], stamps[start:]) if s > t]
+    return [m for m in listener.get(topic) if stamp_s(m.header.stamp) > t]
 
 
 def _wait_after(listener, topic: str, t: float, n: int = 1, what: str = '') -> list:
