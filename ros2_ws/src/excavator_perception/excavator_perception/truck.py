@@ -41,6 +41,7 @@ import numpy as np
 import open3d as o3d
 
 from .laser import Beams
+from .obstacles import circle_fit
 from .truck_model import TruckModel
 
 reg = o3d.pipelines.registration
@@ -103,6 +104,10 @@ class FitConfig:
     cov_floor: Tuple[float, float, float] = (1e-6, 1e-6, 1e-7)  # [m^2, m^2, rad^2]
     ransac_distance: float = 0.04     # [m] RANSAC plane inlier distance
     ransac_iterations: int = 300
+    round_radius: float = 1.0         # [m] a cluster that a circle of at most this radius fits
+    round_rmse: float = 0.02          # [m] ... within this RMS is round: a pole, a person, a low
+    # object beside the truck (the truck's faces are flat). When the truck's fit fails, it is
+    # tried again without the round clusters (0: never)
     seed: int = 7
 
 
@@ -119,6 +124,7 @@ def stereo_config(**kw) -> FitConfig:
                      prescore_distance=0.25, max_height=3.0, extent_percentile=2.0,
                      refine_best=2,
                      sigma_floor=0.03, corr_length=0.4, ransac_distance=0.06, cluster_eps=0.35,
+                     round_rmse=0.06,
                      cluster_min_points=3, cluster_cell=0.15, max_position_std=0.3,
                      max_yaw_std=math.radians(5.0), cov_floor=(6e-4, 6e-4, 3e-5))
     return replace(base, **kw)
@@ -222,12 +228,24 @@ class TruckFitter:
         self.coarse_runs = 0
 
     # --- segmentation -----------------------------------------------------------------------
-    def candidate_groups(self, points: np.ndarray) -> List[np.ndarray]:
-        """Groups of clusters that could together be one truck, largest first."""
+    def round(self, xy: np.ndarray) -> bool:
+        """True when a circle of at most round_radius fits the points (N, 2) within round_rmse:
+        an upright cylinder's arc (a pole, a person), not a face of the truck."""
+        if self.cfg.round_radius <= 0.0 or len(xy) < 5:
+            return False
+        fit = circle_fit(xy)
+        return fit is not None and fit[1] <= self.cfg.round_radius and \
+            fit[2] <= self.cfg.round_rmse
+
+    def candidate_groups(self, points: np.ndarray,
+                         without_round: bool = False) -> List[np.ndarray]:
+        """Groups of clusters that could together be one truck, largest first; `without_round`:
+        leave out the round clusters (see round())."""
         cfg = self.cfg
         found = [c for c in clusters(points, cfg.cluster_eps, cfg.cluster_min_points,
                                      cfg.cluster_cell)
-                 if _extent(points[c]) <= self.diagonal + 0.5]
+                 if _extent(points[c]) <= self.diagonal + 0.5
+                 and not (without_round and self.round(points[c, :2]))]
         groups: List[np.ndarray] = []
         used = [False] * len(found)
         for i, c in enumerate(found):
@@ -494,6 +512,33 @@ class TruckFitter:
         groups = self.candidate_groups(pts)
         if not groups:
             return None, "no cluster of points of a truck's size"
+        best, tried, why = self._fit_groups(pts, groups, eyes, beams, prior)
+        if best is None:
+            # A pole or a person beside the truck joins its cluster and spoils the fit: again
+            # without the round clusters.
+            fewer = self.candidate_groups(pts, without_round=True)
+            if fewer and sum(map(len, fewer)) < sum(map(len, groups)):
+                best, more, why2 = self._fit_groups(pts, fewer, eyes, beams, prior)
+                tried += more
+                if best is None:
+                    why = f'{why}; without the round clusters: {why2}'
+        if best is None:
+            return None, f'fit rejected after {tried} ICP runs: {why}'
+        ev, n_pts, from_prior = best
+        x, y, yaw, z = ground_pose(ev['T'])
+        z_var = 0.02 ** 2 if cfg.point_to_plane else 0.05 ** 2
+        est = Estimate(x, y, wrap(yaw), z, ev['cov'], z_var, stamp, self.source, ev['fitness'],
+                       ev['rmse'], ev['inliers'], n_pts, ev['violations'], ev['expected'],
+                       tried, from_prior)
+        return est, 'ok'
+
+    def _fit_groups(self, pts: np.ndarray, groups: List[np.ndarray],
+                    eyes: Sequence[Tuple[np.ndarray, float]],
+                    beams: Optional[Sequence[FreeSpace]],
+                    prior: Optional[Estimate]) -> Tuple[Optional[tuple], int, str]:
+        """The best fit of the two largest groups: ((evaluation, points, from the prior) or
+        None, ICP runs, why the last one failed)."""
+        cfg = self.cfg
         eye = np.mean([e for e, _ in eyes], axis=0)
         best, tried, why = None, 0, 'no hypothesis converged'
         for group in groups[:2]:
@@ -546,15 +591,7 @@ class TruckFitter:
                     continue
                 best = (passed[0][1], len(gp), passed[0][2])
                 break
-        if best is None:
-            return None, f'fit rejected after {tried} ICP runs: {why}'
-        ev, n_pts, from_prior = best
-        x, y, yaw, z = ground_pose(ev['T'])
-        z_var = 0.02 ** 2 if cfg.point_to_plane else 0.05 ** 2
-        est = Estimate(x, y, wrap(yaw), z, ev['cov'], z_var, stamp, self.source, ev['fitness'],
-                       ev['rmse'], ev['inliers'], n_pts, ev['violations'], ev['expected'],
-                       tried, from_prior)
-        return est, 'ok'
+        return best, tried, why
 
     def _ranked(self, points: np.ndarray, eye: np.ndarray,
                 eyes: Sequence[Tuple[np.ndarray, float]],

@@ -37,14 +37,14 @@ def stereo_fitter(truck_model):
 
 
 class Lasers:
-    """The simulator's two lasers on a scene, turned into Beams as the node does."""
+    """The simulator's three lasers on a scene, turned into Beams as the node does."""
 
     def __init__(self, scene: Scene, machine: MachineModel, noise: float = 0.01):
         self.scene = scene
         self.machine = machine
         self.cfg = LaserConfig(noise_std=noise)
         self.lasers = {n: PlanarLaser(scene.model, f'laser_{n}', self.cfg, seed=i)
-                       for i, n in enumerate(('upper', 'lower'))}
+                       for i, n in enumerate(('upper', 'lower', 'low'))}
 
     def scan(self, truck, joints=None, drop=None):
         """Beams, eyes and points for a truck pose (x, y, yaw); `drop(points) -> mask` hides

@@ -1,7 +1,7 @@
 """The truck model from scene.xml and the laser fit on the simulator's own scans."""
 import math
 
-from excavator_perception.truck import Estimate, fuse, pose_matrix
+from excavator_perception.truck import clusters, crop_mask, Estimate, fuse, pose_matrix
 import numpy as np
 import pytest
 
@@ -95,11 +95,13 @@ def test_a_partly_hidden_truck_is_found_with_a_larger_covariance(lasers, laser_f
 
 
 def test_too_little_of_the_truck_gives_no_estimate(lasers, laser_fitter):
-    # Only the tailgate half of the side and the tailgate: a truck crosswise fits as well.
+    # Only the tailgate half of the side and the tailgate: a truck crosswise fits the upper
+    # lasers' points as well (ambiguous), or the beams of the low laser, which sees under the
+    # bed, pass through where the fitted truck would stand.
     beams, eyes, points = lasers.scan((1.0, 6.0, 0.0), drop=lambda p: p[:, 0] > 1.0)
     est, why = laser_fitter.fit(points, eyes, beams)
     assert est is None, est
-    assert 'ambiguous' in why
+    assert 'ambiguous' in why or 'pass through where the truck would stand' in why, why
 
 
 def test_the_fit_drops_the_arm(lasers, laser_fitter, error):
@@ -132,3 +134,43 @@ def test_fusion_weights_by_information_and_refuses_disagreement():
 def test_pose_matrix_is_the_truck_frame():
     T = pose_matrix(1.0, 2.0, math.pi / 2)
     np.testing.assert_allclose(T @ [1.0, 0.0, 0.0, 1.0], [1.0, 3.0, 0.0, 1.0], atol=1e-12)
+
+
+@pytest.mark.parametrize('truck, cylinders', [
+    # From the obstacle evaluation (seed 2026, loads 16 and 21): a pole 0.6 m beside the
+    # truck's side joins its cluster; two low objects beside it, one hiding a part of it.
+    ((0.287, -5.202, -0.1625), [(3.114, -3.389, 0.488, 2.12)]),
+    ((1.710, -6.304, -0.2050), [(2.225, -3.695, 0.686, 1.77), (4.018, -2.666, 0.748, 1.88)])])
+def test_poles_and_objects_beside_the_truck_do_not_spoil_its_fit(
+        scene, lasers, laser_fitter, error, truck, cylinders):
+    scene.set_truck_pose(*truck)
+    cols = [list(c) for c in zip(*cylinders)]
+    scene.set_obstacles(*cols, [0.0] * len(cylinders), [0.0] * len(cylinders))
+    try:
+        beams, eyes, points = lasers.scan(truck)
+        pts = points[crop_mask(points, laser_fitter.cfg)]
+        # The round clusters are the cylinders, and only they.
+        cfg = laser_fitter.cfg
+        found = clusters(pts, cfg.cluster_eps, cfg.cluster_min_points)
+        round_ones = [c for c in found if laser_fitter.round(pts[c, :2])]
+        assert len(round_ones) == len(cylinders)
+        for c in round_ones:
+            centre = pts[c, :2].mean(axis=0)
+            assert min(math.hypot(*(centre - cyl[:2])) for cyl in np.array(cylinders)) < 0.8
+        est, why = laser_fitter.fit(points, eyes, beams)
+        assert est is not None, why
+        assert error(est, truck)[0] < 0.03 and error(est, truck)[1] < math.radians(0.5)
+    finally:
+        scene.set_obstacles([], [], [], [], [], [])
+
+
+@pytest.mark.parametrize('truck', [(1.0, 6.0, 0.0), (5.5, 3.2, 0.0), (2.0, -5.7, -0.13),
+                                   (-1.5, 6.5, 0.4)])
+def test_no_piece_of_the_truck_is_round(lasers, laser_fitter, truck):
+    # Also when the arm hides a part of it: the pieces are flat faces and corners.
+    for joints in (None, [0.5, -0.6, 1.5, 2.2]):
+        _, _, points = lasers.scan(truck, joints=joints)
+        pts = points[crop_mask(points, laser_fitter.cfg)]
+        cfg = laser_fitter.cfg
+        for c in clusters(pts, cfg.cluster_eps, cfg.cluster_min_points):
+            assert not laser_fitter.round(pts[c, :2]), pts[c, :2].mean(axis=0)
