@@ -6,7 +6,10 @@ Pipeline, the same for both sensors where it can be:
    `max_height`, or farther than `max_range` from the swing axis, are dropped. The machine's own
    points (arm, bucket, payload) are removed before this, by machine.MachineModel.self_mask.
 2. Segmentation: DBSCAN (open3d) on the points' horizontal positions; clusters that fit within
-   the truck's footprint are grouped (an arm in front of the truck can split it in two).
+   the truck's footprint are grouped (an arm in front of the truck can split it in two). A pole
+   or a person beside the truck joins its group and spoils every fit; when no fit passes, the
+   fit is tried once more without the round clusters (a circle of at most `round_radius` fits
+   them within `round_rmse`; the truck's faces and corners are not round).
 3. Global hypotheses, when there is no usable prior: RANSAC (open3d segment_plane) finds the
    dominant vertical plane, which is one of the truck's faces; its direction gives four yaws
    (0, 90, 180, 270 deg from it) and, for each, the cluster's extent in those axes gives the
