@@ -21,6 +21,7 @@ setup(
             'record_demo = excavator_bags.recorder:main',
             'play_bag = excavator_bags.player:main',
             'bag_info = excavator_bags.bagio:main',
+            'bag_repair = excavator_bags.bagio:repair_main',
         ],
     },
 )

@@ -11,6 +11,7 @@ A pure module (no rclpy). Messages travel as raw CDR bytes, exactly as they were
         out.write('/joint_states', t_ns, raw)
 
     bag_info BAG [--strict] [--json]       # the `ros2 bag info` of this project
+    bag_repair BAG [--out DIR] [--json]    # `ros2 bag reindex` / `mcap recover` for a killed bag
 
 Problems raise BagError (a ValueError) with the file and what is wrong with it.
 
@@ -22,6 +23,9 @@ loses nothing that was flushed; a power cut may still lose what the OS had not w
 A reader that finds an MCAP file without its footer (the writer was killed) recovers it by
 scanning its records from the start: every complete chunk is read, and the first incomplete
 record, which is where the writer stopped, ends the scan. `Bag.notes` says what was recovered.
+Such a bag reads here and in Foxglove's stream reader, but not in readers that need the footer
+(the `mcap` package's make_reader, rosbags' Reader): repair() rewrites it as a closed bag
+(every message byte for byte, with its timestamp; a true metadata.yaml).
 
 Compression. rosbags 0.11.9 compresses MCAP chunks with zstd (its CompressionMode.STORAGE, as
 rosbag2's MCAP plugin does with `compression: Zstd`): that is what `zstd=True` does. It writes the
@@ -29,14 +33,17 @@ chunk CRCs as 0 (no checksum). It reads zstd and lz4 chunks. It cannot write lz4
 """
 import argparse
 from dataclasses import dataclass, field
+import hashlib
 import heapq
 import io
 import json
 import mmap
 import os
 from pathlib import Path
+import shutil
 import struct
 import sys
+import tempfile
 from typing import Dict, Iterable, Iterator, List, NamedTuple, Optional, Sequence, Tuple
 
 from rosbags.interfaces import Qos
@@ -744,8 +751,9 @@ class BagWriter:
             StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3))
         if zstd:
             self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        for key, value in (custom_data or {}).items():
-            self._writer.set_custom_data(key, str(value))
+        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
+        for key, value in self.custom_data.items():
+            self._writer.set_custom_data(key, value)
         try:
             self._writer.open()
         except (WriterError, OSError) as exc:
@@ -832,8 +840,10 @@ class BagWriter:
                 'files': [{'path': self.file.name, 'starting_time':
                            {'nanoseconds_since_epoch': 0}, 'duration': {'nanoseconds': 0},
                            'message_count': 0}],
-                'custom_data': {PROVISIONAL_KEY: 'the bag is being written or its writer was '
-                                'killed; bag_info recovers the counts from the MCAP file'},
+                # The writer's custom data too: a killed writer leaves only this file.
+                'custom_data': {**self.custom_data, PROVISIONAL_KEY: 'the bag is being written '
+                                'or its writer was killed; bag_info recovers the counts from the '
+                                'MCAP file, bag_repair rewrites it as a closed bag'},
                 'ros_distro': 'jazzy'}
         tmp = self.path / 'metadata.yaml.tmp'
         tmp.write_text(yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False))
@@ -899,6 +909,281 @@ def main(argv: Optional[List[str]] = None) -> int:
     for note in d['notes']:
         out.write(f'note: {note}\n')
     print(out.getvalue(), end='')
+    return 0
+
+
+# --- bag_repair ----------------------------------------------------------------------------------
+_FOOTER_TAIL = 1 + 8 + 20 + len(MCAP_MAGIC)  # footer record: opcode, length, 3 fields; magic
+_FINGERPRINT_MOD = 1 << 128
+
+
+def mcap_has_footer(path: Path) -> bool:
+    """Whether an MCAP file ends with its footer record and the closing magic (was closed)."""
+    try:
+        size = path.stat().st_size
+        if size < len(MCAP_MAGIC) + _FOOTER_TAIL:
+            return False
+        with open(path, 'rb') as f:
+            f.seek(size - _FOOTER_TAIL)
+            tail = f.read(_FOOTER_TAIL)
+    except OSError:
+        return False
+    return tail[-8:] == MCAP_MAGIC and tail[0] == 0x02 and _U64.unpack_from(tail, 1)[0] == 20
+
+
+def _fingerprint(topic: str, timestamp: int, data: bytes) -> int:
+    """One message's share of an order-free fingerprint of a bag (summed mod 2**128)."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(topic.encode() + b'\0' + timestamp.to_bytes(8, 'little', signed=True))
+    h.update(data)
+    return int.from_bytes(h.digest(), 'little')
+
+
+def _unique(profiles: List[dict]) -> List[dict]:
+    out = []
+    for q in profiles:
+        if q not in out:
+            out.append(q)
+    return out
+
+
+def _diagnose(bag: Bag, info: Optional[dict]) -> Tuple[List[str], List[dict]]:
+    """(what is wrong with an open bag, one line each; its files with footer and cut bytes)."""
+    problems = []
+    if info is None:
+        problems.append('metadata.yaml is missing')
+    elif PROVISIONAL_KEY in (info.get('custom_data') or {}):
+        problems.append('metadata.yaml is provisional (written while recording: message '
+                        'counts 0)')
+    if bag.storage != 'mcap':
+        if problems:
+            raise BagError(f'{bag.path}: a {bag.storage} bag whose {problems[0]}: bag_repair '
+                           f'rewrites MCAP bags only (`ros2 bag reindex {bag.path}` rebuilds '
+                           'the metadata.yaml of a sqlite3 bag)')
+        return problems, [{'path': str(f), 'bytes': f.stat().st_size, 'footer': None,
+                           'truncated_bytes': 0} for f in bag.files]
+    scans = {sr.path: sr.scan for sr, _ in bag._scans}
+    files = []
+    for f in bag.files:
+        footer = mcap_has_footer(f)
+        scan = scans.get(f)
+        cut = scan.size - scan.valid_end if scan is not None and scan.stop_reason else 0
+        if not footer:
+            problems.append(f'{f.name}: no footer, summary or index (its writer did not close '
+                            'it)')
+        elif scan is not None:
+            problems.append(f'{f.name}: its summary or index does not read (read record by '
+                            'record)')
+        if cut:
+            problems.append(f'{f.name}: truncated last record of {cut} bytes (from byte '
+                            f'{scan.valid_end}), dropped')
+        files.append({'path': str(f), 'bytes': f.stat().st_size, 'footer': footer,
+                      'truncated_bytes': cut})
+    return problems, files
+
+
+def _listed_qos(info: Optional[dict]) -> Dict[str, List[dict]]:
+    """The offered QoS profiles that a (provisional) metadata.yaml lists per topic."""
+    out = {}
+    for entry in (info or {}).get('topics_with_message_count') or []:
+        md = entry.get('topic_metadata') if isinstance(entry, dict) else None
+        profiles = md.get('offered_qos_profiles') if isinstance(md, dict) else None
+        if isinstance(profiles, list) and all(isinstance(q, dict) for q in profiles):
+            out[md.get('name')] = profiles
+    return out
+
+
+def _rewrite(bag: Bag, info: Optional[dict], problems: List[str],
+             target: Path) -> Tuple[Dict[str, int], int]:
+    """Write every message of `bag` into a new closed zstd MCAP bag at `target`.
+
+    Returns (messages per topic, fingerprint). Types, QoS profiles and custom_data are kept.
+    """
+    custom = {str(k): str(v) for k, v in ((info or {}).get('custom_data') or {}).items()
+              if k != PROVISIONAL_KEY}
+    custom['bag_repair'] = 'rewritten by bag_repair: ' + '; '.join(problems)
+    listed = _listed_qos(info)
+    counts = {name: 0 for name in bag.topics}
+    fingerprint = 0
+    with BagWriter(target, zstd=True, custom_data=custom) as out:
+        # A type the bag defines is written with the bag's definition, not today's .msg file.
+        out.types.extra.update(bag.types.extra)
+        for name, t in bag.topics.items():
+            out.add_topic(name, t.msgtype, qos=listed.get(name) or _unique(t.qos))
+        for m in bag.messages():
+            out.write(m.topic, m.timestamp, m.data)
+            counts[m.topic] += 1
+            fingerprint = (fingerprint + _fingerprint(m.topic, m.timestamp, m.data)) \
+                % _FINGERPRINT_MOD
+    for f in target.iterdir():  # on disk before the original is moved aside
+        with open(f, 'rb') as fh:
+            os.fsync(fh.fileno())
+    return counts, fingerprint
+
+
+def _verify(target: Path, counts: Dict[str, int], fingerprint: int) -> Bag:
+    """Re-open the rewritten bag strictly and read it all: the same messages, or BagError."""
+    with open_bag(target, recover=False) as check:
+        listed = {name: t.count for name, t in check.topics.items()}
+        read = {name: 0 for name in check.topics}
+        got = 0
+        for m in check.messages():
+            read[m.topic] += 1
+            got = (got + _fingerprint(m.topic, m.timestamp, m.data)) % _FINGERPRINT_MOD
+    footers = all(mcap_has_footer(f) for f in check.files)
+    if check.notes or not footers or listed != counts or read != counts or got != fingerprint:
+        raise BagError(f'{target}: the rewritten bag does not read back as written (metadata '
+                       f'counts {listed}, read {read}, written {counts}, same bytes and times: '
+                       f'{got == fingerprint}, footer: {footers}, notes: {check.notes})')
+    return check
+
+
+def repair(path, out=None) -> dict:
+    """Rewrite a bag whose recorder was killed as a closed bag, like `ros2 bag reindex`.
+
+    The bag is opened with recovery (see the module doc); every message is written again, byte
+    for byte with its timestamp, into a closed, indexed, zstd MCAP file with a true
+    metadata.yaml (counts per topic, duration, start; types, QoS profiles and custom_data as
+    the original had them). The result is re-opened strictly and read back: the same messages
+    per topic, bytes and times (a fingerprint), or nothing is changed.
+
+    out=None: repair in place. The new bag is written to a temporary sibling directory and
+    verified; then BAG is renamed to BAG.orig (refused if that exists) and the new bag to BAG.
+    out=DIR: write the new bag to DIR (which must not exist); BAG is not touched.
+    A bag that needs no repair (its MCAP files have their footers, metadata.yaml is final) is
+    left alone and nothing is written. Returns a report (see repair_main); raises BagError.
+    """
+    src = Path(os.path.abspath(path))
+    if not src.exists():
+        raise BagError(f'{path}: no such bag directory')
+    if not src.is_dir():
+        raise BagError(f'{path}: a file, not a bag directory; bag_repair repairs a bag '
+                       'directory (metadata.yaml and its .mcap file): put a lone .mcap file '
+                       'into a directory of its own, then repair that')
+    dest = Path(os.path.abspath(out)) if out is not None else None
+    if dest is not None and os.path.lexists(dest):
+        raise BagError(f'{out}: already exists; --out must name a new directory')
+    orig = src.with_name(src.name + '.orig')
+    meta = src / 'metadata.yaml'
+    try:
+        bag = open_bag(src)
+    except BagError as exc:
+        raise BagError(f'{exc}; bag_repair changed nothing') from None
+    scratch = made = None  # made: the directory this call creates, removed if it fails
+    try:
+        info = bag._read_metadata(meta) if meta.is_file() else None
+        problems, files = _diagnose(bag, info)
+        report = {'bag': str(src), 'repaired': False, 'problems': problems, 'files': files,
+                  'out': None if dest is None else str(dest), 'result': str(src),
+                  'original': None,
+                  'topics': {name: t.count for name, t in bag.topics.items()},
+                  'message_count': bag.message_count, 'start_ns': bag.start_ns,
+                  'end_ns': bag.end_ns, 'duration_s': bag.duration_ns * 1e-9,
+                  'notes': list(bag.notes)}
+        if not problems:
+            return report
+        if dest is None and os.path.lexists(orig):
+            raise BagError(f'{orig}: already exists (left by an earlier repair?), so {src} '
+                           f'cannot be moved aside; nothing was changed. Delete or move {orig}, '
+                           f'or write the repaired bag elsewhere: bag_repair {path} --out NEW_DIR')
+        if dest is None:
+            try:
+                scratch = Path(tempfile.mkdtemp(prefix=f'.{src.name}.repair-', dir=src.parent))
+            except OSError as exc:
+                raise BagError(f'{src.parent}: cannot create a directory for the repaired bag '
+                               f'({exc}); nothing was changed; try --out DIR elsewhere') from None
+        target = dest or scratch / src.name  # in place, the MCAP file keeps the bag's name
+        made = scratch or dest
+        try:
+            counts, fingerprint = _rewrite(bag, info, problems, target)
+            check = _verify(target, counts, fingerprint)
+        except OSError as exc:
+            raise BagError(f'{target}: writing the repaired bag failed ({exc}); {src} was left '
+                           'as it was') from None
+        except BagError as exc:
+            raise BagError(f'{exc}; {src} cannot be repaired and was left as it was') from None
+        bag.close()
+        if dest is None:
+            _swap(src, orig, target)
+            scratch.rmdir()
+            for f in files:  # the files the report describes are now the original's
+                f['path'] = str(orig / Path(f['path']).name)
+    except BaseException:
+        if made is not None:
+            shutil.rmtree(made, ignore_errors=True)
+        raise
+    finally:
+        bag.close()
+    report.update(repaired=True, result=str(dest or src),
+                  original=str(orig if dest is None else src),
+                  topics=counts, message_count=sum(counts.values()), start_ns=check.start_ns,
+                  end_ns=check.end_ns, duration_s=check.duration_ns * 1e-9)
+    return report
+
+
+def _swap(src: Path, orig: Path, new: Path) -> None:
+    """src -> orig, then new -> src; undone if the second rename fails."""
+    if os.path.lexists(orig):
+        raise BagError(f'{orig}: appeared during the repair; nothing was changed')
+    try:
+        os.rename(src, orig)
+    except OSError as exc:
+        raise BagError(f'{src}: cannot be renamed to {orig.name} ({exc}); nothing was '
+                       'changed') from None
+    try:
+        os.rename(new, src)
+    except OSError as exc:
+        os.rename(orig, src)
+        raise BagError(f'{src}: the repaired bag cannot be put in its place ({exc}); nothing '
+                       'was changed') from None
+
+
+def format_repair(report: dict) -> str:
+    """The short text report of bag_repair."""
+    out = io.StringIO()
+    bag = report['bag']
+    if not report['repaired']:
+        out.write(f'bag_repair: {bag}: nothing to repair (its MCAP files have their footers and '
+                  'metadata.yaml is final); left as it is'
+                  f'{", nothing written to " + report["out"] if report["out"] else ""}\n')
+    else:
+        out.write(f'bag_repair: {bag}: repaired\n')
+        for problem in report['problems']:
+            out.write(f'  was wrong: {problem}\n')
+    out.write(f'  {report["message_count"]} messages, {report["duration_s"]:.3f} s from '
+              f'{report["start_ns"] * 1e-9:.3f} s\n')
+    width = max([len(t) for t in report['topics']] + [5])
+    for topic, n in sorted(report['topics'].items()):
+        out.write(f'    {topic:{width}s}  {n:8d}\n')
+    if report['repaired']:
+        out.write(f'  result:   {report["result"]} (closed, indexed, zstd MCAP; metadata.yaml '
+                  'with the true counts)\n')
+        out.write(f'  original: {report["original"]}'
+                  f'{" (untouched)" if report["original"] == bag else ""}\n')
+    return out.getvalue()
+
+
+def repair_main(argv: Optional[List[str]] = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog='bag_repair', description='Rewrite a bag whose recorder was killed (MCAP without '
+        'footer, provisional or missing metadata.yaml) as a closed, indexed, zstd MCAP bag with '
+        'a true metadata.yaml, every message byte for byte, like `ros2 bag reindex`. In place: '
+        'the original is kept as BAG.orig. Exit status: 0 repaired or nothing to repair, '
+        '1 the bag cannot be repaired, 2 usage.')
+    parser.add_argument('bag', help='bag directory (metadata.yaml and .mcap)')
+    parser.add_argument('--out', metavar='DIR',
+                        help='write the repaired bag to DIR (new) and leave BAG untouched')
+    parser.add_argument('--json', action='store_true', help='print the report as JSON')
+    ns = parser.parse_args(argv)
+    try:
+        report = repair(ns.bag, ns.out)
+    except BagError as exc:
+        print(f'bag_repair: {exc}', file=sys.stderr)
+        return 1
+    if ns.json:
+        print(json.dumps(report, indent=1))
+    else:
+        print(format_repair(report), end='')
     return 0
 
 

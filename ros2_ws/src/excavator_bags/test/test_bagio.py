@@ -1,6 +1,8 @@
 """bagio, the pure bag core: write, read back byte for byte, recover, and refuse bad bags."""
+import json
 import os
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
@@ -8,10 +10,12 @@ import textwrap
 
 from excavator_bags import bagio
 from excavator_bags.bagio import BagError, BagWriter, open_bag, qos_dict
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
 import numpy as np
 import pytest
 from rosbags.typesys import get_typestore, Stores
+import yaml
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 PKG_SRC = Path(__file__).resolve().parents[1]
@@ -294,3 +298,174 @@ def test_sigkill_keeps_everything_up_to_the_last_flush(tmp_path):
     # Flushed: 0..299. The 50 after the last flush were in the open chunk, in memory: lost.
     assert [m.timestamp for m in got] == list(range(300))
     assert bag.deserialize(got[123]).data == '123'
+
+
+# --- bag_repair: a killed recording rewritten as a closed bag -----------------------------------
+KILLED_RECORDER = textwrap.dedent('''
+    import os, signal, sys
+    sys.path.insert(0, {src!r})
+    from excavator_bags.bagio import BagWriter, qos_dict
+    out = BagWriter({path!r}, custom_data={{'recorder': 'test_bagio'}})
+    out.add_topic('/demo/marker', 'std_msgs/msg/String', qos=[qos_dict(depth=100)])
+    out.add_topic('/sim/payload', 'excavator_interfaces/msg/PayloadStatus',
+                  qos=[qos_dict('reliable', 'transient_local', 1)])
+    for i, (topic, t, data) in enumerate({rows!r}):
+        out.write(topic, t, data)
+        if i % 40 == 39:
+            out.flush()
+    os.kill(os.getpid(), signal.SIGKILL)  # 11 messages written after the last flush
+''')
+CUT_RECORD = b'\x06' + (5000).to_bytes(8, 'little') + bytes(100)  # a chunk cut after 109 bytes
+
+
+@pytest.fixture(scope='module')
+def killed(tmp_path_factory):
+    """A bag whose writer was SIGKILLed in-process, with a cut record at its end, and the
+    messages (topic, timestamp, bytes) that it flushed before the kill."""
+    rows = [('/demo/marker', 1_000_000_000, _string('start'))]
+    rows += [('/sim/payload', 1_000_000_000 + (i + 1) * 10_000_000, _payload_cdr() + bytes([i]))
+             for i in range(130)]
+    bag_dir = tmp_path_factory.mktemp('killed') / 'k'
+    code = KILLED_RECORDER.format(src=str(PKG_SRC), path=str(bag_dir), rows=rows)
+    proc = subprocess.run([sys.executable, '-c', code], env=dict(os.environ), timeout=60)
+    assert proc.returncode == -signal.SIGKILL
+    with open(bag_dir / 'k.mcap', 'ab') as f:
+        f.write(CUT_RECORD)  # as if the kill came in the middle of writing a chunk
+    return bag_dir, rows[:120]
+
+
+def _copy(bag_dir: Path, where: Path) -> Path:
+    shutil.copytree(bag_dir, where)
+    return where
+
+
+def _snapshot(bag_dir: Path) -> dict:
+    return {p.name: p.read_bytes() for p in bag_dir.iterdir()}
+
+
+def _mcap_messages(path: Path) -> list:
+    with open(path, 'rb') as f:
+        return [(channel.topic, message.log_time, message.data)
+                for _, channel, message in make_reader(f).iter_messages(log_time_order=True)]
+
+
+def test_a_killed_bag_is_repaired_in_place(tmp_path, killed):
+    bag_dir = _copy(killed[0], tmp_path / 'k')
+    flushed = killed[1]
+    before = _snapshot(bag_dir)
+    with pytest.raises(McapError):  # the `mcap` reader needs the footer the kill left out
+        _mcap_messages(bag_dir / 'k.mcap')
+    with pytest.raises(BagError, match='no footer'):
+        open_bag(bag_dir, recover=False)
+    report = bagio.repair(bag_dir)
+    assert report['repaired'] and report['result'] == str(bag_dir)
+    assert report['original'] == str(tmp_path / 'k.orig')
+    assert report['topics'] == {'/demo/marker': 1, '/sim/payload': 119}
+    problems = ' | '.join(report['problems'])
+    assert 'metadata.yaml is provisional' in problems and 'k.mcap: no footer' in problems
+    assert 'truncated last record of 109 bytes' in problems
+    assert report['files'] == [{'path': str(tmp_path / 'k.orig' / 'k.mcap'), 'footer': False,
+                                'bytes': len(before['k.mcap']), 'truncated_bytes': 109}]
+    # The original is kept, untouched, and nothing else is left beside it.
+    assert sorted(os.listdir(tmp_path)) == ['k', 'k.orig']
+    assert _snapshot(tmp_path / 'k.orig') == before
+    # Strictly readable now, every message byte for byte with its timestamp.
+    with open_bag(bag_dir, recover=False) as bag:
+        assert bag.notes == []
+        assert bag.compression == 'zstd'
+        assert {t: i.count for t, i in bag.topics.items()} == report['topics']
+        assert [(m.topic, m.timestamp, m.data) for m in bag.messages()] == flushed
+        assert bag.topics['/sim/payload'].msgtype == 'excavator_interfaces/msg/PayloadStatus'
+        assert bag.deserialize(next(bag.messages(['/sim/payload']))).in_truck == 30
+    # And by the `mcap` package, which reads through the footer, summary and chunk index.
+    assert _mcap_messages(bag_dir / 'k.mcap') == flushed
+    # metadata.yaml: the true counts, start and duration; QoS and custom data kept.
+    info = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert {t['topic_metadata']['name']: t['message_count']
+            for t in info['topics_with_message_count']} == report['topics']
+    assert info['message_count'] == 120
+    assert info['starting_time']['nanoseconds_since_epoch'] == flushed[0][1]
+    assert info['duration']['nanoseconds'] == flushed[-1][1] - flushed[0][1]
+    assert info['custom_data']['recorder'] == 'test_bagio'
+    assert bagio.PROVISIONAL_KEY not in info['custom_data']
+    qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
+           for t in info['topics_with_message_count']}
+    assert qos['/sim/payload'] == [qos_dict('reliable', 'transient_local', 1)]
+    assert qos['/demo/marker'] == [qos_dict(depth=100)]
+    # A second run finds nothing to do.
+    assert not bagio.repair(bag_dir)['repaired']
+
+
+def test_an_intact_bag_is_left_alone(tmp_path, capsys):
+    _write_demo(tmp_path / 'i', zstd=True)
+    before = _snapshot(tmp_path / 'i')
+    report = bagio.repair(tmp_path / 'i')
+    assert not report['repaired'] and report['problems'] == []
+    assert report['message_count'] == 222
+    assert bagio.repair_main([str(tmp_path / 'i')]) == 0
+    assert 'nothing to repair' in capsys.readouterr().out
+    assert _snapshot(tmp_path / 'i') == before and sorted(os.listdir(tmp_path)) == ['i']
+
+
+def test_repair_out_leaves_the_original(tmp_path, killed, capsys):
+    bag_dir = _copy(killed[0], tmp_path / 'k')
+    before = _snapshot(bag_dir)
+    out = tmp_path / 'fixed'
+    assert bagio.repair_main([str(bag_dir), '--out', str(out), '--json']) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report['result'] == str(out) and report['original'] == str(bag_dir)
+    assert _snapshot(bag_dir) == before
+    assert sorted(os.listdir(tmp_path)) == ['fixed', 'k']
+    with open_bag(out, recover=False) as bag:
+        assert bag.notes == []
+        assert [(m.topic, m.timestamp, m.data) for m in bag.messages()] == killed[1]
+    assert _mcap_messages(out / 'fixed.mcap') == killed[1]
+    assert bagio.repair_main([str(bag_dir), '--out', str(out)]) == 1
+    assert 'fixed: already exists; --out must name a new directory' in capsys.readouterr().err
+
+
+def test_an_existing_orig_is_refused(tmp_path, killed, capsys):
+    bag_dir = _copy(killed[0], tmp_path / 'k')
+    before = _snapshot(bag_dir)
+    (tmp_path / 'k.orig').mkdir()
+    with pytest.raises(BagError, match=r'k.orig: already exists \(left by an earlier repair\?\)'
+                       r'.* nothing was changed\. Delete or move .*--out NEW_DIR'):
+        bagio.repair(bag_dir)
+    assert bagio.repair_main([str(bag_dir)]) == 1
+    assert 'k.orig: already exists' in capsys.readouterr().err
+    assert _snapshot(bag_dir) == before and os.listdir(tmp_path / 'k.orig') == []
+    assert sorted(os.listdir(tmp_path)) == ['k', 'k.orig']
+
+
+def test_what_is_not_a_bag_or_cannot_be_repaired_is_refused(tmp_path, capsys):
+    junk = tmp_path / 'junk'
+    junk.mkdir()
+    (junk / 'notes.txt').write_text('hello')
+    with pytest.raises(BagError, match=r'junk/metadata.yaml: missing, and .* holds no \.mcap or '
+                       r'\.db3 file: not a rosbag2 bag; bag_repair changed nothing'):
+        bagio.repair(junk)
+    with pytest.raises(BagError, match=r'nope: no such bag directory'):
+        bagio.repair(tmp_path / 'nope')
+    with pytest.raises(BagError, match=r'notes.txt: a file, not a bag directory'):
+        bagio.repair(junk / 'notes.txt')
+    # A killed bag whose first chunk is damaged: named, and nothing changes.
+    _write_demo(tmp_path / 'c', zstd=True, flush_every=50)
+    mcap = tmp_path / 'c' / 'c.mcap'
+    with open(mcap, 'rb') as f:
+        chunk = min(make_reader(f).get_summary().chunk_indexes,
+                    key=lambda c: c.chunk_start_offset)
+    data = bytearray(mcap.read_bytes()[:chunk.chunk_start_offset + 3 * chunk.chunk_length])
+    start = chunk.chunk_start_offset + chunk.chunk_length - 40
+    data[start:start + 16] = b'\xff' * 16
+    mcap.write_bytes(bytes(data))
+    before = _snapshot(tmp_path / 'c')
+    with pytest.raises(BagError, match=r'c/c.mcap: corrupt MCAP: the chunk at byte \d+ does not '
+                       r'decompress .*bag_repair changed nothing'):
+        bagio.repair(tmp_path / 'c')
+    assert _snapshot(tmp_path / 'c') == before
+    assert sorted(os.listdir(tmp_path)) == ['c', 'junk']
+    assert bagio.repair_main([str(junk)]) == 1
+    assert 'bag_repair: ' in capsys.readouterr().err
+    with pytest.raises(SystemExit) as usage:
+        bagio.repair_main([])
+    assert usage.value.code == 2
