@@ -83,7 +83,7 @@ def write_report(out: Path, rows, seed: int, wall: float) -> str:
              '|---|---|---:|---|---|---:|---:|---:|---:|---:|---|']
     for i, r in enumerate(rows):
         lines.append(
-            f'| {i} | {r["scenario"]["kind"]} | {len(r["scenario"]["x"])} | '
+            f'| {r.get("load", i)} | {r["scenario"]["kind"]} | {len(r["scenario"]["x"])} | '
             f'{"yes" if r["clear_path"] else "no"} | {"yes" if r["success"] else "no"} | '
             f'{r["least_obstacle_clearance"]:.2f} | {r["least_clearance"]:.2f} | '
             f'{r["obstacle_contacts"] + r["max_contacts"]} | {r["protective_stops"]} | '
@@ -108,7 +108,14 @@ def main(argv=None) -> int:
     ap.add_argument('--seed', type=int, default=None, help='default: from the clock, printed')
     ap.add_argument('--out', required=True, help='output folder')
     ap.add_argument('--library', required=True, help="the planner's library (the oracle's)")
+    ap.add_argument('--only', default='',
+                    help='run only these loads of the seed (0-based, comma-separated): the '
+                    'same trucks and scenarios as in the whole run')
     ns = ap.parse_args(argv)
+    try:
+        only = {int(k) for k in ns.only.split(',') if k.strip()}
+    except ValueError:
+        ap.error(f'--only takes load numbers separated by commas, got {ns.only!r}')
     seed = ns.seed if ns.seed is not None else int(time.time()) % 100000
     print(f'[evaluate_obstacles] {ns.n} loads, seed {seed}', flush=True)
     rng = np.random.default_rng(seed)
@@ -130,9 +137,11 @@ def main(argv=None) -> int:
             seen['n'], seen['stamp'] = len(msg.x), msg.header.stamp.sec + 1e-9 * \
                 msg.header.stamp.nanosec
         node.create_subscription(Obstacles, '/perception/obstacles', on_obstacles, 10)
-        for i in range(ns.n):
+        for i in range(max(only) + 1 if only else ns.n):
             truck = random_truck(rng)
             sc = draw(rng, KINDS[i % len(KINDS)], truck)
+            if only and i not in only:
+                continue
             runner.reset(truck)
             req = SetObstacles.Request(x=sc.x, y=sc.y, radius=sc.radius, height=sc.height,
                                        vx=sc.vx, vy=sc.vy)
@@ -145,13 +154,11 @@ def main(argv=None) -> int:
             runner.wait_sim(lambda: seen['stamp'] > t0 + 0.5 and seen['n'] >= want, 10.0)
             m = runner.run()
             row = m.to_dict()
-            fb = [f.text for f in runner._feedback]
-            row.update(scenario=sc.to_dict(), truck_true=list(truck),
+            row.update(load=i, scenario=sc.to_dict(), truck_true=list(truck),
                        clear_path=clear_path_exists(oracle, goals, truck, sc),
-                       protective_stops=sum('stopped by the protective field' in t for t in fb),
                        message=m.task.get('message', '; '.join(m.reasons)))
             rows.append(row)
-            print(progress(i + 1, ns.n, sum(r['success'] for r in rows)) +
+            print(progress(len(rows), len(only) or ns.n, sum(r['success'] for r in rows)) +
                   f' ({sc.kind}: {"ok" if m.success else row["message"][:100]})', flush=True)
     text = write_report(out, rows, seed, time.monotonic() - wall0)
     print(text)

@@ -306,7 +306,7 @@ class LoadRunner:
         done = in_executor(self.node, handle.get_result_async)
         # Bounded in sim time by the task's own timeouts, and 30 s more a pass.
         bound = cfg.goal_timeout + passes * (2.0 * cfg.motion_timeout + 30.0)
-        seen = {'perceived': None, 'load_end': None, 'text': None}
+        seen = {'perceived': None, 'load_end': None, 'text': None, 'protective': 0}
         try:
             finished = self.wait_sim(lambda: self._show(seen) or done.done(), bound)
         except KeyboardInterrupt:
@@ -331,6 +331,7 @@ class LoadRunner:
                   'load_times': [float(v) for v in res.load_times],
                   'tracking_rms': float(res.tracking_rms),
                   'tracking_max': float(res.tracking_max), 'final_error': float(res.final_error)}
+        m.protective_stops = seen['protective']
         perceived = seen['perceived']
         if perceived is not None:
             m.side = perceived.side
@@ -372,6 +373,7 @@ class LoadRunner:
             if fb.text == seen['text']:
                 continue
             seen['text'] = fb.text
+            seen['protective'] += 'stopped by the protective field' in fb.text
             self.log(f'[{TAGS.get(fb.phase, fb.phase_name)}] {fb.text}')
             if fb.phase == LoadTruck.Feedback.PHASE_LOAD and seen['perceived'] is None:
                 seen['perceived'] = goal  # the dump goal perception gave the task

@@ -47,6 +47,7 @@ class LoadMetrics:
     max_contacts: int = 0
     least_obstacle_clearance: float = math.inf  # [m] machine to any placed obstacle (sim's)
     obstacle_contacts: int = 0        # MuJoCo contacts between the machine and any obstacle
+    protective_stops: int = 0         # motions the protective field stopped (the feedback's)
     task: Dict = field(default_factory=dict)  # the LoadTruck result: the autonomy's own figures
 
     def to_dict(self) -> Dict:
