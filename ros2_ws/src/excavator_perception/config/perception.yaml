@@ -61,3 +61,5 @@ truck_pose_estimator:
     obstacle_stereo_max_age: 1.0    # [s] sim: older stereo clouds give no heights
     obstacle_stereo_min_points: 10  # stereo points over the footprint needed for a height
     obstacle_height_margin: 0.25    # [m] added to the top that stereo saw (it loses ~0.1 m)
+    obstacle_column_gap: 0.5        # [m] stereo points count from the ground up to a gap this wide
+    obstacle_moving_distance: 0.5   # [m] velocity published once a track moved this far (else 0)

@@ -82,7 +82,7 @@ TRACKER_PARAMS = ('rate', 'max_latency', 'scan_sync', 'scan_timeout', 'stereo_ra
 OBSTACLE_PARAMS = {f'obstacle_{name}': name for name in (
     'cluster_gap', 'min_points', 'max_radius', 'truck_margin', 'radius_margin', 'gate',
     'timeout', 'min_hits', 'accel_noise', 'position_noise', 'assumed_height',
-    'stereo_max_age', 'stereo_min_points', 'height_margin')}
+    'stereo_max_age', 'stereo_min_points', 'height_margin', 'column_gap', 'moving_distance')}
 
 
 class EstimatorNode(Node):
@@ -210,6 +210,11 @@ class EstimatorNode(Node):
                   'needed for its height', '', 1, 100000),
             Param('obstacle_height_margin', 0.25, 'added to the top seen by stereo (its cloud '
                   'loses about 0.1 m of the top edge)', 'm', 0.0, 2.0),
+            Param('obstacle_column_gap', 0.5, "stereo points over an obstacle's footprint count "
+                  'from the ground up to the first vertical gap wider than this (what hangs '
+                  'above it, the bucket passing over, is not its top)', 'm', 0.01, 10.0),
+            Param('obstacle_moving_distance', 0.5, "a track's velocity is published once it has "
+                  'moved this far from where it was first seen (before: 0)', 'm', 0.0, 10.0),
         ])
         self.p = p
         self.base_frame = p['base_frame']

@@ -35,12 +35,21 @@ Pipeline, once per laser cycle (`ObstacleTracker.update`):
    the rest start new tracks (ids count up from 1 and are never reused). A track unseen for
    more than `timeout` [s] is dropped; one seen fewer than `min_hits` times is not reported.
    The radius is the mean of the fitted ones (the newest weighing at least `radius_smoothing`).
-   When sim time goes back (a reset, a replayed bag) every track is forgotten.
+   When sim time goes back (a reset, a replayed bag) every track is forgotten. A track's
+   velocity is published only once its centre has been `moving_distance` from where it was
+   first seen for `min_hits` updates in a row (then for good); before, it is published still
+   (0): a still object's filtered velocity is noise, and the arm hiding a part of it makes
+   its centre jump (0.4 m/s was seen, and a still object published moving is taken by the
+   protective field for a person). A centre that stays off for longer (the arm hides half of
+   a wide object for 0.25 s) still counts as moving.
 5. Height: from the newest stereo cloud (base_link, self-filtered), at most `stereo_max_age`
    older than the scans: the points above the ground within the track's footprint (its
    radius plus `stereo_margin`, around where it stood at the cloud's stamp). With at least
-   `stereo_min_points` of them, their `height_percentile` percentile plus `height_margin` is
-   the height, but only where both cameras saw above it (`top_in_view`): the point
+   `stereo_min_points` of them, counted from the ground up to the first vertical gap wider
+   than `column_gap` (what hangs above a gap, the bucket passing over a low object, is not
+   its top), their `height_percentile` percentile plus `height_margin` is the height, unless a
+   laser plane has passed over it below that top (then the cloud saw something else), and
+   only where both cameras saw above it (`top_in_view`): the point
    `top_view_margin` over that top must lie inside both images, off the machine's masked
    outline in each, with no cloud point as near around it in either. Otherwise a cloud cut
    off by an image's top edge, or by the arm in front of one camera, would say that a tall
@@ -103,13 +112,20 @@ class ObstacleConfig:
     height_margin: float = 0.25       # [m] added to the measured top (in the simulator the
     # cloud's highest point was 0.13 m under a 3 m pole's top at 6 m: matching loses the edge)
     top_view_margin: float = 0.3      # [m] the camera must see this far above the top
+    column_gap: float = 0.5           # [m] the stereo points over a footprint count from the
+    # ground up to the first vertical gap wider than this: what hangs above a gap (the bucket
+    # and its load passing over a low object) is not the obstacle's top
+    moving_distance: float = 0.5      # [m] a track's velocity is reported once it has been
+    # this far from where it was first seen in min_hits updates in a row; before, 0: a still
+    # object's filtered velocity is noise, and jumps when the arm hides a part of it (0.4 m/s
+    # was seen); a person walking at 1.4 m/s is moving 0.5 s after it was first seen
 
     def __post_init__(self) -> None:
         positive = ('max_range', 'cluster_gap', 'max_radius', 'beam_angle', 'fit_rmse', 'gate',
-                    'timeout', 'position_noise', 'initial_speed', 'assumed_height')
+                    'timeout', 'position_noise', 'initial_speed', 'assumed_height', 'column_gap')
         at_least_zero = ('ground_height', 'truck_margin', 'range_noise', 'fit_tolerance',
                          'radius_margin', 'accel_noise', 'stereo_max_age', 'stereo_margin',
-                         'height_margin', 'top_view_margin')
+                         'height_margin', 'top_view_margin', 'moving_distance')
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -203,6 +219,9 @@ class Track:
     top_seen: float = 0.0             # [m] the highest laser plane that hit it
     below: Optional[float] = None     # [m] a laser plane that passed over it: its top is lower
     stereo_t: Optional[float] = None  # [s] stamp of the last stereo cloud looked at
+    anchor: Tuple[float, float] = (0.0, 0.0)  # [m] where it was first seen
+    away: int = 0                     # updates in a row it has been moving_distance away
+    moving: bool = False              # it was, min_hits updates in a row
 
 
 def _points(points: np.ndarray, name: str, dims: int = 3) -> np.ndarray:
@@ -515,7 +534,7 @@ class ObstacleTracker:
     def _new_track(self, det: Detection, t: float) -> Track:
         tr = Track(self._next_id, t, [det.x, det.y, 0.0, 0.0],
                    [self.cfg.position_noise ** 2, 0.0, self.cfg.initial_speed ** 2], det.radius,
-                   first_seen=t, last_seen=t)
+                   first_seen=t, last_seen=t, anchor=(det.x, det.y))
         self._next_id += 1
         return tr
 
@@ -582,6 +601,10 @@ class ObstacleTracker:
                 tr.below = None          # a plane it was under has hit it since
             w = max(1.0 / tr.hits, cfg.radius_smoothing)
             tr.radius = (1.0 - w) * tr.radius + w * d.radius
+            if not tr.moving:
+                away = math.hypot(tr.state[0] - tr.anchor[0], tr.state[1] - tr.anchor[1])
+                tr.away = tr.away + 1 if away > cfg.moving_distance else 0
+                tr.moving = tr.away >= cfg.min_hits
         self.tracks = [tr for tr in self.tracks if t - tr.last_seen <= cfg.timeout]
         for j, d in enumerate(dets):
             if j not in used_d:
@@ -607,10 +630,10 @@ class ObstacleTracker:
             measured = tr.height is not None
             height = tr.height if measured else (tr.below if tr.below is not None
                                                  else cfg.assumed_height)
+            vx, vy = (float(tr.state[2]), float(tr.state[3])) if tr.moving else (0.0, 0.0)
             out.append(Obstacle(tr.id, float(tr.state[0]), float(tr.state[1]),
-                                tr.radius + cfg.radius_margin, height, measured,
-                                float(tr.state[2]), float(tr.state[3]), tr.hits,
-                                tr.last_seen))
+                                tr.radius + cfg.radius_margin, height, measured, vx, vy,
+                                tr.hits, tr.last_seen))
         return out
 
     def unmeasured(self) -> List[Tuple[float, float, float]]:
@@ -637,7 +660,15 @@ class ObstacleTracker:
             near = np.hypot(cloud[:, 0] - cx, cloud[:, 1] - cy) <= r
             if int(near.sum()) < cfg.stereo_min_points:
                 continue
-            top = float(np.percentile(cloud[near, 2], cfg.height_percentile))
+            column = np.sort(cloud[near, 2])
+            gaps = np.nonzero(np.diff(column) > cfg.column_gap)[0]
+            if len(gaps):
+                column = column[:gaps[0] + 1]   # what hangs above the first gap is not it
+                if len(column) < cfg.stereo_min_points:
+                    continue
+            top = float(np.percentile(column, cfg.height_percentile))
+            if tr.below is not None and top > tr.below:
+                continue  # a laser plane passed over it since: the cloud saw something else
             if not top_in_view(stereo.cameras, np.array([cx, cy, top + cfg.top_view_margin]),
                                everything, projected=projected):
                 continue  # an image's edge, the machine or something in front hides it

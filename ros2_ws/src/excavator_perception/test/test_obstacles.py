@@ -175,6 +175,30 @@ def test_a_walking_person_gets_its_velocity_and_keeps_its_id(truck_model, eyes, 
     assert len(still) == 1 and math.hypot(still[0].vx, still[0].vy) <= 0.1
 
 
+def test_a_still_object_that_is_partly_hidden_is_published_still(eyes):
+    """Two touching objects (one cluster, not a circle: the width's fit) whose left part the arm
+    hides every other pair of cycles: the fitted centre jumps by half a metre, which the filter
+    takes for metres per second. It is never moving_distance from where it was first seen for
+    min_hits cycles in a row, so its published velocity is 0 (seen in the simulator: 0.4 m/s,
+    and the protective field took the object for a person)."""
+    things = [(6.47, -2.08, 0.58, 4.0), (6.21, -2.23, 0.74, 4.0)]
+
+    def speeds(cfg):
+        tracker = ObstacleTracker(cfg, footprint=np.array([[-1, 1], [-1, 1]]))
+        out = []
+        for k in range(40):
+            pts = scan(eyes, things, seed=k)
+            if (k // 2) % 2:
+                pts = pts[pts[:, 1] < -2.0]   # the part the arm hides is gone
+            obs = tracker.update(10.0 + k * DT, pts, eyes, None)
+            assert len(obs) == (1 if k >= 2 else 0), (k, obs)
+            out += [math.hypot(o.vx, o.vy) for o in obs]
+        assert tracker._next_id == 2   # one track all along
+        return out
+    assert max(speeds(ObstacleConfig())) == 0.0
+    assert max(speeds(ObstacleConfig(moving_distance=0.0))) > 1.0   # the filter's own
+
+
 def test_min_hits_and_timeout(truck_model, eyes):
     cfg = ObstacleConfig(min_hits=4, timeout=0.5)
     tracker = ObstacleTracker(cfg, truck=truck_model)
@@ -281,6 +305,36 @@ def test_a_top_that_either_camera_could_not_see_is_not_measured(machine, eyes):
     assert not top_in_view(cams, np.array([-5.0, 0.0, 2.0]))  # behind the cameras
     assert not top_in_view(cams, np.array([4.0, 0.0, 8.0]))   # above the images
     assert not top_in_view([], above)
+
+
+def test_what_hangs_above_a_gap_is_not_the_top(machine, eyes):
+    """The bucket passing over a 1.9 m object, in the stereo cloud over its footprint: the
+    column of points counts from the ground up to the first gap of more than column_gap; the
+    bucket's points above the gap are not the object's top (seen in the simulator: a 1.96 m
+    object measured 5.5 m high, which tripped the protective field under the bucket)."""
+    cams = cameras(machine)
+    cfg = ObstacleConfig()
+    low = (8.0, 1.5, 0.3, 1.9)
+    column = pole_cloud(cams, *low)
+    rng = np.random.default_rng(1)
+    bucket = np.column_stack([low[0] + rng.uniform(-0.6, 0.6, 300),
+                              low[1] + rng.uniform(-0.6, 0.6, 300),
+                              rng.uniform(3.0, 3.6, 300)])
+    assert top_in_view(cams, np.array([low[0], low[1], 3.6 + cfg.top_view_margin]))
+    for cloud, want in ((column, 1.9), (np.concatenate([column, bucket]), 1.9)):
+        tracker = ObstacleTracker(cfg, footprint=np.array([[-1, 1], [-1, 1]]))
+        for k in range(4):
+            obs = tracker.update(10.0 + k * DT, scan(eyes, [low], seed=k), eyes, None,
+                                 StereoCloud(10.0 + k * DT, cloud, cams))
+        assert obs[0].height_measured
+        assert want - 0.05 <= obs[0].height <= want + cfg.height_margin + 0.02, obs[0]
+    # Without the gap rule the bucket is taken for the top.
+    tracker = ObstacleTracker(ObstacleConfig(column_gap=10.0),
+                              footprint=np.array([[-1, 1], [-1, 1]]))
+    for k in range(4):
+        obs = tracker.update(10.0 + k * DT, scan(eyes, [low], seed=k), eyes, None,
+                             StereoCloud(10.0 + k * DT, np.concatenate([column, bucket]), cams))
+    assert obs[0].height > 3.5
 
 
 # --- refusals ---------------------------------------------------------------------------------
