@@ -21,14 +21,5 @@ source "$HERE/env.sh"
 source "$HERE/lib/procs.sh"
 GRAPH_TAG=evaluate
 source "$HERE/lib/graph.sh"
-mkdir -p "$out"
-export PROCS_LOG_DIR="$out/logs"
-BIN="$ROOT/ros2_ws/install"
-graph_start "$library"
-graph_wait_ready
-rc=0
-"$BIN/excavator_bringup/lib/excavator_bringup/evaluate" --n "$n" --out "$out" \
-  ${seed[@]+"${seed[@]}"} || rc=$?
-procs_stop
-echo "[evaluate] outputs: $out"
-exit "$rc"
+graph_run_client "$out" "$library" evaluate --n "$n" --out "$out" \
+  ${seed[@]+"${seed[@]}"}

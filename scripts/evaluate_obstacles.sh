@@ -24,15 +24,5 @@ source "$HERE/env.sh"
 source "$HERE/lib/procs.sh"
 GRAPH_TAG=evaluate_obstacles
 source "$HERE/lib/graph.sh"
-mkdir -p "$out"
-export PROCS_LOG_DIR="$out/logs"
-BIN="$ROOT/ros2_ws/install"
-graph_start "$library"
-graph_wait_ready
-rc=0
-"$BIN/excavator_bringup/lib/excavator_bringup/evaluate_obstacles" --n "$n" --out "$out" \
-  --library "$library" \
-  ${seed[@]+"${seed[@]}"} ${only[@]+"${only[@]}"} || rc=$?
-procs_stop
-echo "[evaluate_obstacles] outputs: $out"
-exit "$rc"
+graph_run_client "$out" "$library" evaluate_obstacles --n "$n" --out "$out" --library "$library" \
+  ${seed[@]+"${seed[@]}"} ${only[@]+"${only[@]}"}

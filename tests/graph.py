@@ -14,7 +14,7 @@ import subprocess
 import tempfile
 import threading
 import time
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import uuid
 
 from excavator_common.timeutil import stamp_s
@@ -248,3 +248,89 @@ def node_diagnostics(arrays, node: str, monitors) -> List[Dict[str, tuple]]:
         assert not missing, f'{node} does not report {sorted(missing)}: {sorted(by_name)}'
         out.append(by_name)
     return out
+
+
+FEEDBACK_TOPIC = '/excavator/load_truck/_action/feedback'
+_DEEP = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class LoadGraph:
+    """The load's graph as a user starts it, for tests of /excavator/load_truck: the simulator
+    (lasers, no stereo; `sim_args` added to start_sim.sh's), perception (lasers), the planner
+    (a library in `tmp`), control and the task node, each from its own script, on `domain`;
+    a Listener named `name` that records the action's feedback as the server published it
+    (rclpy's client drops what comes after the result), and the action's client."""
+
+    def __init__(self, tmp: Path, domain: int, name: str, sim_args: Sequence[str] = ()):
+        from excavator_interfaces.action import LoadTruck
+        from rclpy.action import ActionClient
+        self.tmp, self.env = tmp, ros_env(domain)
+        self.scripts = [
+            Script(['start_sim.sh', '--no-stereo', *sim_args], self.env, tmp / 'sim.log'),
+            Script(['start_perception.sh', '--no-stereo'], self.env, tmp / 'perception.log'),
+            Script(['start_planner.sh', '--library', str(tmp / 'library')], self.env,
+                   tmp / 'planner.log'),
+            Script(['start_control.sh'], self.env, tmp / 'control.log'),
+            Script(['start_task.sh'], self.env, tmp / 'task.log')]
+        self.listener = Listener(name, domain)
+        self.listener.record(LoadTruck.Impl.FeedbackMessage, FEEDBACK_TOPIC, _DEEP, keep=3000)
+        self.action = ActionClient(self.listener.node, LoadTruck, '/excavator/load_truck')
+
+    def logs(self) -> str:
+        return ''.join(f'\n--- {s.log_path.name} ---\n' + s.output()[-2500:]
+                       for s in self.scripts)
+
+    def wait_for(self, predicate, timeout: float, what: str) -> None:
+        try:
+            self.listener.wait_for(predicate, timeout, what)
+        except AssertionError as exc:
+            raise AssertionError(f'{exc}{self.logs()}') from None
+
+    def ready(self, primitives: Sequence[Tuple[str, str]]) -> None:
+        """Wait for the action's server, learn the (name, bag in bags/) primitives through
+        /dmp_planner/learn_from_bag, and wait for control to hold (it records
+        /control/status)."""
+        from excavator_interfaces.msg import ControlStatus
+        from excavator_interfaces.srv import LearnFromBag
+        assert self.action.wait_for_server(timeout_sec=120.0), 'no /excavator/load_truck' + \
+            self.logs()
+        for name, bag in primitives:
+            req = LearnFromBag.Request(bag_path=str(ROOT / 'bags' / bag), name=name, topic='')
+            res = self.listener.call(LearnFromBag, '/dmp_planner/learn_from_bag', req, 120.0)
+            assert res.success, res.message
+        self.wait_for(lambda: any(m.code == ControlStatus.HOLDING
+                                  for m in self.listener.get('/control/status')), 120.0,
+                      'control holding')
+
+    def send(self, goal):
+        """Send a goal; returns its handle (accepted), the future of its result, and a function
+        that gives the feedback published for it so far. The requests go from the listener's
+        executor thread (in_executor): from this thread rclpy's client may drop the answer."""
+        from excavator_common.spin import in_executor
+        from unique_identifier_msgs.msg import UUID
+        goal_id = UUID(uuid=list(uuid.uuid4().bytes))
+        node = self.listener.node
+        future = in_executor(node, self.action.send_goal_async, goal, goal_uuid=goal_id)
+        self.wait_for(future.done, 120.0, 'the goal to be answered')
+        handle = future.result()
+        assert handle.accepted, 'the goal was not accepted'
+        key = bytes(goal_id.uuid)
+
+        def feedback() -> list:
+            return [m.feedback for m in self.listener.get(FEEDBACK_TOPIC)
+                    if bytes(m.goal_id.uuid) == key]
+        return handle, in_executor(node, handle.get_result_async), feedback
+
+    def result(self, future, sim_bound: float, what: str):
+        """Wait for a result within sim_bound [s] of sim time (and ten times that of wall)."""
+        end = self.listener.sim_now() + sim_bound
+        self.wait_for(lambda: future.done() or self.listener.sim_now() > end,
+                      10.0 * sim_bound + 60.0, what)
+        assert future.done(), f'no result within {sim_bound:.0f} s of sim time ({what})' + \
+            self.logs()
+        return future.result()
+
+    def close(self) -> None:
+        self.listener.close()
+        for s in reversed(self.scripts):
+            s.stop()

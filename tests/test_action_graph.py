@@ -12,7 +12,6 @@ test_control_graph.py).
 """
 import math
 import threading
-import uuid
 
 from action_msgs.msg import GoalStatus
 from excavator_common.spin import in_executor
@@ -20,16 +19,13 @@ from excavator_common.timeutil import stamp_s
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_interfaces.action import LoadTruck
 from excavator_interfaces.msg import ControlStatus
-from excavator_interfaces.srv import LearnFromBag
-from graph import fresh_domain, Listener, ROOT, ros_env, Script
+from graph import fresh_domain, LoadGraph
 import numpy as np
 import pytest
-from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from unique_identifier_msgs.msg import UUID
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST)
@@ -41,32 +37,19 @@ COMMAND_TIMEOUT = 0.2  # [s] the simulator's (sim.yaml): no command for this lon
 STOP_TIME = 0.5        # [s] control's estop_stop_time: the longest damping to rest
 SWINGING = 0.15        # [rad/s] the test cancels mid-swing: swinging at least this fast,
 SWUNG = 0.4            # [rad] this far from where the load began (the truck is ~80 deg away)
-FEEDBACK_TOPIC = '/excavator/load_truck/_action/feedback'
 
 
-class Graph:
+class Graph(LoadGraph):
     def __init__(self, tmp, domain: int):
-        self.tmp, self.env = tmp, ros_env(domain)
-        self.scripts = [
-            Script(['start_sim.sh', '--no-stereo', '-p', 'truck_pose:=[1.0, 6.0, 0.0]'],
-                   self.env, tmp / 'sim.log'),
-            Script(['start_perception.sh', '--no-stereo'], self.env, tmp / 'perception.log'),
-            Script(['start_planner.sh', '--library', str(tmp / 'library')], self.env,
-                   tmp / 'planner.log'),
-            Script(['start_control.sh'], self.env, tmp / 'control.log'),
-            Script(['start_task.sh'], self.env, tmp / 'task.log')]
-        self.listener = lst = Listener('action_test', domain)
+        super().__init__(tmp, domain, 'action_test', ['-p', 'truck_pose:=[1.0, 6.0, 0.0]'])
+        lst = self.listener
         lst.record(Clock, '/clock', RELIABLE, keep=200)
         lst.record(JointState, '/joint_states', RELIABLE, keep=6000)
         lst.record(ControlStatus, '/control/status', LATCHED, keep=3000)
-        # The feedback as the server published it: rclpy's client drops what comes after the
-        # result (it forgets the goal's callback then), and the two travel apart.
-        lst.record(LoadTruck.Impl.FeedbackMessage, FEEDBACK_TOPIC, RELIABLE, keep=3000)
         self.lock = threading.Lock()
         self.commands = []  # sim time at receipt [s]
         lst.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
                                      self._on_command, RELIABLE)
-        self.action = ActionClient(lst.node, LoadTruck, '/excavator/load_truck')
 
     def _on_command(self, msg) -> None:
         with self.lock:
@@ -76,65 +59,19 @@ class Graph:
         with self.lock:
             return np.array([t for t in self.commands if t0 <= t <= t1])
 
-    def logs(self) -> str:
-        return ''.join(f'\n--- {s.log_path.name} ---\n' + s.output()[-2500:]
-                       for s in self.scripts)
-
-    def wait_for(self, predicate, timeout: float, what: str) -> None:
-        try:
-            self.listener.wait_for(predicate, timeout, what)
-        except AssertionError as exc:
-            raise AssertionError(f'{exc}{self.logs()}') from None
-
-    def send(self, goal: LoadTruck.Goal):
-        """Send a goal; returns its handle (accepted), the future of its result, and a function
-        that gives the feedback published for it so far. The requests go from the listener's
-        executor thread (in_executor): from this thread rclpy's client may drop the answer."""
-        goal_id = UUID(uuid=list(uuid.uuid4().bytes))
-        node = self.listener.node
-        future = in_executor(node, self.action.send_goal_async, goal, goal_uuid=goal_id)
-        self.wait_for(future.done, 120.0, 'the goal to be answered')
-        handle = future.result()
-        assert handle.accepted, 'the goal was not accepted'
-        key = bytes(goal_id.uuid)
-
-        def feedback() -> list:
-            return [m.feedback for m in self.listener.get(FEEDBACK_TOPIC)
-                    if bytes(m.goal_id.uuid) == key]
-        return handle, in_executor(node, handle.get_result_async), feedback
-
     def cancel(self, handle) -> None:
         done = in_executor(self.listener.node, handle.cancel_goal_async)
         self.wait_for(done.done, 120.0, 'the cancel to be answered')
-
-    def result(self, future, sim_bound: float, what: str):
-        """Wait for a result within sim_bound [s] of sim time (and ten times that of wall)."""
-        end = self.listener.sim_now() + sim_bound
-        self.wait_for(lambda: future.done() or self.listener.sim_now() > end,
-                      10.0 * sim_bound + 60.0, what)
-        assert future.done(), f'no result within {sim_bound:.0f} s of sim time ({what})' + \
-            self.logs()
-        return future.result()
 
 
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
     g = Graph(tmp_path_factory.mktemp('action'), fresh_domain())
     try:
-        assert g.action.wait_for_server(timeout_sec=120.0), 'no /excavator/load_truck' + \
-            g.logs()
-        for name, bag in (('load_left', 'demo_load_left'), ('return_left', 'demo_return_left')):
-            req = LearnFromBag.Request(bag_path=str(ROOT / 'bags' / bag), name=name, topic='')
-            res = g.listener.call(LearnFromBag, '/dmp_planner/learn_from_bag', req, 120.0)
-            assert res.success, res.message
-        g.wait_for(lambda: any(m.code == ControlStatus.HOLDING
-                               for m in g.listener.get('/control/status')), 120.0,
-                   'control holding')
+        g.ready((('load_left', 'demo_load_left'), ('return_left', 'demo_return_left')))
         yield g
     finally:
-        g.listener.close()
-        for script in reversed(g.scripts):
-            script.stop()
+        g.close()
 
 
 def test_goals_are_refused_with_a_reason(graph):

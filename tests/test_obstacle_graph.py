@@ -9,47 +9,35 @@ and the task node, each from its own script; this pytest process places the obst
 only end a hung test.
 """
 import math
-import uuid
 
-from excavator_common.spin import in_executor
 from excavator_common.timeutil import stamp_s
 from excavator_dmp_planner.planner import Planner
 from excavator_interfaces.action import LoadTruck
 from excavator_interfaces.msg import Clearance, ControlStatus, LoadGoal, Obstacles, \
     PayloadStatus
-from excavator_interfaces.srv import LearnFromBag, SetObstacles, SetTruckPose
-from graph import fresh_domain, Listener, ROOT, ros_env, Script
+from excavator_interfaces.srv import SetObstacles, SetTruckPose
+from graph import fresh_domain, LoadGraph
 import numpy as np
 import pytest
-from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from unique_identifier_msgs.msg import UUID
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       history=HistoryPolicy.KEEP_LAST)
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-FEEDBACK_TOPIC = '/excavator/load_truck/_action/feedback'
 START = np.array([0.0, -0.60, 1.50, 2.20])      # the simulator's start joints [rad]
 TRUCK = (1.0, 6.0, 0.0)
 
 
-class Graph:
+class Graph(LoadGraph):
     def __init__(self, tmp, domain: int):
-        self.tmp, self.env = tmp, ros_env(domain)
         x, y, yaw = TRUCK
-        self.scripts = [
-            Script(['start_sim.sh', '--no-stereo', '-p', f'truck_pose:=[{x}, {y}, {yaw}]',
-                    '-p', 'real_time_factor:=0.5'], self.env, tmp / 'sim.log'),
-            Script(['start_perception.sh', '--no-stereo'], self.env, tmp / 'perception.log'),
-            Script(['start_planner.sh', '--library', str(tmp / 'library')], self.env,
-                   tmp / 'planner.log'),
-            Script(['start_control.sh'], self.env, tmp / 'control.log'),
-            Script(['start_task.sh'], self.env, tmp / 'task.log')]
-        self.listener = lst = Listener('obstacle_test', domain)
+        super().__init__(tmp, domain, 'obstacle_test',
+                         ['-p', f'truck_pose:=[{x}, {y}, {yaw}]', '-p', 'real_time_factor:=0.5'])
+        lst = self.listener
         lst.record(Clock, '/clock', RELIABLE, keep=5000)
         lst.record(JointState, '/joint_states', RELIABLE, keep=6000, time_base=True)
         lst.record(ControlStatus, '/control/status', LATCHED, keep=3000, time_base=True)
@@ -57,18 +45,6 @@ class Graph:
         lst.record(Obstacles, '/perception/obstacles', RELIABLE, keep=50, time_base=True)
         lst.record(LoadGoal, '/truck/load_goal', LATCHED, keep=20, time_base=True)
         lst.record(PayloadStatus, '/sim/payload', RELIABLE, keep=50, time_base=True)
-        lst.record(LoadTruck.Impl.FeedbackMessage, FEEDBACK_TOPIC, RELIABLE, keep=3000)
-        self.action = ActionClient(lst.node, LoadTruck, '/excavator/load_truck')
-
-    def logs(self) -> str:
-        return ''.join(f'\n--- {s.log_path.name} ---\n' + s.output()[-2500:]
-                       for s in self.scripts)
-
-    def wait_for(self, predicate, timeout: float, what: str) -> None:
-        try:
-            self.listener.wait_for(predicate, timeout, what)
-        except AssertionError as exc:
-            raise AssertionError(f'{exc}{self.logs()}') from None
 
     def wait_sim(self, dt: float, what: str) -> None:
         end = self.listener.sim_now() + dt
@@ -109,27 +85,13 @@ class Graph:
         goals = self.listener.get('/truck/load_goal')
         return np.asarray(goals[-1].goal, dtype=float)
 
-    def send(self):
-        goal_id = UUID(uuid=list(uuid.uuid4().bytes))
-        node = self.listener.node
-        future = in_executor(node, self.action.send_goal_async, LoadTruck.Goal(passes=1),
-                             goal_uuid=goal_id)
-        self.wait_for(future.done, 120.0, 'the goal to be answered')
-        handle = future.result()
-        assert handle.accepted
-        key = bytes(goal_id.uuid)
+    def load(self):
+        """Send a one-pass load; returns the future of its result and its feedback so far."""
+        _, future, feedback = self.send(LoadTruck.Goal(passes=1))
+        return future, feedback
 
-        def feedback():
-            return [m.feedback for m in self.listener.get(FEEDBACK_TOPIC)
-                    if bytes(m.goal_id.uuid) == key]
-        return in_executor(node, handle.get_result_async), feedback
-
-    def result(self, future, sim_bound: float = 120.0):
-        end = self.listener.sim_now() + sim_bound
-        self.wait_for(lambda: future.done() or self.listener.sim_now() > end,
-                      10.0 * sim_bound + 60.0, 'the result')
-        assert future.done(), f'no result within {sim_bound:.0f} s of sim time' + self.logs()
-        return future.result().result
+    def outcome(self, future, sim_bound: float = 120.0):
+        return self.result(future, sim_bound, 'the result').result
 
     def clearance_since(self, t0: float):
         """(least machine-obstacle distance [m], obstacle contacts, truck contacts) since t0."""
@@ -148,21 +110,11 @@ class Graph:
 def graph(tmp_path_factory):
     g = Graph(tmp_path_factory.mktemp('obstacles'), fresh_domain())
     try:
-        assert g.action.wait_for_server(timeout_sec=120.0), 'no /excavator/load_truck' + \
-            g.logs()
-        for name, bag in (('load_left', 'demo_load_left'), ('return_left', 'demo_return_left')):
-            req = LearnFromBag.Request(bag_path=str(ROOT / 'bags' / bag), name=name, topic='')
-            res = g.listener.call(LearnFromBag, '/dmp_planner/learn_from_bag', req, 120.0)
-            assert res.success, res.message
-        g.wait_for(lambda: any(m.code == ControlStatus.HOLDING
-                               for m in g.listener.get('/control/status')), 120.0,
-                   'control holding')
+        g.ready((('load_left', 'demo_load_left'), ('return_left', 'demo_return_left')))
         g.planner = Planner(str(g.tmp / 'library'))
         yield g
     finally:
-        g.listener.close()
-        for s in reversed(g.scripts):
-            s.stop()
+        g.close()
 
 
 def _path_point(g, share: float):
@@ -181,8 +133,8 @@ def test_a_pole_in_the_swing_is_avoided(graph):
     xy = _path_point(graph, 0.45)
     xy = xy + 0.8 * xy / np.linalg.norm(xy)
     t0 = graph.reset([(float(xy[0]), float(xy[1]), 0.3, 4.5, 0.0, 0.0)])
-    future, feedback = graph.send()
-    res = graph.result(future)
+    future, feedback = graph.load()
+    res = graph.outcome(future)
     assert res.success, res.message
     texts = [f.text for f in feedback()]
     assert any('bent (' in t for t in texts), texts
@@ -202,8 +154,8 @@ def test_a_blocked_swing_is_refused_with_the_obstacle_and_its_distance(graph):
             for r in np.arange(3.6, 6.0, 1.0)]
     t0 = graph.reset(wall)
     _, q0, _ = graph.listener.joints(t0 - 0.5, t0)
-    future, _ = graph.send()
-    res = graph.result(future)
+    future, _ = graph.load()
+    res = graph.outcome(future)
     assert not res.success and res.error_code == LoadTruck.Result.ERROR_PLANNING, res.message
     assert 'obstacle' in res.message and 'bends tried' in res.message, res.message
     _, q1, _ = graph.listener.joints(graph.listener.sim_now() - 0.5)
@@ -215,7 +167,7 @@ def test_a_person_walking_in_stops_the_arm_then_the_load_resumes(graph):
     t0 = graph.reset()
     xy = _path_point(graph, 0.55)
     u = xy / np.linalg.norm(xy)
-    future, feedback = graph.send()
+    future, feedback = graph.load()
     # Once the load runs, a person walks out from beside the house across the bucket's way
     # (the simulator runs at half real time here: this process's reaction, in wall time, costs
     # half as much sim time).
@@ -225,7 +177,7 @@ def test_a_person_walking_in_stops_the_arm_then_the_load_resumes(graph):
     req = SetObstacles.Request(x=[float(start[0])], y=[float(start[1])], radius=[0.3],
                                height=[1.8], vx=[float(1.4 * u[0])], vy=[float(1.4 * u[1])])
     assert graph.listener.call(SetObstacles, '/mujoco_sim/set_obstacles', req).success
-    res = graph.result(future)
+    res = graph.outcome(future)
     statuses = graph.statuses_since(t0)
     stops = [s for s in statuses if s.code == ControlStatus.PROTECTIVE]
     assert stops, 'no protective stop'
@@ -254,7 +206,7 @@ def test_a_person_walking_in_stops_the_arm_then_the_load_resumes(graph):
 
 def test_a_truck_moved_during_the_swing_is_followed(graph):
     t0 = graph.reset()
-    future, feedback = graph.send()
+    future, feedback = graph.load()
     graph.wait_for(lambda: any(s.code == ControlStatus.EXECUTING
                                for s in graph.statuses_since(t0)), 120.0, 'the load running')
     graph.wait_sim(1.5, 'the swing under way')
@@ -262,7 +214,7 @@ def test_a_truck_moved_during_the_swing_is_followed(graph):
     req.pose.position.x, req.pose.position.y = TRUCK[0] + 1.0, TRUCK[1]
     req.pose.orientation.w = 1.0
     assert graph.listener.call(SetTruckPose, '/mujoco_sim/set_truck_pose', req).success
-    res = graph.result(future)
+    res = graph.outcome(future)
     assert res.success, res.message
     texts = [f.text for f in feedback()]
     assert any('the truck moved' in t for t in texts), texts

@@ -1,7 +1,9 @@
-# Sourced by run_demo.sh and evaluate.sh (after env.sh and procs.sh): the autonomy graph as seven
-# supervised processes, each from its own start script, ended on Ctrl-C, SIGTERM or failure.
+# Sourced by run_demo.sh and the evaluations (after env.sh and procs.sh): the autonomy graph as
+# seven supervised processes, each from its own start script, ended on Ctrl-C, SIGTERM or
+# failure.
 #   graph_start LIBRARY_DIR [start_sim.sh options ...]
 #   graph_wait_ready [wait_ready options ...]   exit 1, naming what is missing, if it times out
+#   graph_run_client OUT LIBRARY PROGRAM [ARGS ...]   the graph around one client program
 # GRAPH_TAG (default graph), set before calling them, prefixes their lines.
 _GRAPH_HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
@@ -27,4 +29,21 @@ graph_wait_ready() {
     procs_stop; exit 1
   fi
   echo "[${GRAPH_TAG:-graph}] graph ready"
+}
+
+# graph_run_client OUT LIBRARY PROGRAM [ARGS ...]: the whole graph with its logs in OUT/logs,
+# then excavator_bringup's PROGRAM with ARGS (an evaluation), then the graph stopped. Exits with
+# PROGRAM's status, after printing where the outputs are.
+graph_run_client() {
+  local out="$1" library="$2" program="$3"; shift 3
+  mkdir -p "$out"
+  export PROCS_LOG_DIR="$out/logs"
+  graph_start "$library"
+  graph_wait_ready
+  local rc=0
+  "$_GRAPH_HERE/../ros2_ws/install/excavator_bringup/lib/excavator_bringup/$program" "$@" \
+    || rc=$?
+  procs_stop
+  echo "[${GRAPH_TAG:-graph}] outputs: $out"
+  exit "$rc"
 }

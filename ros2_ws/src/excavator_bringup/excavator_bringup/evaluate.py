@@ -11,14 +11,17 @@ and 0.15 m over the cab's roof, and that high the boom cannot reach in so far.) 
 runs as in the main job: a LoadTruck goal of one pass.
 """
 import argparse
+import contextlib
 import json
 import math
 from pathlib import Path
 import sys
 import time
+from typing import Iterator, List, Optional, Tuple
 
 from excavator_common.spin import background_node
 import numpy as np
+from rclpy.node import Node
 
 from .demo import default_bag
 from .load_run import LoadRunner, RunConfig
@@ -29,6 +32,27 @@ def random_truck(rng: np.random.Generator):
     side = rng.choice([-1.0, 1.0])
     return (float(rng.uniform(-1.0, 2.5)), float(side * rng.uniform(5.0, 7.0)),
             float(math.radians(rng.uniform(-20.0, 20.0))))
+
+
+def seeded(seed: Optional[int], tag: str, n: int) -> Tuple[int, np.random.Generator]:
+    """The run's seed (from the clock when None), printed, and its generator."""
+    seed = seed if seed is not None else int(time.time()) % 100000
+    print(f'[{tag}] {n} loads, seed {seed}', flush=True)
+    return seed, np.random.default_rng(seed)
+
+
+@contextlib.contextmanager
+def load_runner(name: str) -> Iterator[Tuple[Node, LoadRunner]]:
+    """A client node of the simulated graph (it reads the sim's ground truth: sim time) and its
+    LoadRunner, quiet, with the library learned from the shipped demonstrations if it lacks
+    them."""
+    quiet: List[str] = []
+    with background_node(name, use_sim_time=True) as node:
+        runner = LoadRunner(node, RunConfig(record_states=False), Thresholds(),
+                            log=quiet.append)
+        runner.ensure_library({s: default_bag(s) for s in ('left', 'right')},
+                              {s: default_bag(s, 'return') for s in ('left', 'right')})
+        yield node, runner
 
 
 def progress(i: int, n: int, ok: int, width: int = 30) -> str:
@@ -101,20 +125,12 @@ def main(argv=None) -> int:
     ap.add_argument('--seed', type=int, default=None, help='default: from the clock, printed')
     ap.add_argument('--out', required=True, help='output folder')
     ns = ap.parse_args(argv)
-    seed = ns.seed if ns.seed is not None else int(time.time()) % 100000
-    print(f'[evaluate] {ns.n} loads, seed {seed}', flush=True)
-    rng = np.random.default_rng(seed)
+    seed, rng = seeded(ns.seed, 'evaluate', ns.n)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     wall0 = time.monotonic()
-    quiet = []
-    # A client of the simulated graph only (it reads the sim's ground truth): sim time.
-    with background_node('load_evaluation', use_sim_time=True) as node:
-        runner = LoadRunner(node, RunConfig(record_states=False), Thresholds(),
-                            log=quiet.append)
-        runner.ensure_library({s: default_bag(s) for s in ('left', 'right')},
-                              {s: default_bag(s, 'return') for s in ('left', 'right')})
+    with load_runner('load_evaluation') as (_, runner):
         for i in range(ns.n):
             truck = random_truck(rng)
             runner.reset(truck)

@@ -21,7 +21,6 @@ from pathlib import Path
 import sys
 import time
 
-from excavator_common.spin import background_node
 from excavator_description.collision import Cylinder
 from excavator_dmp_planner.planner import LoadGoalState, Planner
 from excavator_interfaces.msg import Obstacles
@@ -29,10 +28,7 @@ from excavator_interfaces.srv import SetObstacles
 from excavator_perception.goal import GoalPlanner
 import numpy as np
 
-from .demo import default_bag
-from .evaluate import progress, random_truck
-from .load_run import LoadRunner, RunConfig
-from .metrics import Thresholds
+from .evaluate import load_runner, progress, random_truck, seeded
 from .scenarios import draw, KINDS
 
 START = np.array([0.0, -0.60, 1.50, 2.20])   # the simulator's start joints [rad]
@@ -116,20 +112,13 @@ def main(argv=None) -> int:
         only = {int(k) for k in ns.only.split(',') if k.strip()}
     except ValueError:
         ap.error(f'--only takes load numbers separated by commas, got {ns.only!r}')
-    seed = ns.seed if ns.seed is not None else int(time.time()) % 100000
-    print(f'[evaluate_obstacles] {ns.n} loads, seed {seed}', flush=True)
-    rng = np.random.default_rng(seed)
+    seed, rng = seeded(ns.seed, 'evaluate_obstacles', len(only) or ns.n)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
     goals = GoalPlanner()
     rows = []
     wall0 = time.monotonic()
-    quiet = []
-    with background_node('obstacle_evaluation', use_sim_time=True) as node:
-        runner = LoadRunner(node, RunConfig(record_states=False), Thresholds(),
-                            log=quiet.append)
-        runner.ensure_library({s: default_bag(s) for s in ('left', 'right')},
-                              {s: default_bag(s, 'return') for s in ('left', 'right')})
+    with load_runner('obstacle_evaluation') as (node, runner):
         oracle = Planner(ns.library)
         seen = {'n': 0, 'stamp': -1.0}
 
