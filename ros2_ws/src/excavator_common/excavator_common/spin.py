@@ -1,6 +1,7 @@
 """The one main loop (STYLE.md 2): spin nodes on one executor, then end them cleanly.
 
 `background_node` is the client side: a node spinning on a thread while a command calls services.
+Ctrl-C or SIGTERM ends its spin and raises KeyboardInterrupt in the main thread.
 `in_executor` makes an action request from another thread without losing its answer.
 
     def main(args=None):
@@ -14,6 +15,7 @@ ValueError or rclpy ParameterException while the nodes are made (a bad parameter
 our check's or the descriptor's range) is printed with the node's name and the process exits
 with status 2, so that a script sees why it failed.
 """
+import _thread
 import contextlib
 import sys
 import threading
@@ -82,11 +84,24 @@ def background_node(name: str, use_sim_time: bool = False, args: Optional[List[s
         Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, name=f'{name}_spin', daemon=True)
+    closing = threading.Event()
+
+    def run() -> None:
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass
+        if not closing.is_set():
+            # Ctrl-C or SIGTERM: rclpy's handlers shut the context down, and the main thread,
+            # which waits on what this node hears, would wait on: interrupt it (a
+            # KeyboardInterrupt in the main thread).
+            _thread.interrupt_main()
+    thread = threading.Thread(target=run, name=f'{name}_spin', daemon=True)
     thread.start()
     try:
         yield node
     finally:
+        closing.set()
         executor.shutdown()
         thread.join(2.0)
         node.destroy_node()

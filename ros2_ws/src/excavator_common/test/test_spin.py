@@ -1,5 +1,10 @@
 """in_executor: a request made from another thread runs on the executor's thread, and its
-answer (or its error) reaches the caller; a node in no executor is refused with a reason."""
+answer (or its error) reaches the caller; a node in no executor is refused with a reason.
+background_node: a signal ends a client that waits on it."""
+import os
+import signal
+import subprocess
+import sys
 import threading
 import time
 
@@ -74,3 +79,33 @@ def test_a_node_in_no_executor_is_refused():
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+CLIENT = '''
+import sys, time
+from excavator_common.spin import background_node
+with background_node('signal_test'):
+    try:
+        print('ready', flush=True)
+        while True:          # a client waiting on what its node hears
+            time.sleep(0.01)
+    except KeyboardInterrupt:
+        print('interrupted', flush=True)
+        sys.exit(3)
+'''
+
+
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_ends_a_client_that_waits_on_its_background_node(sig, tmp_path):
+    """rclpy's handlers shut the context down on Ctrl-C or SIGTERM; the main thread, which would
+    wait on, is interrupted (seen: evaluate waited on after SIGTERM)."""
+    env = dict(os.environ, ROS_DOMAIN_ID='0', ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.Popen([sys.executable, '-c', CLIENT], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=env)
+    try:
+        assert proc.stdout.readline().strip() == 'ready'
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=WALL)
+    finally:
+        proc.kill()
+    assert proc.returncode == 3 and 'interrupted' in out, (proc.returncode, out)
