@@ -311,6 +311,11 @@ class Supervisor:
         dt = t - self.last_stamp if self.last_stamp is not None else 0.0
         if now - t > cfg.watchdog_timeout:
             return out  # stale; the watchdog check reports it
+        if dt > cfg.watchdog_timeout and not self.watchdog_tripped:
+            # A gap that the periodic check did not see (its timer ran after this sample, as
+            # when a cut link comes back): the brakes have had the arm since, so it is a trip
+            # all the same; the plan must not go on from where it would be by now.
+            self._trip_watchdog(dt)
         self.q, self.qd, self.last_stamp = q, qd, t
         if self.watchdog_tripped:
             self.watchdog_tripped = False
@@ -486,9 +491,13 @@ class Supervisor:
         if self.last_stamp is None or self.watchdog_tripped:
             return self._out
         age = now - self.last_stamp
-        limit = self.config.watchdog_timeout
-        if age <= limit:
+        if age <= self.config.watchdog_timeout:
             return self._out
+        self._trip_watchdog(age)
+        return self._out
+
+    def _trip_watchdog(self, age: float) -> None:
+        limit = self.config.watchdog_timeout
         self.watchdog_tripped = True
         self.stop_commanding = False  # a stop in progress: the brakes have the arm now
         note = self._abort('watchdog')
@@ -498,7 +507,6 @@ class Supervisor:
         self._say('error', text)
         if not self.estop:
             self._set_state('watchdog', text)
-        return self._out
 
     def emergency_stop(self, engage: bool, now: float) -> Output:
         """Engage (True) or release (False) the emergency stop at sim time now [s].

@@ -410,6 +410,26 @@ def test_watchdog_trips_and_recovers(arm, kin):
     assert not sup.teleop.active
 
 
+def test_a_gap_in_the_joint_states_is_a_watchdog_trip_even_unchecked(arm, kin):
+    """A link that comes back: the first fresh joint state after a gap of 2.1 s comes before the
+    periodic check has run. The brakes have had the arm since; the plan must not go on from
+    where it would be by now (seen over a cut link: the swing reference 0.83 rad ahead of the
+    arm and the swing torque at its limit)."""
+    sup = arm.sup
+    start_plan(arm, kin)
+    arm.tick(30, follow=True)
+    held = arm.q.copy()
+    arm.t = round(arm.t + 2.1, 9)      # no joint state, and no watchdog check, for 2.1 s
+    out = sup.joint_state(arm.t, held, np.zeros(4), arm.t)
+    assert states([out]) == ['watchdog', 'holding'], states([out])
+    assert 'the trajectory was aborted at 30 %' in out.statuses[0].message
+    assert sup.plan is None and sup.hold_q == pytest.approx(held)
+    # What it commands holds the measured pose: no lead of the old plan's reference.
+    outs = arm.tick(20)
+    assert all(states([o]) == [] for o in outs) and sup.state == 'holding'
+    assert sup.hold_q == pytest.approx(held)
+
+
 def test_emergency_stop_brings_to_rest_then_stops_commanding(arm, kin):
     sup = arm.sup
     start_plan(arm, kin)
@@ -530,8 +550,12 @@ def test_sim_time_jumping_back_drops_the_plan_and_holds(arm, kin, during):
     assert out.command == pytest.approx(sup.control.feed_forward.gravity(arm.q), rel=1e-6)
 
 
-def test_a_long_gap_between_joint_states_does_not_integrate(arm):
-    sup = arm.sup
+def test_a_long_gap_between_joint_states_does_not_integrate(kin):
+    # With a watchdog longer than MAX_DT (with the default, 0.1 s, the gap is a watchdog trip).
+    sup = Supervisor(kin, GAINS, 0.0, TeleopConfig(),
+                     SupervisorConfig(**{**CONFIG, 'watchdog_timeout': 0.5}))
+    arm = Arm(sup)
+    arm.tick()
     arm.q = Q0 + np.array([0.0, 0.01, 0.0, 0.0])
     arm.tick()
     i_before = sup.control.pid.i_term.copy()
