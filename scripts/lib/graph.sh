@@ -1,6 +1,8 @@
 # Sourced by run_demo.sh and the evaluations (after env.sh and procs.sh): the autonomy graph as
-# seven supervised processes, each from its own start script, ended on Ctrl-C, SIGTERM or
-# failure.
+# seven processes, each from its own start script, ended on Ctrl-C, SIGTERM or failure. All but
+# the simulator are respawned when they exit by themselves (procs_start --respawn: restarts in
+# $PROCS_LOG_DIR/NAME.restarts); a simulator that ends is a fault of its own (its clock starts
+# again), restarted only with GRAPH_RESPAWN_SIM=1 (scripts/fault_test.sh).
 #   graph_start LIBRARY_DIR [start_sim.sh options ...]
 #   graph_wait_ready [wait_ready options ...]   exit 1, naming what is missing, if it times out
 #   graph_run_client OUT LIBRARY PROGRAM [ARGS ...]   the graph around one client program
@@ -11,14 +13,18 @@ graph_start() {
   local library="$1"; shift
   trap 'procs_stop; exit 130' INT
   trap 'procs_stop; exit 143' TERM
+  # And on any other exit (an error under set -e): no supervisor may outlive the script.
+  trap 'procs_stop' EXIT
   echo "[${GRAPH_TAG:-graph}] starting the graph (logs in $PROCS_LOG_DIR)"
-  procs_start sim "$_GRAPH_HERE/start_sim.sh" "$@"
-  procs_start state_publisher "$_GRAPH_HERE/start_state_publisher.sh"
-  procs_start perception "$_GRAPH_HERE/start_perception.sh"
-  procs_start planner "$_GRAPH_HERE/start_planner.sh" --library "$library"
-  procs_start control "$_GRAPH_HERE/start_control.sh"
-  procs_start markers "$_GRAPH_HERE/start_markers.sh"
-  procs_start task "$_GRAPH_HERE/start_task.sh"
+  local sim=()
+  [ "${GRAPH_RESPAWN_SIM:-0}" = 1 ] && sim=(--respawn)
+  procs_start ${sim[@]+"${sim[@]}"} sim "$_GRAPH_HERE/start_sim.sh" "$@"
+  procs_start --respawn state_publisher "$_GRAPH_HERE/start_state_publisher.sh"
+  procs_start --respawn perception "$_GRAPH_HERE/start_perception.sh"
+  procs_start --respawn planner "$_GRAPH_HERE/start_planner.sh" --library "$library"
+  procs_start --respawn control "$_GRAPH_HERE/start_control.sh"
+  procs_start --respawn markers "$_GRAPH_HERE/start_markers.sh"
+  procs_start --respawn task "$_GRAPH_HERE/start_task.sh"
 }
 
 graph_wait_ready() {

@@ -19,6 +19,7 @@ from ament_index_python.packages import get_package_prefix, PackageNotFoundError
 from excavator_common.spin import background_node
 import numpy as np
 
+from .faults import read_restarts
 from .load_run import LoadRunner, RunConfig
 from .metrics import pose_error, Thresholds
 from .outputs import plot_paths
@@ -35,7 +36,7 @@ def default_bag(side: str, task: str = 'load') -> Path:
     return root / 'bags' / names[0]
 
 
-def summary_text(m, wall: float) -> str:
+def summary_text(m, wall: float, restarts=None) -> str:
     def f(v, scale=1.0, unit='', digits=2):
         return 'n/a' if v is None or (isinstance(v, float) and math.isnan(v)) \
             else f'{v * scale:.{digits}f}{unit}'
@@ -66,6 +67,9 @@ def summary_text(m, wall: float) -> str:
             f'(estimate), tracking RMS {f(t["tracking_rms"], 100, " cm")}, max '
             f'{f(t["tracking_max"], 100, " cm")}, final {f(t["final_error"], 100, " cm")} '
             "(control's figures, /excavator/load_truck's result)")
+    if restarts is not None:
+        lines.append('restarts          ' + (', '.join(f'{k} {v}' for k, v in restarts.items())
+                                             or 'n/a (no supervisor log folder)'))
     lines += [f'why               {r}' for r in m.reasons]
     return '\n'.join(lines)
 
@@ -115,10 +119,12 @@ def main(argv=None) -> int:
         with runner.obs.lock:
             states = list(runner.obs.states)
     wall = time.monotonic() - wall0
-    text = summary_text(metrics, wall)
+    # Restarts of the graph's supervised processes (scripts/lib/procs.sh), by name.
+    restarts = read_restarts(os.environ.get('PROCS_LOG_DIR'))
+    text = summary_text(metrics, wall, restarts)
     (out / 'summary.txt').write_text(text + '\n')
-    (out / 'summary.json').write_text(json.dumps(dict(metrics.to_dict(), wall_time=wall),
-                                                 indent=1))
+    (out / 'summary.json').write_text(json.dumps(dict(metrics.to_dict(), wall_time=wall,
+                                                      restarts=restarts), indent=1))
     if len(executed) or plans:
         plot_paths(out / 'paths.png', plans, executed, metrics.truck_true,
                    metrics.truck_estimate, metrics.goal,

@@ -28,9 +28,19 @@ mujoco_sim:
     laser_rate: 40.0             # [Hz]
     laser_noise_std: 0.01        # [m]
     seed: 0
+mujoco_lasers:                   # the lasers' node (in the physics process)
+  ros__parameters:
+    # Injected faults (excavator_sim/faults.py), settable while running through
+    # /mujoco_lasers/set_parameters (scripts/fault_test.sh does):
+    # none | stop (no scans) | nan | inf (every range NaN or +inf)
+    fault_laser_upper: none
+    fault_laser_lower: none
+    fault_laser_low: none
 mujoco_stereo:
   ros__parameters:
     use_sim_time: true           # images stamped with the physics' sim time
     width: 640                   # [px]
     height: 480                  # [px]
     rate: 10.0                   # [Hz] of sim time
+    fault_stereo: none           # injected fault, settable while running: none | freeze (the
+                                 # last pair's pixels again, with new stamps)

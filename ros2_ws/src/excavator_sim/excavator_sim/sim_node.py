@@ -20,6 +20,7 @@ from excavator_common.timeutil import to_stamp
 from excavator_interfaces.msg import Clearance, Obstacles, PayloadStatus
 from excavator_interfaces.srv import SetObstacles, SetTruckPose
 from geometry_msgs.msg import PoseStamped
+import numpy as np
 import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -27,6 +28,7 @@ from sensor_msgs.msg import JointState, LaserScan
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
+from . import faults
 from .scene import JOINT_NAMES, quat_to_yaw, Scene, SceneConfig, yaw_to_quat
 from .sensors import LaserConfig, PlanarLaser
 
@@ -76,9 +78,22 @@ class LaserNode(Node):
                                                     SENSOR)
         self.config = config
         self.schedule = Schedule(config.rate)
+        # Injected faults (faults.py), settable while running: fault_laser_<name>.
+        p = declare(self, [Param(f'fault_laser_{name}', 'none', f'injected fault of laser {name}:'
+                                 ' none, stop (no scans), nan or inf (every range)',
+                                 check=faults.check(faults.LASER_FAULTS)) for name in names])
+        self.faults = {name: p[f'fault_laser_{name}'] for name in names}
+        self.add_post_set_parameters_callback(self._on_params_applied)
         # /diagnostics: the wall time a sweep of every laser takes (it holds up the physics).
         self.diag = Diagnostics(self)
         self.cast_time = self.diag.latency('cast time per sweep', warn_s=0.025, error_s=0.1)
+
+    def _on_params_applied(self, changes) -> None:
+        for change in changes:
+            name = change.name[len('fault_laser_'):]
+            if change.name.startswith('fault_laser_') and name in self.faults:
+                self.faults[name] = str(change.value)
+                self.get_logger().warning(f'laser {name}: injected fault {change.value}')
 
     def build(self, scene: Scene) -> list:
         """Cast every laser on the current state; return (publisher, message) pairs."""
@@ -94,8 +109,11 @@ class LaserNode(Node):
             msg.time_increment = 0.0
             msg.scan_time = 1.0 / cfg.rate
             msg.range_min, msg.range_max = cfg.range_min, cfg.range_max
+            scan = faults.laser_ranges(self.faults[name], laser.scan(scene.data))
+            if scan is None:
+                continue   # the laser went silent
             ranges = array.array('f')
-            ranges.frombytes(laser.scan(scene.data).tobytes())
+            ranges.frombytes(scan.astype(np.float32).tobytes())
             msg.ranges = ranges
             out.append((self.pubs[name], msg))
         self.cast_time.add(time.monotonic() - began)

@@ -21,6 +21,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Float64, Float64MultiArray
 
+from . import faults
 from .scene import Scene, SceneConfig, state_layout
 from .sensors import StereoRig
 from .sim_node import ACK_TOPIC, STATE_QOS, STATE_TOPIC
@@ -37,7 +38,13 @@ class StereoNode(Node):
             Param('rate', 10.0, 'highest stereo rate in sim time', 'Hz', 0.1, 60.0),
             Param('left_frame_id', 'stereo_left_optical', 'optical frame of the left camera'),
             Param('right_frame_id', 'stereo_right_optical', 'optical frame of the right camera'),
+            Param('fault_stereo', 'none', 'injected fault: none, or freeze (the pixels of the '
+                  'last pair published again with new stamps)',
+                  check=faults.check(faults.STEREO_FAULTS)),
         ])
+        self.freeze = faults.StereoFreeze()
+        self.freeze.set(p['fault_stereo'])
+        self.add_post_set_parameters_callback(self._on_params_applied)
         self.p = p
         self.scene: Optional[Scene] = None
         self.rig: Optional[StereoRig] = None
@@ -64,6 +71,12 @@ class StereoNode(Node):
         self._thread.start()
         self.get_logger().info(f'stereo {p["width"]}x{p["height"]} at up to {p["rate"]} Hz '
                                'of sim time, waiting for mujoco_sim/state')
+
+    def _on_params_applied(self, changes) -> None:
+        for change in changes:
+            if change.name == 'fault_stereo':
+                self.freeze.set(str(change.value))
+                self.get_logger().warning(f'stereo: injected fault {change.value}')
 
     def _on_state(self, msg: Float64MultiArray) -> None:
         with self._cv:
@@ -104,7 +117,7 @@ class StereoNode(Node):
                 self.scene.apply_state_vector(state)
                 left, right = self.rig.render(self.scene.data)
                 self.render_time.add(time.monotonic() - began)
-                self._publish(t, left, right)
+                self._publish(t, *self.freeze.pair(left, right))
                 self.pair_rate.tick(t)
                 self.ack_pub.publish(Float64(data=float(t)))
                 self._last_stamp = t

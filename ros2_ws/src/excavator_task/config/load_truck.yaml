@@ -19,4 +19,6 @@ load_truck:
     return_time_scale: 0.8      # [-] the return's duration over its demonstration's (with the
                                 # demonstration's timing only)
     return_pitch: 2.2           # [rad] bucket pitch at the end of the return (opened)
+    control_silence: 1.0        # [s] no control/status (10 Hz heartbeat) this long during a
+                                # motion: control is down, the goal fails (ERROR_CONTROL)
     feedback_rate: 5.0          # [Hz] feedback between the changes of phase (read-only)

@@ -82,13 +82,16 @@ class LoadTruckNode(Node):
                   'swing faster)', '', 0.2, 5.0),
             Param('return_pitch', d.return_pitch, 'bucket pitch q at the end of the return: the '
                   'bucket opened for the next cut', 'rad', 0.0, 6.3),
+            Param('control_silence', d.control_silence, 'no control/status (its heartbeat) '
+                  'for this long during a motion: control is down, the goal fails', 's', 0.1,
+                  60.0),
             Param('feedback_rate', 5.0, 'feedback between the changes of phase, in sim time',
                   'Hz', 0.1, 100.0, read_only=True),
         ])
         self.config = seq.TaskConfig(**{k: p[k] for k in (
             'full_bucket_kg', 'max_passes', 'goal_timeout', 'goal_fresh', 'goal_settle',
             'service_timeout', 'motion_timeout', 'dump_dwell', 'timing', 'return_time_scale',
-            'return_pitch')})
+            'return_pitch', 'control_silence')})
         self.add_post_set_parameters_callback(self._on_params_applied)
         self.run: Optional[seq.LoadSequence] = None   # the goal being executed
         self._handle = None

@@ -42,6 +42,14 @@ It knows only what the autonomy knows: perception's goal, the plans, control/sta
 time. The mass in the bed is an estimate (full_bucket_kg per pass dumped), not a measurement.
 Cancel: control/stop (the arm brought to rest, then the brakes hold), asked again if a plan
 that was being planned starts meanwhile; the goal ends once control has answered.
+
+Control that goes away: control/status is a heartbeat (10 Hz of sim time). While a motion is
+awaited, no status for control_silence [s] of sim time, or a status about no plan from a
+control that had the plan (a control process that started again holds the pose where it finds
+the arm, without the plan), ends the goal at once with ERROR_CONTROL: nothing is asked of a
+control that is not there, and nothing is sent again to one that restarted (the arm is held:
+without commands by the brakes, then by the new control). The next goal starts from where the
+arm stands.
 """
 from __future__ import annotations
 
@@ -95,6 +103,8 @@ class TaskConfig:
     goal_steady: float = 0.03        # [m] ... steady: two goals in a row this close
     stop_settle: float = 0.5         # [s] after the stop, before goal_settle begins (the arm
     # comes to rest within about 0.85 s of a stop from full swing speed)
+    control_silence: float = 1.0     # [s] no control/status (a 10 Hz heartbeat) this long
+    # during a motion: control is down, the goal fails (ERROR_CONTROL)
 
 
 @dataclass
@@ -236,6 +246,8 @@ class LoadSequence:
         self.truck_moves = 0          # loads stopped because the truck moved
         self._following = False       # the load is planned again after the truck moved
         self._previous_goal = None    # the goal before the newest (steadiness)
+        self._heard = 0.0             # [s] the newest control/status, or the motion's start
+        self._executed = False        # control said executing about the motion awaited
         self._out: List[Any] = []
 
     # --- helpers ------------------------------------------------------------------------------
@@ -301,6 +313,13 @@ class LoadSequence:
         elif self._step == 'protected' and now >= self._retry_at:
             self._retry_at = math.inf
             self._ask_plan(' again')
+        elif self._step == 'motion' and now - self._heard > self.config.control_silence:
+            label = 'load' if self.feedback.phase == LOAD else 'return'
+            self._fail(ERROR_CONTROL, f'control failed: no control/status for '
+                       f'{now - self._heard:.1f} s of sim time during the {label} (limit '
+                       f'{self.config.control_silence:g} s): the control process is down or '
+                       'hangs; without its commands the brakes hold the arm')
+            return self._out
         if not self.finished and now > self._deadline and self._step not in ('dwell', ''):
             self._timeout(now)
         return self._out
@@ -310,6 +329,9 @@ class LoadSequence:
         if self._step == 'goal':
             self._fail(ERROR_PERCEPTION, f'no fresh dump goal within {cfg.goal_timeout:g} s of '
                        "sim time: is the truck in the lasers' view and within reach?")
+        elif self._step == 'stop' and self._stop_answer is not None:
+            # Control stopped the arm; the plan_load answer awaited never came: end as planned.
+            self._end_stop()
         elif self._step == 'stop':
             self._finish(False, ERROR_CANCELED, 'canceled, but control did not answer the stop '
                          f'within {cfg.service_timeout:g} s of sim time: use the emergency '
@@ -317,6 +339,14 @@ class LoadSequence:
         elif self._step == 'payload':
             self._fail(ERROR_PLANNING, 'control did not answer the payload_kg change within '
                        f'{cfg.service_timeout:g} s of sim time')
+        elif self._step == 'plan' and not math.isfinite(self._protected_until):
+            # plan_load never answered (a planner that died after it was discovered). A late
+            # answer may still start its plan: stop the arm as for a motion, then fail.
+            label = 'load' if self.feedback.phase == LOAD else 'return'
+            self._why = (f'planner failed: plan_load ({label}) did not answer within '
+                         f'{cfg.motion_timeout:g} s of sim time: is the planner running? the '
+                         'arm was stopped')
+            self._stop(now, after=ERROR_PLANNING)
         elif self._step == 'protected' or math.isfinite(self._protected_until):
             # Stopped already (the protective stop), or never started: nothing to stop.
             label = 'load' if self.feedback.phase == LOAD else 'return'
@@ -458,6 +488,8 @@ class LoadSequence:
         self._bounds[label] = float(bound)
         self.feedback.progress = 0.0
         self._step = 'motion'
+        self._heard = now
+        self._executed = False
         self._say(f'{label}: {message}')
         if self._status is not None:
             self._check_motion(now)
@@ -469,6 +501,7 @@ class LoadSequence:
         """control/status: its state (the supervisor's name of the ControlStatus constant), the
         trajectory stamp it is about, and its figures."""
         self._begin()
+        self._heard = now   # (not max: a reset of the sim starts sim time again)
         err = np.asarray(tracking_error, dtype=float)
         self._status = dict(state=state, stamp=stamp, message=message, error=err,
                             progress=progress, rms=tracking_rms, max=tracking_max)
@@ -486,10 +519,16 @@ class LoadSequence:
 
     def _check_motion(self, now: float) -> None:
         st = self._status
-        if st['stamp'] != self._plan_stamp:
-            return
         label = 'load' if self.feedback.phase == LOAD else 'return'
+        if st['stamp'] != self._plan_stamp:
+            if self._executed and not st['stamp'] and st['state'] in ('idle', 'holding'):
+                # About no plan at all, after it had ours: a control that started again.
+                self._fail(ERROR_CONTROL, f'control failed: it lost the {label} plan (it says '
+                           f'{st["state"]}: {st["message"]}): the control process restarted; '
+                           'the plan is not sent again')
+            return
         if st['state'] == EXECUTING:
+            self._executed = True
             return
         if st['state'] == PROTECTIVE:
             self.protective_stops += 1

@@ -39,6 +39,8 @@ class World:
         self.phases = []     # every phase the feedback went through, in order
         self.plans = []      # the Plan requests
         self.stamp = None    # of the newest plan that control runs
+        self.heartbeat = None  # control/status, sent again every 0.1 s as control's heartbeat
+        self.beat_at = t
 
     def take(self, requests):
         self.requests += requests
@@ -56,7 +58,11 @@ class World:
         end = self.t + dt
         while self.t < end - 1e-9 and not self.run.finished:
             self.t = round(self.t + step, 9)
-            self.take(self.run.tick(self.t))
+            if self.heartbeat is not None and self.t - self.beat_at >= 0.1 - 1e-9:
+                self.beat_at = self.t
+                self.take(self.run.control(*self.heartbeat[:-1], self.t))
+            if not self.run.finished:
+                self.take(self.run.tick(self.t))
 
     def goal(self, age: float = 0.1, side: str = 'left'):
         return self.take(self.run.load_goal(self.t - age, side, GOAL, self.t))
@@ -77,8 +83,10 @@ class World:
     def status(self, state: str, progress: float = 0.0, stamp='plan', err=0.01, rms=0.02,
                mx=0.04):
         stamp = self.stamp if stamp == 'plan' else stamp
-        return self.take(self.run.control(state, stamp, f'control {state}', [err, 0.0, 0.0, 0.1],
-                                          progress, rms, mx, self.t))
+        self.heartbeat = (state, stamp, f'control {state}', [err, 0.0, 0.0, 0.1], progress, rms,
+                          mx, self.t)
+        self.beat_at = self.t
+        return self.take(self.run.control(*self.heartbeat))
 
     def motion(self, duration: float = 6.0):
         """control executes the newest plan for duration [s], then says done."""
@@ -546,3 +554,73 @@ def test_a_plan_refused_for_an_obstacle_is_asked_again_a_while():
         r = w.run.result
         assert not r.success and r.error_code == seq.ERROR_PLANNING
         assert 'refused it for 10 s' in r.message and 'obstacle 3' in r.message, r.message
+
+
+# --- control that goes away --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize('label', ['load', 'return'])
+def test_a_silent_control_fails_the_goal_at_once(label):
+    """No control/status for control_silence during a motion (control was killed): the goal
+    fails with ERROR_CONTROL, naming control, and asks nothing more of it."""
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    w.planned()
+    if label == 'return':
+        w.motion()
+        w.advance(1.0)
+        w.payload()
+        w.planned()
+    w.status('executing', 0.3)
+    w.heartbeat = None     # control dies
+    n = len(w.requests)
+    w.advance(CFG.control_silence + 0.2)
+    r = w.run.result
+    assert w.run.finished and not r.success and r.error_code == seq.ERROR_CONTROL
+    assert r.message.startswith('pass 1 of 1: control failed: no control/status for')
+    assert f'during the {label}' in r.message
+    assert w.requests[n:] == []   # no stop, no plan: nothing for a control that is not there
+
+
+def test_a_restarted_control_is_not_sent_the_plan_again():
+    """A control that started again says holding about no plan: the goal fails at once."""
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    w.planned()
+    w.status('executing', 0.4)
+    n = len(w.requests)
+    w.status('holding', stamp=0.0)
+    r = w.run.result
+    assert w.run.finished and r.error_code == seq.ERROR_CONTROL
+    assert 'the control process restarted' in r.message and w.requests[n:] == []
+
+
+def test_a_status_about_another_plan_before_ours_ran_is_not_a_restart():
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    w.planned()
+    w.status('holding', stamp=0.0)   # the status of before the plan arrived at control
+    assert not w.run.finished
+    w.motion()
+    assert w.run.feedback.phase_name == 'dump'
+
+
+def test_a_plan_load_that_never_answers_fails_naming_the_planner():
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    w.advance(CFG.motion_timeout + 0.1)
+    assert w.run.feedback.phase_name == 'stopping' and w.last(seq.Stop) is not None
+    w.take(w.run.stopped(True, 'stopped at t = 1', w.t))
+    assert not w.run.finished     # a late plan would have to be stopped too: wait a while
+    w.advance(CFG.service_timeout + 0.1)
+    r = w.run.result
+    assert r.error_code == seq.ERROR_PLANNING and 'planner failed: plan_load (load) did not ' \
+        'answer within 40 s' in r.message
