@@ -42,6 +42,7 @@ joint_controller:
     field_margin: 0.1            # [m] least distance between the machine and an obstacle (under
     # the planner's clearance, 0.15 m, so that a plan kept clear is not stopped)
     field_clear_time: 1.0        # [s] of sim time clear before a protective stop ends
+    field_stale_time: 0.5        # [s] of sim time without perception/obstacles during a plan: stop
 trajectory_follower:
   ros__parameters:
     frame_id: base_link          # frame of the plans and of control/status

@@ -34,7 +34,7 @@ from std_srvs.srv import SetBool, Trigger
 from .defaults import Defaults
 from .follower import FollowerConfig, validate, Validation
 from .pid import FeedForward, gain_problem, PidGains
-from .protective import FieldConfig, Obstacle, poses_ahead, ProtectiveField
+from .protective import FieldConfig, Obstacle, poses_ahead, ProtectiveField, silence
 from .supervisor import Note, Output, STATES, Status, Supervisor, SupervisorConfig
 from .teleop_reference import TeleopConfig
 
@@ -58,7 +58,8 @@ TELEOP_PARAMS = {  # parameter name: TeleopConfig field
     'teleop_limit_margin': 'limit_margin', 'teleop_max_lead': 'max_lead'}
 SUPERVISOR_PARAMS = ('watchdog_timeout', 'estop_stop_time', 'estop_rest_speed')
 FIELD_PARAMS = {'field_stop_time': 'stop_time', 'field_reaction_time': 'reaction_time',
-                'field_margin': 'margin', 'field_clear_time': 'clear_time'}
+                'field_margin': 'margin', 'field_clear_time': 'clear_time',
+                'field_stale_time': 'stale_time'}
 GAINS = ('kp', 'ki', 'kd', 'i_limit')
 # The supervisor's states as ControlStatus constants (the same names, in capitals).
 STATE_CODES = {state: getattr(ControlStatus, state.upper()) for state in STATES}
@@ -135,6 +136,9 @@ class JointControllerNode(Node):
                   'and an obstacle in the field', 'm', 0.0, 5.0),
             Param('field_clear_time', d.number('field_clear_time'), 'sim time the field must be '
                   'clear before a protective stop ends', 's', 0.0, 60.0),
+            Param('field_stale_time', d.number('field_stale_time'), 'sim time without '
+                  'perception/obstacles while a plan runs before a protective stop (the field '
+                  'is blind; armed by the first message)', 's', 0.05, 10.0),
         ])
         self.kin = ExcavatorKinematics()
         if list(p['joint_names']) != list(self.kin.joint_names):
@@ -173,6 +177,7 @@ class JointControllerNode(Node):
         self._field_job = None              # (obstacles, poses, times, now) to check
         self._field_verdict = None          # (trip or None, now) checked
         self._field_clear_since: Optional[float] = None
+        self._obstacles_heard: Optional[float] = None  # [s] sim time of the newest message
         self._field_cv = threading.Condition()
         self._field_stop = threading.Event()
         if p['use_protective_field']:
@@ -292,6 +297,7 @@ class JointControllerNode(Node):
         after a protective stop the pose the brakes hold), for the field thread."""
         try:
             sup, now = self.supervisor, self.now()
+            self._obstacles_heard = now
             n = len(msg.x)
             if not all(len(a) == n for a in (msg.y, msg.radius, msg.height, msg.vx, msg.vy)):
                 self.ignored.add('perception/obstacles with arrays of different lengths')
@@ -375,7 +381,13 @@ class JointControllerNode(Node):
 
     def _check_watchdog(self) -> None:
         try:
-            self.apply(self.supervisor.check_watchdog(self.now()))
+            sup, now = self.supervisor, self.now()
+            self.apply(sup.check_watchdog(now))
+            if self.field is not None and sup.plan is not None and not sup.protective:
+                why = silence(self._obstacles_heard, sup.plan_start, now,
+                              self.field.config.stale_time)
+                if why is not None:
+                    self.apply(sup.protective_stop(why, now))
         except Exception as exc:  # noqa: BLE001
             self.get_logger().error(f'watchdog check failed: {exc!r}', throttle_duration_sec=2.0)
 

@@ -45,10 +45,12 @@ class FieldConfig:
     # load may go on
     pieces: int = 3                # the horizon is checked in this many intervals, each
     # obstacle grown over each to where it goes during it
+    stale_time: float = 0.5        # [s] of sim time without perception/obstacles while a plan
+    # runs: the field cannot be checked, a protective stop (once the first message was heard)
 
     def __post_init__(self) -> None:
         for name in ('stop_time', 'reaction_time', 'margin', 'step', 'clear_time',
-                     'still_speed'):
+                     'still_speed', 'stale_time'):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v >= 0.0) or (name == 'step' and v <= 0.0):
                 raise ValueError(f'{name} must be finite and >= 0 (step > 0), got {v}')
@@ -134,6 +136,20 @@ class ProtectiveField:
             if c.distance < cfg.margin and (worst is None or c.distance < worst.distance):
                 worst = Trip(c.obstacle, c.body, c.distance, float(times[sel][max(c.index, 0)]))
         return worst
+
+
+def silence(heard: Optional[float], since: float, now: float, limit: float) -> Optional[str]:
+    """Why the field cannot be checked, or None: no perception/obstacles for more than limit
+    [s] of sim time, counted from the newest heard [s] (None: never, then nothing is armed:
+    a graph without perception has no field) or from `since` [s] (the plan's start), whichever
+    is later. A perception that dies mid-swing must stop the arm: the field is blind."""
+    if heard is None:
+        return None
+    age = now - max(heard, since)
+    if age <= limit:
+        return None
+    return (f'protective stop: no perception/obstacles for {age:.2f} s of sim time (limit '
+            f'{limit:g} s): the field cannot be checked (is perception running?)')
 
 
 def poses_ahead(sample, t_now: float, horizon: float, step: float,

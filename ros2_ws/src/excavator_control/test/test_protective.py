@@ -2,6 +2,7 @@
 import math
 
 from excavator_control.protective import FieldConfig, Obstacle, poses_ahead, ProtectiveField
+from excavator_control.protective import silence
 import numpy as np
 import pytest
 
@@ -93,3 +94,19 @@ def test_a_person_walking_under_the_bucket_trips_a_box_standing_there_does_not(f
     assert field.check(poses, ahead, [Obstacle('box', *under, 0.3, 0.3)]) is None
     walking = Obstacle('person', *under, 0.3, 0.3, 0.0, 1.0)
     assert field.check(poses, ahead, [walking]) is not None
+
+
+def test_a_silent_perception_is_a_stop_once_it_was_heard():
+    """No perception/obstacles for more than stale_time while a plan runs: the field is blind
+    (perception was killed mid-swing, and the plan ran on unchecked for 6 s)."""
+    limit = FieldConfig().stale_time
+    assert silence(None, 10.0, 30.0, limit) is None             # never heard: no field armed
+    assert silence(10.0, 9.0, 10.0 + limit, limit) is None      # within the limit
+    why = silence(10.0, 9.0, 10.0 + limit + 0.1, limit)
+    assert why.startswith('protective stop: no perception/obstacles for 0.60 s') and \
+        'is perception running?' in why
+    # Counted from the plan's start when that is later (a plan that begins now is not stale).
+    assert silence(10.0, 20.0, 20.0 + limit, limit) is None
+    assert silence(10.0, 20.0, 20.0 + limit + 0.01, limit) is not None
+    with pytest.raises(ValueError, match='stale_time'):
+        FieldConfig(stale_time=-1.0)
