@@ -26,6 +26,7 @@ from rclpy.node import Node
 from .demo import default_bag
 from .load_run import LoadRunner, RunConfig
 from .metrics import pose_error, summarize, Thresholds
+from .shares import merge, mine, parse_share, read_worker
 
 
 def random_truck(rng: np.random.Generator):
@@ -71,7 +72,8 @@ def write_report(out: Path, rows, seed: int, wall: float) -> str:
     for i, r in enumerate(rows):
         t = r['truck_true']
         lines.append(
-            f'| {i} | {t[0]:.2f}, {t[1]:.2f}, {math.degrees(t[2]):.1f} | {r["side"]} | '
+            f'| {r.get("load", i)} | {t[0]:.2f}, {t[1]:.2f}, {math.degrees(t[2]):.1f} | '
+            f'{r["side"]} | '
             f'{"yes" if r["success"] else "no"} | {r["failed_step"] or "-"} | '
             f'{100 * r["delivered"]:.0f} % | {100 * r["spilled"]:.0f} % | '
             f'{r["cycle_time_s"]:.2f} | {100 * r["tracking_rms"]:.1f} | '
@@ -87,14 +89,15 @@ def write_report(out: Path, rows, seed: int, wall: float) -> str:
         lines.append(f'| {key} [{unit}] | {s["median"] * scale:.2f} | {s["p5"] * scale:.2f} | '
                      f'{s["p95"] * scale:.2f} | {s["min"] * scale:.2f} | '
                      f'{s["max"] * scale:.2f} | {s["n"]} |')
-    failures = [(i, r) for i, r in enumerate(rows) if not r['success']]
+    failures = [(r.get('load', i), r) for i, r in enumerate(rows) if not r['success']]
     if failures:
         lines += ['', '## Failures', '']
         lines += [f'- load {i}: {r["failed_step"]}: {"; ".join(r["reasons"])}'
                   for i, r in failures]
     text = '\n'.join(lines) + '\n'
     (out / 'evaluation.md').write_text(text)
-    (out / 'evaluation.json').write_text(json.dumps({'seed': seed, 'loads': rows}, indent=1))
+    (out / 'evaluation.json').write_text(json.dumps({'seed': seed, 'wall_s': wall,
+                                                     'loads': rows}, indent=1))
     return text
 
 
@@ -124,23 +127,56 @@ def main(argv=None) -> int:
     ap.add_argument('--n', type=int, default=20, help='number of loads')
     ap.add_argument('--seed', type=int, default=None, help='default: from the clock, printed')
     ap.add_argument('--out', required=True, help='output folder')
+    ap.add_argument('--share', default='1:0', help="'W:w': run only the loads i with i %% W == "
+                    'w (worker w of W); the trucks are the same as in the whole run')
+    ap.add_argument('--merge', nargs='+', metavar='DIR', default=None,
+                    help="merge the workers' outputs in these folders into --out (no graph)")
     ns = ap.parse_args(argv)
+    if ns.merge:
+        return merge_workers(Path(ns.out), [Path(d) for d in ns.merge], ns.n)
+    try:
+        share = parse_share(ns.share)
+    except ValueError as exc:
+        ap.error(str(exc))
     seed, rng = seeded(ns.seed, 'evaluate', ns.n)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     wall0 = time.monotonic()
+    todo = sum(mine(i, share) for i in range(ns.n))
     with load_runner('load_evaluation') as (_, runner):
         for i in range(ns.n):
             truck = random_truck(rng)
+            if not mine(i, share):
+                continue
             runner.reset(truck)
             m = runner.run()
             row = m.to_dict()
+            row['load'] = i
             row['truck_true'] = list(truck)
             row['truck_error'] = pose_error(truck, m.truck_estimate)['position']
             rows.append(row)
-            print(progress(i + 1, ns.n, sum(r['success'] for r in rows)), flush=True)
+            print(progress(len(rows), todo, sum(r['success'] for r in rows)), flush=True)
     text = write_report(out, rows, seed, time.monotonic() - wall0)
+    plot_report(out, rows)
+    print(text)
+    return 0
+
+
+def merge_workers(out: Path, dirs: List[Path], n: int) -> int:
+    """One report from the workers' folders (their evaluation.json): every load once."""
+    try:
+        results = [read_worker(d) for d in dirs]
+        seeds = {seed for seed, _, _ in results}
+        if len(seeds) != 1:
+            raise ValueError(f'the workers ran different seeds: {sorted(seeds)}')
+        rows = merge([r for _, r, _ in results], n)
+    except ValueError as exc:
+        print(f'evaluate --merge: {exc}', file=sys.stderr)
+        return 1
+    out.mkdir(parents=True, exist_ok=True)
+    # The workers ran side by side: the run took as long as the slowest.
+    text = write_report(out, rows, seeds.pop(), max(w for _, _, w in results))
     plot_report(out, rows)
     print(text)
     return 0
