@@ -55,7 +55,7 @@ if [ "$workers" -gt 1 ] || [ -n "$ray" ]; then
   BIN="$ROOT/ros2_ws/install/excavator_bringup/lib/excavator_bringup"
   if [ -n "$ray" ]; then
     exec "$BIN/evaluate_ray" --address "$ray" --workers "$workers" --n "$n" \
-      "${seed[@]}" --out "$out" --library "$library"
+      "${seed[@]}" --out "$out" --library "$library" --root "$ROOT"
   fi
   echo "[evaluate] $n loads on $workers workers, ${seed[*]}; outputs in $out/worker_*"
   pids=(); dirs=()

@@ -23,8 +23,6 @@ from typing import Dict
 
 from .evaluate import merge_workers
 
-ROOT_ENV = 'EXCAVATOR_ROOT'
-
 
 def run_share(root: str, n: int, seed: int, workers: int, index: int,
               library: str) -> Dict[str, str]:
@@ -59,11 +57,13 @@ def main(argv=None) -> int:
     ap.add_argument('--seed', type=int, required=True)
     ap.add_argument('--out', required=True, help='output folder')
     ap.add_argument('--library', required=True, help='the library each worker starts from')
+    ap.add_argument('--root', default=str(Path(__file__).resolve().parents[4]),
+                    help="this repository's path, the same on every host (evaluate.sh gives it)")
     ns = ap.parse_args(argv)
     if ns.workers < 1 or ns.n < 1:
         ap.error('--workers and --n must be >= 1')
     import ray
-    root = os.environ.get(ROOT_ENV, str(Path(__file__).resolve().parents[4]))
+    root = ns.root
     if ns.address == 'local':
         ray.init(num_cpus=ns.workers, include_dashboard=False, log_to_driver=False)
     else:
