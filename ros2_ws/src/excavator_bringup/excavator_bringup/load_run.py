@@ -173,6 +173,7 @@ class LoadRunner:
         self._clients: Dict[str, object] = {}
         self.action = ActionClient(node, LoadTruck, '/excavator/load_truck')
         self._feedback: List = []  # LoadTruck.Feedback, from the executor's thread
+        self._settled = 0.0  # [s] sim time the last reset (and the truck's move) was done
         self.result = None         # the last goal's LoadTruck.Result
 
     # --- plumbing ---------------------------------------------------------------------------
@@ -267,6 +268,8 @@ class LoadRunner:
             if not self.wait_sim(arrived, 10.0):
                 raise RuntimeError(f'the truck did not arrive at {list(truck)} within 10 s of '
                                    'sim time (/sim/truck_pose)')
+        # A dump goal stamped before this is of the world before (the old truck pose).
+        self._settled = self.sim_now()
 
     # --- one load: a LoadTruck goal ---------------------------------------------------------
     def _on_feedback(self, msg) -> None:
@@ -370,14 +373,17 @@ class LoadRunner:
             goal, payload = self.obs.goal, self.obs.payload
             joints = self.obs.latest_joints
         for fb in news:
+            if fb.phase == LoadTruck.Feedback.PHASE_LOAD and seen['perceived'] is None and \
+                    goal is not None and stamp_s(goal.header.stamp) >= self._settled:
+                # The dump goal perception gave the task (one from before the reset that this
+                # node has not replaced yet, on a busy machine, is not it: wait for the next).
+                seen['perceived'] = goal
             if fb.text == seen['text']:
                 continue
             seen['text'] = fb.text
             seen['protective'] += 'stopped by the protective field' in fb.text
             self.log(f'[{TAGS.get(fb.phase, fb.phase_name)}] {fb.text}')
-            if fb.phase == LoadTruck.Feedback.PHASE_LOAD and seen['perceived'] is None:
-                seen['perceived'] = goal  # the dump goal perception gave the task
-            elif fb.phase == LoadTruck.Feedback.PHASE_DUMP and seen['load_end'] is None:
+            if fb.phase == LoadTruck.Feedback.PHASE_DUMP and seen['load_end'] is None:
                 seen['load_end'] = joints[1] if joints is not None else None
             elif fb.phase == LoadTruck.Feedback.PHASE_RETURN and fb.text.startswith('dumped') \
                     and payload is not None:
