@@ -297,8 +297,8 @@ def test_failures_end_the_goal(where):
     assert not any(isinstance(q, seq.Stop) for q in w.requests)
 
 
-@pytest.mark.parametrize('label', ['load', 'return'])
-def test_a_motion_that_never_ends_is_stopped(label):
+def _planned(label: str):
+    """A world whose load (or, after it, its return) has just been planned."""
     w = start()
     w.advance(0.7)
     w.goal()
@@ -309,6 +309,12 @@ def test_a_motion_that_never_ends_is_stopped(label):
         w.advance(1.0)
         w.payload()
         w.planned()
+    return w
+
+
+@pytest.mark.parametrize('label', ['load', 'return'])
+def test_a_motion_that_never_ends_is_stopped(label):
+    w = _planned(label)
     w.status('executing')
     w.advance(CFG.motion_timeout + 0.1)
     assert w.run.feedback.phase_name == 'stopping' and w.last(seq.Stop) is not None
@@ -563,16 +569,7 @@ def test_a_plan_refused_for_an_obstacle_is_asked_again_a_while():
 def test_a_silent_control_fails_the_goal_at_once(label):
     """No control/status for control_silence during a motion (control was killed): the goal
     fails with ERROR_CONTROL, naming control, and asks nothing more of it."""
-    w = start()
-    w.advance(0.7)
-    w.goal()
-    w.payload()
-    w.planned()
-    if label == 'return':
-        w.motion()
-        w.advance(1.0)
-        w.payload()
-        w.planned()
+    w = _planned(label)
     w.status('executing', 0.3)
     w.heartbeat = None     # control dies
     n = len(w.requests)
