@@ -30,7 +30,8 @@ it around what it sees, or refuses: then it is asked again every replan_interval
 protective_timeout [s] of sim time. A plan refused for something in the way (a person at the
 start, an obstacle the path cannot be bent around) is asked for again the same way, for up to
 obstacle_wait [s]: a person walks on; a pole stays, and the goal then fails with the
-planner's message.
+planner's message. So is a refusal by a planner that has not heard a joint state yet (it has
+just started or restarted).
 
 Inputs, each with the sim time `now` [s]: start, tick (the clock), load_goal (perception),
 payload_set and planned (service answers), control (control/status), cancel and stopped (the
@@ -73,6 +74,9 @@ SIDES = ('left', 'right')
 FOLLOW = -1   # after the stop: the truck moved, load to where it is now
 # plan_load's refusals for something in the way (avoid.py) say this: asked again a while.
 OBSTACLE_REFUSAL = ' m from '
+# Refusals that may pass by themselves, asked again for obstacle_wait: something in the way, and
+# a planner that has not heard a joint state yet (it has just started, or restarted).
+WAIT_REFUSALS = (OBSTACLE_REFUSAL, 'no joint state received yet')
 
 
 @dataclass
@@ -456,9 +460,10 @@ class LoadSequence:
         if self._step != 'plan':
             return self._out
         label = 'load' if self.feedback.phase == LOAD else 'return'
-        if not ok and OBSTACLE_REFUSAL in message and not math.isfinite(self._protected_until) \
-                and self.config.obstacle_wait > 0.0:
-            # Refused for what stands in the way (a person may walk on): wait and ask again.
+        if not ok and any(w in message for w in WAIT_REFUSALS) \
+                and not math.isfinite(self._protected_until) and self.config.obstacle_wait > 0.0:
+            # Refused for what stands in the way (a person may walk on), or by a planner that
+            # has just started: wait and ask again.
             self._protected_until = now + self.config.obstacle_wait
             self._deadline = self._protected_until
             self._waiting = f'plan_load ({label}) refused it for {self.config.obstacle_wait:g} s'

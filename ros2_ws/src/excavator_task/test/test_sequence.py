@@ -530,6 +530,28 @@ def test_a_truck_that_moves_during_the_load_stops_it_then_it_loads_where_the_tru
     assert w.run.finished and w.run.result.success, w.run.result.message
 
 
+def test_a_planner_that_has_not_heard_joint_states_yet_is_asked_again():
+    """A planner just (re)started refuses with 'no joint state received yet': asked again, and
+    the load goes on once it answers (seen in CI: the first goal of the fault suite)."""
+    refusal = ('no joint state received yet (/joint_states); is the simulator or the machine '
+               'running? Or give use_start.')
+    w = start()
+    w.advance(0.7)
+    w.goal()
+    w.payload()
+    w.stamp = w.t
+    w.take(w.run.planned(False, refusal, 'load_left', GOAL, None, HOME, 0.0, w.t))
+    assert not w.run.finished and 'asking again' in w.run.feedback.text
+    w.advance(CFG.replan_interval + 0.1)
+    w.planned()
+    w.motion()
+    w.advance(CFG.dump_dwell)
+    w.payload()
+    w.planned()
+    w.motion()
+    assert w.run.result.success, w.run.result.message
+
+
 def test_a_plan_refused_for_an_obstacle_is_asked_again_a_while():
     """A person at the start: refused, asked again, planned once it has walked on; a pole that
     stays: the goal fails after obstacle_wait with the planner's message."""
