@@ -104,7 +104,10 @@ def test_main_job_over_three_hosts_with_a_cut_link(tmp_path):
     for host in ('sim', 'robot', 'station'):
         assert link['links'][host]['sent_bytes'] > 0 and link['links'][host]['received_bytes'] > 0
     assert 0.0 < link['real_time_factor'] <= 1.5, link
-    for name in ('link.txt', 'netns_summary.txt', 'bag/metadata.yaml', 'logs/physics.log',
+    for name in ('link.txt', 'netns_summary.txt', 'bag/metadata.yaml', 'logs/sim.log',
                  'logs/control.log', 'logs/watch.log'):
         assert (out / name).is_file(), f'{name} missing'
+    # The simulator's two processes write into its log, each line tagged.
+    sim_log = (out / 'logs' / 'sim.log').read_text()
+    assert '[physics]' in sim_log and '[stereo]' in sim_log, sim_log[-2000:]
     assert not Path('/run/netns', f'{prefix}-robot').exists()
