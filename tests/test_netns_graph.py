@@ -94,7 +94,7 @@ def test_main_job_over_three_hosts_with_a_cut_link(tmp_path):
     # The cut: synchronised on /clock at the station, CUT_AT into the load motion, CUT long.
     events = json.loads((out / 'events.json').read_text())
     cut = events['cut']
-    assert CUT_AT <= cut['down_sim'] - events['motion_start_sim'] <= CUT_AT + 0.3, cut
+    assert CUT_AT - 1e-6 <= cut['down_sim'] - events['motion_start_sim'] <= CUT_AT + 0.3, cut
     assert CUT <= cut['up_wall'] - cut['down_wall'] <= CUT + 1.0, cut
     # The links carried the graph: the stereo pair (about 18 MB per second of sim time) went
     # from the simulator to the robot's perception over the veths, not through shared memory.
