@@ -61,8 +61,11 @@ def playback_qos(profiles: List[dict], msgtype: str) -> QoSProfile:
     best_effort = any(p.get('reliability') == 'best_effort' for p in profiles)
     latched = all(p.get('durability') == 'transient_local' for p in profiles)
     depth = max(int(p.get('depth') or 1) for p in profiles)
+    # A reliable writer keeps only its history for a reader that lags: played at twice the
+    # rate, /joint_states comes at 1000 a second, and a reader on a busy machine lagged more
+    # than 100 (one was lost beside two busy loops). 1000 is a second of it, about 200 kB.
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth if latched else max(depth, 100),
+        history=HistoryPolicy.KEEP_LAST, depth=depth if latched else max(depth, 1000),
         reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
