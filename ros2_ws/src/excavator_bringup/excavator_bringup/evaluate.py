@@ -14,6 +14,7 @@ import argparse
 import contextlib
 import json
 import math
+import os
 from pathlib import Path
 import sys
 import time
@@ -23,6 +24,7 @@ from excavator_common.spin import background_node
 import numpy as np
 from rclpy.node import Node
 
+from . import rss
 from .demo import default_bag
 from .load_run import LoadRunner, RunConfig
 from .metrics import pose_error, summarize, Thresholds
@@ -122,6 +124,52 @@ def plot_report(out: Path, rows) -> Path:
     return path
 
 
+RSS_FROM = 10       # the memory figures are judged from this load on (the first warm up)
+RSS_SPREAD = 0.10   # what counts as flat: (most - least) over the RSS at load RSS_FROM
+
+
+def write_rss(out: Path, samples: List[Tuple[int, dict]]) -> Optional[str]:
+    """rss.csv (load, process, MiB after that load), rss.png, and a Markdown section: each
+    process's RSS at load RSS_FROM, its least and most from then on, and whether it is flat."""
+    if not samples:
+        return None
+    names = sorted({k for _, s in samples for k in s})
+    with open(out / 'rss.csv', 'w') as f:
+        f.write('load,process,rss_mib\n')
+        for i, s in samples:
+            f.writelines(f'{i},{k},{v:.2f}\n' for k, v in sorted(s.items()))
+    series = {k: [s.get(k) for _, s in samples] for k in names}
+    start = next((j for j, (i, _) in enumerate(samples) if i >= RSS_FROM), None)
+    lines = ['', '## Memory: RSS after each load (rss.csv, rss.png)', '']
+    if start is None:
+        lines.append(f'Fewer than {RSS_FROM + 1} loads: not judged.')
+    else:
+        flat = rss.flatness(series, start)
+        lines += [f'From load {samples[start][0]} to load {samples[-1][0]}; flat: a spread '
+                  f'(most - least, over the RSS at load {samples[start][0]}) of at most '
+                  f'{100 * RSS_SPREAD:.0f} %.', '',
+                  '| process | RSS at start [MiB] | least [MiB] | most [MiB] | spread | flat |',
+                  '|---|---:|---:|---:|---:|---|']
+        for k, f in flat.items():
+            lines.append(f'| {k} | {f["ref_mib"]:.1f} | {f["min_mib"]:.1f} | '
+                         f'{f["max_mib"]:.1f} | {100 * f["spread"]:.1f} % | '
+                         f'{"yes" if f["spread"] <= RSS_SPREAD else "NO"} |')
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(10, 5))
+    loads = [i for i, _ in samples]
+    for k in names:
+        ax.plot(loads, [float('nan') if v is None else v for v in series[k]], label=k)
+    ax.set(xlabel='load', ylabel='RSS [MiB]', title='RSS of each process after each load')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out / 'rss.png', dpi=100)
+    plt.close(fig)
+    return '\n'.join(lines) + '\n'
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--n', type=int, default=20, help='number of loads')
@@ -144,6 +192,9 @@ def main(argv=None) -> int:
     rows = []
     wall0 = time.monotonic()
     todo = sum(mine(i, share) for i in range(ns.n))
+    # The graph's processes (scripts/evaluate.sh's supervisor writes their pids there).
+    log_dir = os.environ.get('PROCS_LOG_DIR')
+    samples: List[Tuple[int, dict]] = []
     with load_runner('load_evaluation') as (_, runner):
         for i in range(ns.n):
             truck = random_truck(rng)
@@ -156,9 +207,16 @@ def main(argv=None) -> int:
             row['truck_true'] = list(truck)
             row['truck_error'] = pose_error(truck, m.truck_estimate)['position']
             rows.append(row)
+            if log_dir:
+                samples.append((i, rss.sample(Path(log_dir), extra=[os.getpid()])))
             print(progress(len(rows), todo, sum(r['success'] for r in rows)), flush=True)
     text = write_report(out, rows, seed, time.monotonic() - wall0)
     plot_report(out, rows)
+    memory = write_rss(out, samples)
+    if memory:
+        text += memory
+        with open(out / 'evaluation.md', 'a') as f:
+            f.write(memory)
     print(text)
     return 0
 
