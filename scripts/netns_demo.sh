@@ -10,7 +10,7 @@
 #   scripts/netns_demo.sh [--out DIR] [--cut S --cut-at T] [--keep] [--static-peers]
 #                         [--loads N] [--domain ID] [--prefix P] [--lockstep-timeout S]
 #                         [--truck X Y YAW] [--library DIR] [--record-images|--no-record]
-#                         [--no-video] [--no-setup] [--clean]
+#                         [--compressed] [--no-video] [--no-setup] [--clean]
 #     --out DIR         outputs (default runs/netns_<date>): netns_summary.txt/json, link.txt/json,
 #                       load1/ (and load2/ ...: each load's summary.txt/json), bag/, logs/
 #     --cut S           take the robot's link down for S s of wall time (an outage lasts its
@@ -29,6 +29,8 @@
 #                       its own, 2 s); an outage shorter than it freezes sim time (docs/MULTIHOST.md)
 #     --record-images   record every topic (--all) instead of all but the stereo images
 #     --no-record       no bag
+#     --compressed      the stereo images cross the links PNG-compressed (lossless): perception
+#                       reads stereo/*/image_raw/compressed, and the bag records them
 #     --no-video        no run.gif
 #     --no-setup        skip scripts/setup.sh (the workspace must be built already)
 #     --clean           remove the namespaces of this prefix and exit
@@ -39,7 +41,7 @@ HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 ROOT="$(cd "$HERE/.." && pwd)"
 out="$ROOT/runs/netns_$(date +%Y%m%d_%H%M%S)"; cut=0; cut_at=2.0; keep=0; static=0; domain=77
 loads=""; library="$ROOT/library"; truck=(1.0 6.0 0.0); lockstep_timeout=""; record=1
-images=0; demo_args=(); clean_only=0; setup=1; prefix="${NETNS_PREFIX:-exc}"
+images=0; compressed=0; demo_args=(); clean_only=0; setup=1; prefix="${NETNS_PREFIX:-exc}"
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) out="$(realpath -m "$2")"; shift ;;
@@ -55,10 +57,11 @@ while [ $# -gt 0 ]; do
     --library) library="$(realpath -m "$2")"; shift ;;
     --record-images) images=1 ;;
     --no-record) record=0 ;;
+    --compressed) compressed=1 ;;
     --no-video) demo_args+=(--no-video) ;;
     --no-setup) setup=0 ;;
     --clean) clean_only=1 ;;
-    -h|--help) sed -n '2,36p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,38p' "$0"; exit 0 ;;
     *) echo "netns_demo.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift
@@ -145,7 +148,10 @@ netns_argv sim
 procs_start sim "${NETNS_ARGV[@]}" "$HERE/start_sim.sh" "${sim_args[@]}"
 netns_argv robot
 procs_start state_publisher "${NETNS_ARGV[@]}" "$HERE/start_state_publisher.sh"
-procs_start perception "${NETNS_ARGV[@]}" "$HERE/start_perception.sh"
+perception_args=()
+[ "$compressed" = 1 ] && perception_args=(-p image_transport:=compressed)
+procs_start perception "${NETNS_ARGV[@]}" "$HERE/start_perception.sh" \
+  ${perception_args[@]+"${perception_args[@]}"}
 procs_start planner "${NETNS_ARGV[@]}" "$HERE/start_planner.sh" --library "$library"
 procs_start control "${NETNS_ARGV[@]}" "$HERE/start_control.sh"
 procs_start markers "${NETNS_ARGV[@]}" "$HERE/start_markers.sh"
@@ -175,6 +181,9 @@ if [ "$record" = 1 ]; then
             /scan/low /sim/payload /sim/truck_pose /sim/clearance /sim/obstacles
             /visualization/markers /truck_pose_estimator/lasers/pose
             /truck_pose_estimator/stereo/pose /mujoco_sim/state)
+    # PNG, about 6x smaller than raw (bench/bench_compression.py): the images, kept.
+    [ "$compressed" = 1 ] && topics+=(/stereo/left/image_raw/compressed
+                                      /stereo/right/image_raw/compressed)
   fi
   procs_start recorder "${NETNS_ARGV[@]}" "$HERE/record_demo.sh" "$out/bag" "${topics[@]}" --zstd
 fi

@@ -10,6 +10,7 @@ from pathlib import Path
 import signal
 import time
 
+from excavator_common.images import decode
 from excavator_common.timeutil import stamp_s
 from excavator_interfaces.msg import Clearance, PayloadStatus
 from excavator_interfaces.srv import SetTruckPose
@@ -22,7 +23,7 @@ import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState, LaserScan
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -129,6 +130,33 @@ def test_topics_types_frames_and_rates(sim):
     clearance = listener.get('/sim/clearance')
     assert _rate(clearance, header) == pytest.approx(50.0, rel=0.03)
     assert 3.0 < clearance[-1].bucket_truck < 5.0 and clearance[-1].machine_truck_contacts == 0
+
+
+def test_compressed_images_are_the_raw_pixels_png_coded(sim):
+    """image_raw/compressed (image_transport's names), coded while someone subscribes: PNG,
+    lossless, so the pair decodes to the raw images of the same stamp."""
+    _, _, domain = sim
+    with _images(domain) as images:
+        for side in ('left', 'right'):
+            images.record(CompressedImage, f'/stereo/{side}/image_raw/compressed', SENSOR_DEEP,
+                          keep=4)
+
+        def same_stamp(side):
+            raw = {stamp_s(m.header.stamp): m for m in images.get(f'/stereo/{side}/image_raw')}
+            for c in images.get(f'/stereo/{side}/image_raw/compressed'):
+                if stamp_s(c.header.stamp) in raw:
+                    return raw[stamp_s(c.header.stamp)], c
+            return None
+        for side in ('left', 'right'):
+            images.wait_for(lambda: same_stamp(side), 120.0,
+                            f'a {side} compressed image and the raw one of its stamp')
+            raw, comp = same_stamp(side)
+            assert comp.format == 'rgb8; png compressed bgr8'
+            assert comp.header.frame_id == raw.header.frame_id == f'stereo_{side}_optical'
+            assert len(comp.data) < len(raw.data) / 2
+            rgb, why = decode(comp.format, comp.data)
+            assert why == 'ok'
+            assert np.array_equal(rgb.reshape(-1), np.frombuffer(bytes(raw.data), np.uint8))
 
 
 def test_stamps_are_sim_time_and_consistent(sim):

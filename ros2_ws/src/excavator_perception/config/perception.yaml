@@ -7,6 +7,7 @@ truck_pose_estimator:
     truck_frame: truck       # the estimate on /tf: base_frame -> truck_frame
     use_lasers: true
     use_stereo: true
+    image_transport: raw     # raw | compressed (stereo/*/image_raw/compressed; PNG is lossless)
     scan_topics: [scan/upper, scan/lower, scan/low]
     rate: 20.0               # [Hz] of sim time, laser estimates (the scans come at 40 Hz)
     max_latency: 0.1         # [s] wall: scans that waited longer are dropped
@@ -27,6 +28,8 @@ truck_pose_estimator:
     block_size: 5            # [px]
     max_depth: 16.0          # [m]
     stereo_threads: 1
+    stereo_freeze_travel: 0.05  # [m] same pixels while a camera moves this far: frozen
+    stereo_freeze_turn: 0.0175  # [rad] (1 deg) or turns this much
     laser_min_fitness: 0.85  # share of the cluster's points within 5 cm of the model
     laser_max_rmse: 0.03     # [m]
     stereo_min_fitness: 0.8  # share within 15 cm

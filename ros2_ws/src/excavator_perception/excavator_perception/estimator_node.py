@@ -1,8 +1,10 @@
 """The `truck_pose_estimator` node: the dump truck's pose and the dump goal from the sensors.
 
 Subscribes (relative names, sensor-data QoS): scan/upper and scan/lower (the `scan_topics`
-parameter), stereo/{left,right}/image_raw and camera_info, joint_states. Never reads
-sim/truck_pose (ground truth, for evaluation only).
+parameter), stereo/{left,right}/image_raw (or, with image_transport compressed,
+image_raw/compressed) and camera_info, joint_states. Never reads sim/truck_pose (ground truth,
+for evaluation only). A pair with the same pixels as the last while the cameras moved is
+frozen (freeze.py): ignored, and an ERROR on /diagnostics ('stereo images frozen').
 Publishes:
   stereo/points     sensor_msgs/PointCloud2 (base_link, voxel-filtered, x y z rgb)
   truck/pose        geometry_msgs/PoseWithCovarianceStamped, RELIABLE + TRANSIENT_LOCAL depth 1
@@ -47,6 +49,7 @@ import time
 from typing import Dict, List, Optional, Tuple
 
 from excavator_common.diagnostics import Diagnostics, expected_rate
+from excavator_common.images import decode as decode_compressed
 from excavator_common.params import declare, length_check, Param
 from excavator_common.qos import LATCHED, NEWEST, reliable, SENSOR
 from excavator_common.spin import spin
@@ -57,9 +60,11 @@ import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan, PointCloud2, PointField
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState, LaserScan
+from sensor_msgs.msg import PointCloud2, PointField
 from tf2_msgs.msg import TFMessage
 
+from .freeze import digest, FreezeConfig, FreezeDetector
 from .goal import GoalConfig, GoalPlanner
 from .laser import Beams, check_ranges, check_scan, scan_beams
 from .machine import joints_from_state, MachineModel
@@ -96,6 +101,11 @@ class EstimatorNode(Node):
                   'truck_frame)'),
             Param('use_lasers', True, 'use the planar lasers', read_only=True),
             Param('use_stereo', True, 'use the stereo camera', read_only=True),
+            Param('image_transport', 'raw', 'the stereo images: raw (stereo/{left,right}/'
+                  'image_raw) or compressed (.../image_raw/compressed, PNG or JPEG; PNG is '
+                  'lossless)', read_only=True,
+                  check=lambda v: None if v in ('raw', 'compressed') else
+                  f"must be 'raw' or 'compressed'; got {v!r}"),
             Param('scan_topics', ['scan/upper', 'scan/lower', 'scan/low'], 'laser scan topics; '
                   "each scan's frame_id names its site in the description model",
                   read_only=True),
@@ -139,6 +149,10 @@ class EstimatorNode(Node):
                   'textureless', 'grey levels/px', 0.0, 50.0),
             Param('max_depth', 16.0, 'stereo points farther from the camera are ignored', 'm',
                   2.0, 100.0),
+            Param('stereo_freeze_travel', 0.05, 'the same pixels while a camera moves this far: '
+                  'its images are frozen, and ignored', 'm', 0.001, 10.0, read_only=True),
+            Param('stereo_freeze_turn', 0.0175, 'the same pixels while a camera turns this much: '
+                  'its images are frozen, and ignored', 'rad', 1e-4, 1.0, read_only=True),
             Param('stereo_threads', 1, 'OpenCV threads (0: its default)', '', 0, 16,
                   read_only=True),
             Param('laser_min_fitness', 0.85, "share of a cluster's laser points that must fit",
@@ -294,8 +308,10 @@ class EstimatorNode(Node):
                                      lambda msg, t=topic: self._on_scan(t, msg), SENSOR)
         if p['use_stereo']:
             # Only the newest image of each side is ever used (NEWEST: best effort, depth 1).
+            compressed = p['image_transport'] == 'compressed'
             for side in ('left', 'right'):
-                self.create_subscription(Image, f'stereo/{side}/image_raw',
+                topic = f'stereo/{side}/image_raw' + ('/compressed' if compressed else '')
+                self.create_subscription(CompressedImage if compressed else Image, topic,
                                          lambda msg, s=side: self._on_image(s, msg), NEWEST)
                 self.create_subscription(CameraInfo, f'stereo/{side}/camera_info',
                                          lambda msg, s=side: self._on_info(s, msg), SENSOR)
@@ -314,6 +330,11 @@ class EstimatorNode(Node):
         self.obstacle_time = (self.diag.latency('obstacle extraction time', warn_s=0.02,
                                                 error_s=0.1) if self.scan_topics else None)
         self.ignored = self.diag.drops('inputs ignored', word='ignored')
+        # Frozen images are a sensor failure (freeze.py): ERROR while any is in the window.
+        self.frozen = (self.diag.drops('stereo images frozen', warn=1, error=1,
+                                       word='frozen') if p['use_stereo'] else None)
+        self.freeze = FreezeDetector(FreezeConfig(min_travel=p['stereo_freeze_travel'],
+                                                  min_turn=p['stereo_freeze_turn']))
         self.late = self.diag.drops('late sweeps dropped (machine too busy)')
         self._threads: List[threading.Thread] = []
         if self.scan_topics:
@@ -600,8 +621,16 @@ class EstimatorNode(Node):
             return
         images = []
         for side, msg in (('left', pair.left), ('right', pair.right)):
-            gray, rgb, why = image_to_gray(msg.encoding, msg.width, msg.height, msg.step,
-                                           msg.data)
+            if isinstance(msg, CompressedImage):
+                rgb, why = decode_compressed(msg.format, msg.data)
+                if rgb is not None:
+                    h, w = rgb.shape[:2]
+                    gray, rgb, why = image_to_gray('rgb8', w, h, 3 * w, rgb.reshape(-1))
+                else:
+                    gray = None
+            else:
+                gray, rgb, why = image_to_gray(msg.encoding, msg.width, msg.height, msg.step,
+                                               msg.data)
             if gray is None:
                 self.warn(f'image-{side}-{why[:16]}', f'stereo/{side}/image_raw ignored: {why}')
                 return
@@ -614,10 +643,10 @@ class EstimatorNode(Node):
         if cam is None:
             self.warn(f'info-{why[:16]}', f'stereo camera_info unusable: {why}')
             return
-        for side, msg in (('left', pair.left), ('right', pair.right)):
-            if (msg.width, msg.height) != (cam.width, cam.height):
-                self.warn(f'size-{side}', f'stereo/{side}/image_raw is {msg.width}x'
-                          f'{msg.height} but camera_info says {cam.width}x{cam.height}; '
+        for side, (gray, _) in zip(('left', 'right'), images):
+            if gray.shape != (cam.height, cam.width):
+                self.warn(f'size-{side}', f'stereo/{side}/image_raw is {gray.shape[1]}x'
+                          f'{gray.shape[0]} but camera_info says {cam.width}x{cam.height}; '
                           'pair ignored')
                 return
         turn = self.tracker.stereo_turn(t)
@@ -629,6 +658,12 @@ class EstimatorNode(Node):
         m.set_joints(q)
         pl, rl = m.optical_pose(self.p['left_camera'])
         pr, rr = m.optical_pose(self.p['right_camera'])
+        frozen = self.freeze.update(t, digest(pair.left.data, pair.right.data), pl, rl)
+        if frozen is not None:
+            self.frozen.add(f'stereo/left/image_raw, stereo/right/image_raw: {frozen}')
+            self.warn('stereo-frozen', f'stereo: {frozen}', dropped=False)
+            self.tracker.count('stereo', 'rejected')
+            return
         known = turn.view
         heights_only = False  # the truck is out of view: a cloud for obstacle heights only
         if known is not None:

@@ -44,3 +44,6 @@ mujoco_stereo:
     rate: 10.0                   # [Hz] of sim time
     fault_stereo: none           # injected fault, settable while running: none | freeze (the
                                  # last pair's pixels again, with new stamps)
+    compressed_format: png       # image_raw/compressed (only while subscribed): png | jpeg
+    jpeg_quality: 90             # 1-100
+    png_level: 1                 # 0-9 (1 is the fastest that compresses; bench_compression.py)

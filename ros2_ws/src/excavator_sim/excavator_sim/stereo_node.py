@@ -10,6 +10,7 @@ import threading
 import time
 from typing import Optional
 
+from excavator_common import images
 from excavator_common.diagnostics import Diagnostics
 from excavator_common.params import declare, Param
 from excavator_common.qos import SENSOR
@@ -18,7 +19,7 @@ from excavator_common.timeutil import to_stamp
 import numpy as np
 import rclpy
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import Float64, Float64MultiArray
 
 from . import faults
@@ -28,7 +29,8 @@ from .sim_node import ACK_TOPIC, STATE_QOS, STATE_TOPIC
 
 
 class StereoNode(Node):
-    """Publishes stereo/{left,right}/image_raw and camera_info, rectified pinhole images."""
+    """Publishes stereo/{left,right}/image_raw and camera_info, rectified pinhole images, and
+    stereo/{left,right}/image_raw/compressed (PNG or JPEG) while that has a subscriber."""
 
     def __init__(self):
         super().__init__('mujoco_stereo')
@@ -41,6 +43,11 @@ class StereoNode(Node):
             Param('fault_stereo', 'none', 'injected fault: none, or freeze (the pixels of the '
                   'last pair published again with new stamps)',
                   check=faults.check(faults.STEREO_FAULTS)),
+            Param('compressed_format', 'png', 'image_raw/compressed: png (lossless) or jpeg',
+                  check=faults.check(images.FORMATS)),
+            Param('jpeg_quality', 90, 'JPEG quality of image_raw/compressed', '', 1, 100),
+            Param('png_level', 1, 'PNG compression level of image_raw/compressed (0: none, '
+                  '9: smallest and slowest)', '', 0, 9),
         ])
         self.freeze = faults.StereoFreeze()
         self.freeze.set(p['fault_stereo'])
@@ -59,10 +66,15 @@ class StereoNode(Node):
         self.pair_rate = self.diag.rate('image pair rate', p['rate'])
         self.render_time = self.diag.latency('render time', warn_s=0.5, error_s=5.0)
         self.failures = self.diag.drops('renders failed', warn=1, error=1, word='failed')
+        self.encode_time = self.diag.latency('compression time', warn_s=0.1, error_s=1.0)
         qos = SENSOR
         self.pubs = {side: (self.create_publisher(Image, f'stereo/{side}/image_raw', qos),
                             self.create_publisher(CameraInfo, f'stereo/{side}/camera_info', qos))
                      for side in ('left', 'right')}
+        # image_transport's compressed plugin's names: encoded only while someone listens.
+        self.compressed_pubs = {side: self.create_publisher(
+            CompressedImage, f'stereo/{side}/image_raw/compressed', qos)
+            for side in ('left', 'right')}
         self.create_subscription(Float64MultiArray, STATE_TOPIC, self._on_state, STATE_QOS)
         # Tells the physics which state was rendered (or skipped, or failed), for its
         # stereo_sync: the physics waits for this as long as this node is in the graph.
@@ -74,6 +86,8 @@ class StereoNode(Node):
 
     def _on_params_applied(self, changes) -> None:
         for change in changes:
+            if change.name in ('compressed_format', 'jpeg_quality', 'png_level'):
+                self.p[change.name] = change.value    # settable while running
             if change.name == 'fault_stereo':
                 self.freeze.set(str(change.value))
                 self.get_logger().warning(f'stereo: injected fault {change.value}')
@@ -163,6 +177,15 @@ class StereoNode(Node):
             image_pub, info_pub = self.pubs[side]
             image_pub.publish(img)
             info_pub.publish(self.camera_info(side, stamp))
+            compressed = self.compressed_pubs[side]
+            if compressed.get_subscription_count() > 0:
+                began = time.monotonic()
+                msg = CompressedImage(header=img.header)
+                msg.format, data = images.encode(pixels, self.p['compressed_format'],
+                                                 self.p['jpeg_quality'], self.p['png_level'])
+                msg.data = data
+                compressed.publish(msg)
+                self.encode_time.add(time.monotonic() - began)
 
     def stop(self) -> None:
         with self._cv:
