@@ -4,12 +4,15 @@ A plan is checked against the truck and the perceived obstacles with the machine
 geometry (excavator_description.collision). Where it comes closer than the clearance it must
 keep, the path is bent: a smooth offset is added over the stretch that is too close, ramping in
 before it and out after it, so that the start and the goal are kept. The offset is a lift (up,
-over a wall, a cab or a low object) or a shift of the pivot along the line from the swing axis
-(in or out, around a pole). Adding an offset d(t) to the DMP's output is the same as giving its
-transformation system the coupling term tau^2 d'' + D tau d' + K d (Pastor 2009's C_t): a
-coupling that is known over the whole path, so that the bent plan is one plan, checked and
-timed like any other. The bends are tried smallest first, and the first that keeps the
-clearance is taken; if none does, the plan is refused with the obstacle and the distance.
+over a wall, a cab or a low object), a curl of the bucket (its pitch q up: a curled bucket
+hangs less far below its pivot, so it passes over a cab that a lift would take out of reach,
+as an operator crosses a close truck's cab with the bucket curled), or a shift of the pivot
+along the line from the swing axis (in or out, around a pole). Adding an offset d(t) to the
+DMP's output is the same as giving its transformation system the coupling term
+tau^2 d'' + D tau d' + K d (Pastor 2009's C_t): a coupling that is known over the whole path,
+so that the bent plan is one plan, checked and timed like any other. The bends are tried
+lifts, curls, shifts, each smallest first, and the first that keeps the clearance is taken; if
+none does, the plan is refused with the obstacle and the distance.
 """
 from dataclasses import dataclass, replace
 import math
@@ -29,6 +32,7 @@ class AvoidConfig:
     ramp: float = 0.8                # [s] of the DMP's timing: each ramp of a bend
     lifts: Tuple[float, ...] = (0.25, 0.5, 0.75, 1.0, 1.5)          # [m] up
     shifts: Tuple[float, ...] = (-0.5, 0.5, -1.0, 1.0, -1.5, 1.5)   # [m] out (+) or in (-)
+    curls: Tuple[float, ...] = (0.3, 0.6, 0.9)                      # [rad] bucket curled more
     refine: int = 4                  # a segment whose bound is too low is checked at this many
     # points (the samples are then 4x as dense there; the bound between them 4x as tight)
 
@@ -53,13 +57,18 @@ def window(t: np.ndarray, ta: float, tb: float, ramp: float):
 
 def bend(path: Plan, kind: str, amount: float, ta: float, tb: float, ramp: float) -> Plan:
     """The path with an offset of `amount` [m] over [ta, tb] (ramped over `ramp` [s] each side):
-    kind 'lift' (z) or 'shift' (x, y along the line from the swing axis, + outward)."""
+    kind 'lift' (z), 'curl' (the bucket's pitch q, [rad], + curled) or 'shift' (x, y along the
+    line from the swing axis, + outward)."""
     w, dw, ddw = window(path.t, ta, tb, ramp)
     pos, vel, acc = path.pos.copy(), path.vel.copy(), path.acc.copy()
     if kind == 'lift':
         pos[:, 2] += amount * w
         vel[:, 2] += amount * dw
         acc[:, 2] += amount * ddw
+    elif kind == 'curl':
+        pos[:, 3] += amount * w
+        vel[:, 3] += amount * dw
+        acc[:, 3] += amount * ddw
     elif kind == 'shift':
         # u: the unit vector from the axis; its rates from the path's own (u' = theta' n).
         x, y = path.pos[:, 0], path.pos[:, 1]
@@ -81,7 +90,7 @@ def bend(path: Plan, kind: str, amount: float, ta: float, tb: float, ramp: float
         vel[:, :2] += dd[:, None] * u + d[:, None] * du
         acc[:, :2] += ddd[:, None] * u + 2.0 * dd[:, None] * du + d[:, None] * ddu
     else:
-        raise ValueError(f"kind must be 'lift' or 'shift', got {kind!r}")
+        raise ValueError(f"kind must be 'lift', 'curl' or 'shift', got {kind!r}")
     return replace(path, pos=pos, vel=vel, acc=acc)
 
 
@@ -169,11 +178,11 @@ def keep_clear(path: Plan, joints: np.ndarray, check: Check, solve: Solve,
                            f'{span}; {what} (clearance {cfg.clearance:.2f} m), {advice}')
     ramp = min(cfg.ramp, max(ta - t[0], 1e-3), max(t[-1] - tb, 1e-3))
     tried: List[str] = []
-    for kind, amounts in (('lift', cfg.lifts), ('shift', cfg.shifts)):
+    for kind, amounts in (('lift', cfg.lifts), ('curl', cfg.curls), ('shift', cfg.shifts)):
         for amount in amounts:
             bent = bend(path, kind, amount, ta, tb, ramp)
             q = solve(bent.pos, joints[0])
-            label = f'{kind} {amount:+.2f} m'
+            label = f'{kind} {amount:+.2f} {"rad" if kind == "curl" else "m"}'
             if q is None:
                 tried.append(f'{label}: out of reach')
                 continue

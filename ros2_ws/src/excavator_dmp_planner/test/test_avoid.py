@@ -30,7 +30,7 @@ def test_window_is_smooth_and_flat_where_it_must_be():
     assert np.max(np.abs(np.diff(ddw))) <= 60.0 / 0.5 ** 3 * h * 1.01
 
 
-@pytest.mark.parametrize('kind', ['lift', 'shift'])
+@pytest.mark.parametrize('kind', ['lift', 'shift', 'curl'])
 def test_bend_rates_are_the_derivatives_of_its_positions(kind):
     t = np.linspace(0.0, 4.0, 4001)
     ang = 1.2 * np.sin(0.5 * t)
@@ -46,6 +46,9 @@ def test_bend_rates_are_the_derivatives_of_its_positions(kind):
     mid = np.argmin(np.abs(t - 2.0))
     if kind == 'lift':
         assert math.isclose(out.pos[mid, 2] - pos[mid, 2], 0.7)
+    elif kind == 'curl':
+        assert math.isclose(out.pos[mid, 3] - pos[mid, 3], 0.7)
+        np.testing.assert_allclose(out.pos[:, :3], pos[:, :3])
     else:
         r0, r1 = np.hypot(*pos[mid, :2]), np.hypot(*out.pos[mid, :2])
         assert math.isclose(r1 - r0, 0.7, abs_tol=1e-9)
@@ -96,6 +99,32 @@ def test_the_return_that_hit_the_cab_is_bent_over_it(planner, machine, kin, timi
         >= planner.config.avoid.clearance - 0.01
     np.testing.assert_allclose(seen.plan.pos[-1], back, atol=1e-6)
     np.testing.assert_allclose(seen.plan.pos[0], kin.fk(at_goal), atol=1e-6)
+
+
+# A truck close to the machine (5.08 m) with its cab in the swing (evaluate.sh 40 --seed 40,
+# load 33): the load's path passed 0.11 m into the cab's clearance, a lift put the path out of
+# reach, and the load was refused. The perceived goal is perception's for the true pose.
+CLOSE_TRUCK = (-0.24082697490242055, 5.0792316664917845, -0.10842806549367956, 2.5)
+CLOSE_GOAL = np.array([-0.22253974384780167, 4.693539477721371, 4.758440889997706, 0.6])
+
+
+@pytest.mark.parametrize('timing', ['optimal', 'demonstration'])
+def test_a_load_over_a_close_cab_is_bent_by_curling_the_bucket(planner, machine, timing):
+    state = LoadGoalState(CLOSE_GOAL, 'left', 0.0, CLOSE_TRUCK)
+    seen = planner.plan('load_left', joints=START, timing=timing, load_goal=state,
+                        payload_kg=1600.0)
+    assert seen.success, seen.message
+    assert seen.bend.startswith('curl'), seen.message
+    cab = planner._obstacles(state, [])
+    assert _executed_clearance(planner, machine, seen, cab, START) \
+        >= planner.config.avoid.clearance - 0.01
+    np.testing.assert_allclose(seen.plan.pos[-1], CLOSE_GOAL, atol=1e-6)
+    # Without the truck in view, the same load's path comes too close to the cab.
+    blind = planner.plan('load_left', joints=START, goal=CLOSE_GOAL, timing=timing,
+                         payload_kg=1600.0)
+    assert blind.success and blind.bend == ''
+    assert _executed_clearance(planner, machine, blind, cab, START) \
+        < planner.config.avoid.clearance
 
 
 def _swing_point(planner, kin, share):
