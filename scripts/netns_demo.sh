@@ -169,7 +169,9 @@ fi
 echo "[netns] graph ready (heard from the station)"
 if [ "$record" = 1 ]; then
   if [ "$images" = 1 ]; then
-    topics=(--all)
+    # The images once: raw, or PNG with --compressed (a subscriber to either makes them cross).
+    topics=(--all --exclude-regex '/compressed$')
+    [ "$compressed" = 1 ] && topics=(--all --exclude-regex '/image_raw$')
   else
     # Every topic of the graph but the two image streams (18.4 MB per second of sim time
     # between them, docs/MULTIHOST.md): the station's link then carries about 1.5 MB per

@@ -54,7 +54,10 @@ BIN="$ROOT/ros2_ws/install"
 graph_start "$library" -p "truck_pose:=[${truck[0]}, ${truck[1]}, ${truck[2]}]"
 graph_wait_ready --topic /scan/upper --topic /scan/lower --topic /stereo/left/image_raw
 if [ "$record" = 1 ]; then
-  procs_start recorder "$HERE/record_demo.sh" "$out/bag" --all --zstd
+  # Not the compressed images: the raw ones are in the bag, and a subscriber to them makes
+  # the simulator code every image (bench/bench_compression.py).
+  procs_start recorder "$HERE/record_demo.sh" "$out/bag" --all --exclude-regex '/compressed$' \
+    --zstd
 fi
 rc=0
 "$BIN/excavator_bringup/lib/excavator_bringup/demo" --out "$out" ${demo_args[@]+"${demo_args[@]}"} \

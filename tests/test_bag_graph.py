@@ -287,6 +287,34 @@ def test_a_stopped_or_killed_recorder_leaves_a_readable_bag(sim, sig):
     assert stamps[-1] >= wire_last, 'the bag ends before the stop'
 
 
+def test_all_but_what_exclude_regex_matches(sim):
+    """--all --exclude-regex, as ros2 bag record's: the matched topics are not subscribed."""
+    env, listener, logs = sim
+    out = logs / 'exclude'
+    rec = Script(['record_demo.sh', str(out), '--all', '--exclude-regex', '^/joint_states$'],
+                 env, logs / 'exclude.log')
+    listener.wait_for(lambda: 'recording /clock ' in rec.output(), 30.0,
+                      f'the recorder to subscribe to /clock\n{rec.output()[-2000:]}')
+    listener.clear()
+    listener.wait_for(lambda: listener.get('/clock'), 10.0, '/clock')
+    _wait_sim_ns(listener, _sim_now(listener) + int(1e9), '1 s of sim time')
+    assert rec.stop(signal.SIGINT) == 0, _log(rec)[-3000:]
+    with open_bag(out) as bag:
+        assert '/clock' in bag.topics and bag.topics['/clock'].count > 0
+        assert '/joint_states' not in bag.topics
+        assert '/scan/upper' in bag.topics or '/sim/payload' in bag.topics
+    assert 'recording /joint_states ' not in _log(rec)
+
+
+def test_a_bad_exclude_regex_is_refused_with_the_reason(sim):
+    env, _, logs = sim
+    rec = Script(['record_demo.sh', str(logs / 'bad_re'), '--all', '--exclude-regex', '(['],
+                 env, logs / 'bad_re.log')
+    assert rec.proc.wait(60) == 2
+    assert 'is not a regular expression' in _log(rec)
+    assert not (logs / 'bad_re').exists()
+
+
 def test_play_replays_bytes_order_and_clock(recorded, sim, tmp_path):
     out = recorded[0]
     play_domain = fresh_domain()

@@ -1,13 +1,18 @@
 """record_demo: record topics into a rosbag2 bag (MCAP), byte for byte, like `ros2 bag record`.
 
-    record_demo OUT [TOPIC ...] [--all] [--zstd] [--wall-time] [--flush-period S]
+    record_demo OUT [TOPIC ...] [--all] [--exclude-regex RE] [--zstd] [--wall-time]
+                [--flush-period S]
 
 OUT is a new directory. Without TOPICs it records DEFAULT_TOPICS; with them, those (and always
 /demo/marker). --all records every topic in the graph except /rosout, /parameter_events and
-hidden ones. Topics that are not there yet are picked up when a publisher appears: the graph is
-scanned again every --rescan-period seconds. Ctrl-C or SIGTERM publish the 'stop' marker, close
-the bag (index, summary, metadata.yaml) and print a per-topic table of received and written
-counts.
+hidden ones, and those that --exclude-regex matches (as `ros2 bag record --exclude-regex`: a
+Python regular expression searched in the topic's name; topics named on the command line are
+recorded anyway). The graph's main job records `--all --exclude-regex '/compressed$'`: a
+subscriber to stereo/*/image_raw/compressed makes the simulator code every image, and the raw
+images are in the bag already. Topics that are not there yet are picked up when a publisher
+appears: the graph is scanned again every --rescan-period seconds. Ctrl-C or SIGTERM publish
+the 'stop' marker, close the bag (index, summary, metadata.yaml) and print a per-topic table of
+received and written counts.
 
 Design (each point measured or checked in tests/test_bag_graph.py):
 - Bytes: subscriptions are raw (rclpy raw=True); the serialized CDR goes into the bag unchanged,
@@ -37,6 +42,7 @@ Design (each point measured or checked in tests/test_bag_graph.py):
 """
 import argparse
 import importlib
+import re
 import signal
 import struct
 import sys
@@ -126,10 +132,14 @@ class Recorder(Node):
     """Subscribes (raw) to the wanted topics and writes each message into the bag."""
 
     def __init__(self, out: str, topics: Optional[List[str]], record_all: bool, zstd: bool,
-                 wall_time: bool, flush_period: float, rescan_period: float):
+                 wall_time: bool, flush_period: float, rescan_period: float,
+                 exclude: Optional[str] = None):
         super().__init__('record_demo')
-        self.wanted = {t if t.startswith('/') else '/' + t
-                       for t in topics or DEFAULT_TOPICS} | {MARKER_TOPIC}
+        self.exclude = re.compile(exclude) if exclude else None
+        # With --all and no topics named, the defaults are only what --all takes (so that
+        # --exclude-regex can leave one of them out).
+        named = topics or ([] if record_all else DEFAULT_TOPICS)
+        self.wanted = {t if t.startswith('/') else '/' + t for t in named} | {MARKER_TOPIC}
         self.record_all = record_all
         self.wall_time = wall_time
         self.writer = BagWriter(out, zstd=zstd, custom_data={'recorder': 'record_demo',
@@ -174,7 +184,8 @@ class Recorder(Node):
         if topic in self.wanted:
             return True
         return self.record_all and topic not in EXCLUDED_FROM_ALL and not any(
-            part.startswith('_') for part in topic.split('/'))
+            part.startswith('_') for part in topic.split('/')) and not (
+            self.exclude and self.exclude.search(topic))
 
     def rescan(self) -> None:
         """Subscribe to wanted topics that have a publisher now."""
@@ -425,6 +436,9 @@ def main(args=None) -> int:
                         + ' '.join(DEFAULT_TOPICS) + '); /demo/marker is always recorded')
     parser.add_argument('--all', action='store_true', dest='record_all',
                         help='record every topic (except /rosout, /parameter_events, hidden)')
+    parser.add_argument('--exclude-regex', default=None, metavar='RE',
+                        help='with --all: leave out the topics this regular expression matches '
+                        "(searched in the name, e.g. '/compressed$')")
     parser.add_argument('--zstd', action='store_true', help='zstd-compress the MCAP chunks')
     parser.add_argument('--wall-time', action='store_true',
                         help='stamp with the system clock instead of /clock (sim time)')
@@ -433,6 +447,12 @@ def main(args=None) -> int:
     parser.add_argument('--rescan-period', type=float, default=1.0,
                         help='[s] wall time between scans of the graph for new topics')
     ns = parser.parse_args(argv)
+    if ns.exclude_regex is not None:
+        try:
+            re.compile(ns.exclude_regex)
+        except re.error as exc:
+            parser.error(f'--exclude-regex {ns.exclude_regex!r} is not a regular expression: '
+                         f'{exc}')
     for name in ('flush_period', 'rescan_period'):
         if not 0.01 <= getattr(ns, name) <= 60.0:
             parser.error(f'--{name.replace("_", "-")} must be within [0.01, 60] s')
@@ -444,7 +464,7 @@ def main(args=None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     try:
         node = Recorder(ns.out, ns.topics, ns.record_all, ns.zstd, ns.wall_time,
-                        ns.flush_period, ns.rescan_period)
+                        ns.flush_period, ns.rescan_period, ns.exclude_regex)
     except BagError as exc:
         print(f'record_demo: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
