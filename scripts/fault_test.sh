@@ -54,8 +54,8 @@ case ",$faults," in *,recorder_kill,*)
     "$HERE/record_demo.sh" "$out/bags" ;;
 esac
 rc=0
-"$ROOT/ros2_ws/install/excavator_bringup/lib/excavator_bringup/fault_test" --out "$out" \
-  --log-dir "$PROCS_LOG_DIR" ${args[@]+"${args[@]}"} || rc=$?
+graph_client "$ROOT/ros2_ws/install/excavator_bringup/lib/excavator_bringup/fault_test" \
+  --out "$out" --log-dir "$PROCS_LOG_DIR" ${args[@]+"${args[@]}"} || rc=$?
 procs_stop
 echo "[faults] outputs: $out"
 exit "$rc"

@@ -60,8 +60,8 @@ if [ "$record" = 1 ]; then
     --zstd
 fi
 rc=0
-"$BIN/excavator_bringup/lib/excavator_bringup/demo" --out "$out" ${demo_args[@]+"${demo_args[@]}"} \
-  || rc=$?
+graph_client "$BIN/excavator_bringup/lib/excavator_bringup/demo" --out "$out" \
+  ${demo_args[@]+"${demo_args[@]}"} || rc=$?
 echo "[demo] stopping the graph"
 procs_stop
 [ "$record" = 1 ] && tail -n 3 "$PROCS_LOG_DIR/recorder.log" 2>/dev/null | sed 's/^/  /'

@@ -86,3 +86,43 @@ def test_respawn_backoff_count_and_a_clean_stop(tmp_path):
             os.kill(pid, signal.SIGKILL)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+CLIENT_SCRIPT = r'''
+set -euo pipefail
+source "$ROOT/scripts/lib/procs.sh"
+source "$ROOT/scripts/lib/graph.sh"
+export PROCS_LOG_DIR="$1"
+graph_traps
+procs_start --respawn node bash -c 'exec sleep 1000'
+rc=0
+graph_client python3 -c 'import os, time
+open(os.environ["PROCS_LOG_DIR"] + "/client.up", "w").close()
+time.sleep(1000)' || rc=$?
+echo "the client ended by itself" > "$PROCS_LOG_DIR/done"
+exit "$rc"
+'''
+
+
+def test_a_sigterm_to_the_script_ends_its_client_and_its_graph_at_once(tmp_path):
+    """graph_client: a SIGTERM to the script (a user's kill, a CI timeout) stops the client
+    and every child within the stop's grace, not after the client's own end (bash runs a trap
+    only after its foreground command: an evaluation went on for all its loads)."""
+    logs = tmp_path / 'logs'
+    mark = uuid.uuid4().hex
+    env = dict(os.environ, ROOT=str(ROOT), MARK=mark, PROCS_GRACE='5')
+    proc = subprocess.Popen(['bash', '-c', CLIENT_SCRIPT, 'client_test', str(logs)], env=env,
+                            start_new_session=True)
+    try:
+        wait_for(lambda: (logs / 'client.up').exists() and (logs / 'node.pid').is_file(),
+                 60.0, 'the client and the node started')
+        assert len(marked(mark)) >= 3      # the script, the supervisor, the node, the client
+        os.kill(proc.pid, signal.SIGTERM)  # the script alone, as `kill PID` does
+        assert proc.wait(30.0) == 143
+        assert not (logs / 'done').exists(), 'the client was waited for to its end'
+        wait_for(lambda: marked(mark) == [], 10.0, 'every process of the script ended')
+    finally:
+        for pid in marked(mark):
+            os.kill(pid, signal.SIGKILL)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)

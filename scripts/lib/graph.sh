@@ -6,15 +6,45 @@
 #   graph_start LIBRARY_DIR [start_sim.sh options ...]
 #   graph_wait_ready [wait_ready options ...]   exit 1, naming what is missing, if it times out
 #   graph_run_client OUT LIBRARY PROGRAM [ARGS ...]   the graph around one client program
+#   graph_client CMD [ARGS ...]   a client program (that a signal to the script ends too)
 # GRAPH_TAG (default graph), set before calling them, prefixes their lines.
 _GRAPH_HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
+# The client program of graph_run_client, while it runs: a signal ends it too.
+_GRAPH_CLIENT=''
+_graph_stop_client() {
+  if [ -n "$_GRAPH_CLIENT" ] && kill -0 "$_GRAPH_CLIENT" 2>/dev/null; then
+    kill -TERM "$_GRAPH_CLIENT" 2>/dev/null
+    wait "$_GRAPH_CLIENT" 2>/dev/null || true
+  fi
+}
+
+# graph_client CMD...: the graph's client program, in the background and waited for; returns its
+# status. Bash runs a trap only once its foreground command ends, so a SIGTERM to a script that
+# ran its client in the foreground would wait for every load of an evaluation (the graph's
+# supervisors, which share the script's name, ended at once; the simulator and the client went
+# on). `wait` returns on the signal at once, and graph_start's trap ends the client first.
+graph_client() {
+  "$@" &
+  _GRAPH_CLIENT=$!
+  local rc=0
+  wait "$_GRAPH_CLIENT" || rc=$?
+  _GRAPH_CLIENT=''
+  return "$rc"
+}
+
+# graph_traps: Ctrl-C and SIGTERM end the client and every child (procs_stop), then the script
+# (130, 143); any other exit (an error under set -e) stops the children too: no supervisor
+# may outlive the script.
+graph_traps() {
+  trap '_graph_stop_client; procs_stop; exit 130' INT
+  trap '_graph_stop_client; procs_stop; exit 143' TERM
+  trap 'procs_stop' EXIT
+}
+
 graph_start() {
   local library="$1"; shift
-  trap 'procs_stop; exit 130' INT
-  trap 'procs_stop; exit 143' TERM
-  # And on any other exit (an error under set -e): no supervisor may outlive the script.
-  trap 'procs_stop' EXIT
+  graph_traps
   echo "[${GRAPH_TAG:-graph}] starting the graph (logs in $PROCS_LOG_DIR)"
   local sim=()
   [ "${GRAPH_RESPAWN_SIM:-0}" = 1 ] && sim=(--respawn)
@@ -47,8 +77,8 @@ graph_run_client() {
   graph_start "$library"
   graph_wait_ready
   local rc=0
-  "$_GRAPH_HERE/../ros2_ws/install/excavator_bringup/lib/excavator_bringup/$program" "$@" \
-    || rc=$?
+  graph_client "$_GRAPH_HERE/../ros2_ws/install/excavator_bringup/lib/excavator_bringup/$program" \
+    "$@" || rc=$?
   procs_stop
   echo "[${GRAPH_TAG:-graph}] outputs: $out"
   exit "$rc"
