@@ -87,8 +87,12 @@ def background_node(name: str, use_sim_time: bool = False, args: Optional[List[s
     closing = threading.Event()
 
     def run() -> None:
+        # spin_once in a loop that the exit ends, not spin(): an executor shut down while its
+        # thread waits in spin() can fail there ('NoneType' object has no attribute 'handle',
+        # rclpy 7.1's guard condition gone); this thread is joined before the shutdown.
         try:
-            executor.spin()
+            while not closing.is_set() and executor.context.ok():
+                executor.spin_once(timeout_sec=0.1)
         except ExternalShutdownException:
             pass
         if not closing.is_set():
@@ -102,8 +106,8 @@ def background_node(name: str, use_sim_time: bool = False, args: Optional[List[s
         yield node
     finally:
         closing.set()
+        thread.join(5.0)
         executor.shutdown()
-        thread.join(2.0)
         node.destroy_node()
         rclpy.try_shutdown()
 
