@@ -102,12 +102,8 @@ def _client_worker(domain: int, calls: int, seed: int, start_at: float) -> None:
                           'ended': time.time()}))
 
 
-def _concurrent(node, clients: int, calls: int, bag: Path, domain: int):
-    """K client processes at once; rows of the table and a summary line."""
-    learn = node.create_client(LearnFromBag, '/dmp_planner/learn_from_bag')
-    assert learn.wait_for_service(timeout_sec=60.0), 'the planner did not start'
-    res = learn.call(LearnFromBag.Request(bag_path=str(bag), name='load_left'), 60.0)
-    assert res.success, res.message
+def _clients(clients: int, calls: int, domain: int):
+    """K client processes from a common start: their results, and the span [s]."""
     start_at = time.time() + 10.0 + clients   # every client discovered and ready by then
     workers = [subprocess.Popen([sys.executable, __file__, '--worker', str(domain),
                                  '--calls', str(calls), '--seed', str(k),
@@ -117,16 +113,29 @@ def _concurrent(node, clients: int, calls: int, bag: Path, domain: int):
     for w in workers:
         out, _ = w.communicate(timeout=600)
         results.append(json.loads(out.strip().splitlines()[-1]))
-    every = [t for r in results for t in r['times']]
-    errors = [e for r in results for e in r['errors']]
-    span = max(r.get('ended', start_at) for r in results) - start_at
-    rows = [_row(f'plan_load over DDS, {clients} clients at once, all calls '
-                 f'({len(every)} answered, {len(errors)} errors)', every)]
-    rows += [_row(f'... client {k}', r['times']) for k, r in enumerate(results) if r['times']]
-    line = (f'{clients} clients x {calls} calls: {len(every)} answered, {len(errors)} errors '
-            f'({"; ".join(sorted(set(errors))[:3]) or "none"}); {len(every) / span:.1f} '
-            f'answered a second over {span:.1f} s')
-    return rows, line
+    return results, max(r.get('ended', start_at) for r in results) - start_at
+
+
+def _concurrent(node, clients: int, calls: int, bag: Path, domain: int):
+    """One client process alone (the peer), then K at once; rows of the table, and lines."""
+    learn = node.create_client(LearnFromBag, '/dmp_planner/learn_from_bag')
+    assert learn.wait_for_service(timeout_sec=60.0), 'the planner did not start'
+    res = learn.call(LearnFromBag.Request(bag_path=str(bag), name='load_left'), 60.0)
+    assert res.success, res.message
+    rows, lines = [], []
+    for k in sorted({1, clients}):
+        results, span = _clients(k, calls, domain)
+        every = [t for r in results for t in r['times']]
+        errors = [e for r in results for e in r['errors']]
+        rows.append(_row(f'plan_load over DDS, {k} client{"s" * (k > 1)} at once, all calls '
+                         f'({len(every)} answered, {len(errors)} errors)', every))
+        if k > 1:
+            rows += [_row(f'... client {j}', r['times'])
+                     for j, r in enumerate(results) if r['times']]
+        lines.append(f'{k} client{"s" * (k > 1)} x {calls} calls: {len(every)} answered, '
+                     f'{len(errors)} errors ({"; ".join(sorted(set(errors))[:3]) or "none"}); '
+                     f'{len(every) / span:.1f} answered a second over {span:.1f} s')
+    return rows, '\n'.join(lines)
 
 
 def _empty_round_trips(node, calls: int):
