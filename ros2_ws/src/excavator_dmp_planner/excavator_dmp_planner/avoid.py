@@ -33,6 +33,11 @@ class AvoidConfig:
     lifts: Tuple[float, ...] = (0.25, 0.5, 0.75, 1.0, 1.5)          # [m] up
     shifts: Tuple[float, ...] = (-0.5, 0.5, -1.0, 1.0, -1.5, 1.5)   # [m] out (+) or in (-)
     curls: Tuple[float, ...] = (0.3, 0.6, 0.9)                      # [rad] bucket curled more
+    # A path that leaves the reach inside (not at its start or goal) is bent back into it:
+    # out from the swing axis, or down (a close truck's path can pass the boom's raise limit).
+    reach_bends: Tuple[Tuple[str, float], ...] = (
+        ('shift', 0.25), ('lift', -0.25), ('shift', 0.5), ('lift', -0.5), ('shift', 0.75),
+        ('lift', -0.75))
     refine: int = 4                  # a segment whose bound is too low is checked at this many
     # points (the samples are then 4x as dense there; the bound between them 4x as tight)
 
@@ -121,6 +126,33 @@ class Verdict:
 
 Check = Callable[[np.ndarray, bool], object]       # joints (N, 4), between -> Clearance
 Solve = Callable[[np.ndarray, np.ndarray], Optional[np.ndarray]]   # task (N, 4), seed -> joints
+
+
+def into_reach(path: Plan, bad: np.ndarray, solve: Solve, seed: np.ndarray,
+               cfg: AvoidConfig) -> Tuple[Optional[Plan], Optional[np.ndarray], str]:
+    """A path whose points `bad` (a mask) are out of reach, bent back into it over their
+    stretch (cfg.reach_bends, in order): (the bent path, its joints, what was done), or
+    (None, None, why not). The start and the goal are kept, so they must be reachable."""
+    idx = np.flatnonzero(bad)
+    t = path.t
+    if idx.size == 0:
+        return path, None, ''
+    if idx[0] == 0 or idx[-1] == len(t) - 1:
+        return None, None, 'its start or goal is out of reach, and a bend keeps them'
+    ta, tb = float(t[idx[0]]), float(t[idx[-1]])
+    # The ramps grow with the path (a path slowed down for the joint speeds gets a bend no
+    # faster than the rest of it), within the room before and after the stretch.
+    ramp = min(max(cfg.ramp, 0.15 * float(t[-1] - t[0])), max(ta - t[0], 1e-3),
+               max(t[-1] - tb, 1e-3))
+    tried = []
+    for kind, amount in cfg.reach_bends:
+        bent = bend(path, kind, amount, ta, tb, ramp)
+        q = solve(bent.pos, seed)
+        label = f'{kind} {amount:+.2f} m'
+        if q is not None:
+            return bent, q, f'{label} from t = {ta:.2f} to {tb:.2f} s, into reach'
+        tried.append(label)
+    return None, None, 'bends tried: ' + ', '.join(tried) + ': each still out of reach'
 
 
 def path_clearance(path: Plan, joints: np.ndarray, check: Check, solve: Solve,

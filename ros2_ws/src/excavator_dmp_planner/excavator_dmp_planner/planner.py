@@ -18,7 +18,7 @@ Two timings of the same DMP path (its shape in x, y, z and q):
 Every plan also reports its bound: the least time the limits themselves (no margins) allow along
 that path, by the same TOPP-RA, and the plan's time over it.
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 from pathlib import Path
 import threading
@@ -28,7 +28,7 @@ from excavator_description.collision import Cylinder, MachineCollision, TruckGeo
 from excavator_description.kinematics import ExcavatorKinematics
 import numpy as np
 
-from .avoid import AvoidConfig, keep_clear, Verdict
+from .avoid import AvoidConfig, into_reach, keep_clear, Verdict
 from .demo_bag import DemoBagError, read_demo
 from .dmp import DMP, DMPConfig, finish, Plan
 from .library import load_library, save_primitive, validate_name
@@ -359,16 +359,30 @@ class Planner:
         return plan, None
 
     def _reach(self, plan: Plan, seed: Optional[np.ndarray], primitive: str, g: np.ndarray,
-               velocities: bool):
-        """(IK of every point, None), or (None, the PlanResult naming the first bad point)."""
-        ik = self.kin.ik_trajectory(plan.pos, plan.vel if velocities else None,
-                                    seed if seed is not None else self.kin.nominal)
+               velocities: bool, bend_into: bool = True):
+        """(IK of every point, None, the plan, ''), or, when points inside the plan are out of
+        reach, the plan bent back into it (avoid.into_reach) with what was done, or (None, the
+        PlanResult naming the first bad point, the plan, '')."""
+        seed = seed if seed is not None else self.kin.nominal
+        ik = self.kin.ik_trajectory(plan.pos, plan.vel if velocities else None, seed)
         if ik.success:
-            return ik, None
+            return ik, None, plan, ''
+        why = ''
+        if bend_into:
+            def solve(task, q0):
+                sol = self.kin.ik_trajectory(task, None, q0)
+                return sol.q if sol.success else None
+            bent, _, label = into_reach(plan, ~np.isfinite(ik.q[:, 0]), solve, seed,
+                                        self.config.avoid)
+            if bent is not None:
+                again = self.kin.ik_trajectory(bent.pos, bent.vel if velocities else None, seed)
+                if again.success:
+                    return again, None, bent, label
+            why = f'; {label}'
         t_bad = plan.t[ik.bad_index] if ik.bad_index >= 0 else float('nan')
         return None, PlanResult(False, f"the plan leaves the machine's reach or joint limits "
-                                f'at t = {t_bad:.2f} s (point {ik.bad_index}): {ik.reason}',
-                                primitive, g, plan)
+                                f'at t = {t_bad:.2f} s (point {ik.bad_index}): {ik.reason}{why}',
+                                primitive, g, plan), plan, ''
 
     def _rows(self, s: np.ndarray, Qs: np.ndarray, Qss: np.ndarray, effort, margins: bool):
         """The limits' rows along a joint path at the points s (timing.joint_constraints), with
@@ -435,10 +449,11 @@ class Planner:
                                        cfg.optimal_finish_time)
         if refused:
             return refused
-        ik, refused = self._reach(path, seed, primitive, g, velocities=False)
+        ik, refused, path, into = self._reach(path, seed, primitive, g, velocities=False)
         if refused:
             return refused
         clear = self._keep_clear(path, ik.q, around, primitive)
+        clear = _with_reach_bend(clear, into)
         if clear.path is None:
             return PlanResult(False, clear.message, primitive, g, path, clearance=clear.clearance,
                               obstacle=clear.obstacle)
@@ -490,16 +505,18 @@ class Planner:
             # Slowed down, the blend is stretched with the rest of the plan.
             blend = int(round(cfg.finish_time * tau / asked / cfg.dt)) + 1 \
                 if cfg.finish_time > 0.0 else 0
-            ik, refused = self._reach(plan, seed, primitive, g, velocities=True)
+            ik, refused, plan, into = self._reach(plan, seed, primitive, g, velocities=True)
             if refused:
                 return refused
             clear = self._keep_clear(plan, ik.q, around, primitive)
+            clear = _with_reach_bend(clear, into)
             if clear.path is None:
                 return PlanResult(False, clear.message, primitive, g, plan,
                                   clearance=clear.clearance, obstacle=clear.obstacle)
             if clear.bend:
                 plan = clear.path
-                ik, refused = self._reach(plan, seed, primitive, g, velocities=True)
+                ik, refused, plan, _ = self._reach(plan, seed, primitive, g, velocities=True,
+                                                   bend_into=False)
                 if refused:
                     return refused
             ratio = float(np.max(np.abs(ik.qd) / self.kin.velocity_limit))
@@ -548,9 +565,17 @@ class Planner:
         return float(np.max(np.abs(tau) / self.kin.effort_limit))
 
 
+def _with_reach_bend(clear: Verdict, into: str) -> Verdict:
+    """The verdict, with the bend into reach (if any) before its own in `bend` and message."""
+    if not into or clear.path is None:
+        return clear
+    return replace(clear, bend=', '.join(b for b in (into.split(' from ')[0], clear.bend) if b),
+                   message=f'bent {into}; {clear.message}')
+
+
 def _clear_note(clear: Verdict) -> str:
     if not math.isfinite(clear.clearance):
-        return 'nothing perceived near its path'
+        return 'nothing perceived near its path' + (f' ({clear.message})' if clear.bend else '')
     if clear.bend:
         return clear.message
     return f'{clear.clearance:.2f} m from {clear.obstacle} at the least'

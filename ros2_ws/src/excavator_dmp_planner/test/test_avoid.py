@@ -1,6 +1,7 @@
 """Keeping plans clear: the bend's profile, and plan_load's checks (with primitives learned from
 the shipped demonstrations) against the truck of a load that hit its cab (evaluate.sh 8 --seed
 20261217, load 4), poles and a blocked swing."""
+from dataclasses import replace
 import math
 from pathlib import Path
 
@@ -125,6 +126,64 @@ def test_a_load_over_a_close_cab_is_bent_by_curling_the_bucket(planner, machine,
     assert blind.success and blind.bend == ''
     assert _executed_clearance(planner, machine, blind, cab, START) \
         < planner.config.avoid.clearance
+
+
+# A close truck (evaluate.sh 100 --seed 1000, load 83) whose load path, from the simulator's
+# start, passed the boom's raise limit (-1.135 rad) by up to 1 mrad mid-swing: refused.
+REACH_TRUCK = (-0.9395238688536948, 5.078074705519235, -0.21123036344266208, 2.5)
+REACH_GOAL = np.array([-0.8692767600510313, 4.698392955888016, 4.758440889997706, 0.6])
+
+
+def test_a_path_past_the_reach_inside_is_bent_back_into_it(planner, machine):
+    """The optimal timing (the autonomous load's). With the demonstration's timing this load
+    is refused: the bent path, slowed down, still exceeds the joint speeds (1.13x)."""
+    state = LoadGoalState(REACH_GOAL, 'left', 0.0, REACH_TRUCK)
+    seen = planner.plan('load_left', joints=START, timing='optimal', load_goal=state,
+                        payload_kg=1600.0)
+    assert seen.success, seen.message
+    assert 'into reach' in seen.message, seen.message
+    assert seen.bend.split(', ')[0] in ('shift +0.25 m', 'lift -0.25 m', 'shift +0.50 m'), \
+        seen.bend
+    ik = planner.kin.ik_trajectory(seen.plan.pos, None, START)
+    assert ik.success, ik.reason                      # every executed sample within limits
+    cab = planner._obstacles(state, [])
+    assert _executed_clearance(planner, machine, seen, cab, START) \
+        >= planner.config.avoid.clearance - 0.01
+    np.testing.assert_allclose(seen.plan.pos[-1], REACH_GOAL, atol=1e-6)
+    # Without the bends into reach, the same load is refused at the boom's limit.
+    avoid = planner.config.avoid
+    planner.config.avoid = replace(avoid, reach_bends=())
+    try:
+        refused = planner.plan('load_left', joints=START, timing='optimal', load_goal=state,
+                               payload_kg=1600.0)
+    finally:
+        planner.config.avoid = avoid
+    assert not refused.success and 'boom_joint' in refused.message, refused.message
+
+
+def test_into_reach_keeps_start_and_goal_and_says_when_they_are_out():
+    from excavator_dmp_planner.avoid import AvoidConfig, into_reach
+    t = np.linspace(0.0, 2.0, 201)
+    pos = np.column_stack([np.linspace(6, 4, 201), np.zeros(201), np.full(201, 3.0),
+                           np.full(201, 2.0)])
+    path = Plan(t, pos, np.zeros_like(pos), np.zeros_like(pos), True, np.zeros(4), pos[0],
+                pos[-1], 2.0)
+    bad = np.zeros(201, bool)
+    bad[[0, 5]] = True
+    out, q, why = into_reach(path, bad, lambda task, seed: np.zeros((len(task), 4)),
+                             np.zeros(4), AvoidConfig())
+    assert out is None and 'start or goal' in why
+    bad[:] = False
+    bad[90:110] = True
+    calls = []
+
+    def solve(task, seed):           # reachable only once pushed out by 0.5 m at t = 1 s
+        calls.append(task[100, 0])
+        return np.zeros((len(task), 4)) if task[100, 0] >= 5.0 + 0.5 - 1e-9 else None
+    out, q, why = into_reach(path, bad, solve, np.zeros(4), AvoidConfig())
+    assert out is not None and why.startswith('shift +0.50 m')
+    np.testing.assert_allclose(out.pos[[0, -1]], pos[[0, -1]])
+    assert len(calls) == 3           # shift +0.25, lift -0.25, shift +0.50
 
 
 def _swing_point(planner, kin, share):
