@@ -217,7 +217,7 @@ class LoadTruckNode(Node):
         state = CONTROL_STATES.get(msg.code, f'unknown ({msg.code})')
         self._feed(self.run.control(state, stamp_s(msg.trajectory_stamp), msg.message,
                                     msg.tracking_error, msg.progress, msg.tracking_rms,
-                                    msg.tracking_max, self.now()))
+                                    msg.tracking_max, self.now(), stamp_s(msg.header.stamp)))
 
     # --- the sequence's requests ---------------------------------------------------------------
     def _feed(self, requests: List[Any]) -> None:

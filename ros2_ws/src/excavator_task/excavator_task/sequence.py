@@ -229,6 +229,7 @@ class LoadSequence:
         self._goal = None             # the newest dump goal: (stamp [s], side, goal)
         self._used = None             # the pass's: (side, goal)
         self._plan_stamp = None       # the trajectory stamp of the motion awaited
+        self._plan_at = -math.inf     # [s] when it was answered (sim time)
         self._plan_pending = False    # a plan_load call has not answered yet
         self._status = None           # the newest control status: a dict
         self._t_pass = 0.0            # [s] when the pass's load was planned
@@ -489,6 +490,7 @@ class LoadSequence:
             self.result.goal = [float(v) for v in goal]
             self._home = [float(v) for v in start]
         self._plan_stamp = stamp
+        self._plan_at = now
         self._duration = float(duration)
         self._bounds[label] = float(bound)
         self.feedback.progress = 0.0
@@ -502,14 +504,18 @@ class LoadSequence:
 
     def control(self, state: str, stamp: Any, message: str, tracking_error: Sequence[float],
                 progress: float, tracking_rms: float, tracking_max: float,
-                now: float) -> List[Any]:
+                now: float, at: Optional[float] = None) -> List[Any]:
         """control/status: its state (the supervisor's name of the ControlStatus constant), the
-        trajectory stamp it is about, and its figures."""
+        trajectory stamp it is about, and its figures; `at` [s]: the status's own stamp (sim
+        time). A status stamped before the plan was answered, or ahead of now (an older time
+        base), is not about this plan, even with its trajectory stamp: after a simulator reset
+        the same plan comes with the same stamp, and a control that aborted the last one says
+        so with it."""
         self._begin()
         self._heard = now   # (not max: a reset of the sim starts sim time again)
         err = np.asarray(tracking_error, dtype=float)
         self._status = dict(state=state, stamp=stamp, message=message, error=err,
-                            progress=progress, rms=tracking_rms, max=tracking_max)
+                            progress=progress, rms=tracking_rms, max=tracking_max, at=at)
         fb = self.feedback
         fb.tracking_error = float(np.linalg.norm(err[:3]))
         fb.pitch_error = float(err[3])
@@ -525,6 +531,9 @@ class LoadSequence:
     def _check_motion(self, now: float) -> None:
         st = self._status
         label = 'load' if self.feedback.phase == LOAD else 'return'
+        at = st.get('at')
+        if at is not None and not (self._plan_at - 1e-6 <= at <= now + 0.5):
+            return    # from before the plan was answered (or another time base): not about it
         if st['stamp'] != self._plan_stamp:
             if self._executed and not st['stamp'] and st['state'] in ('idle', 'holding'):
                 # About no plan at all, after it had ours: a control that started again.

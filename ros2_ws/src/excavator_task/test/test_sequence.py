@@ -630,6 +630,24 @@ def test_a_status_about_another_plan_before_ours_ran_is_not_a_restart():
     assert w.run.feedback.phase_name == 'dump'
 
 
+def test_a_stale_status_with_the_new_plans_stamp_is_not_about_it():
+    """After a simulator reset the same load plan comes with the same trajectory stamp; the
+    status of a control that aborted the last one (holding, with that stamp, stamped before the
+    new plan was answered, or in the old time base) must not fail the new one (fault suite,
+    sim_restart at 0.78)."""
+    for stale_at in (-0.3, +4.0):            # before the plan; in an older, later time base
+        w = start()
+        w.advance(0.7)
+        w.goal()
+        w.payload()
+        w.take(w.run.control('holding', w.t, 'sim time jumped back: holding', [0.0] * 4, 0.8,
+                             0.0, 0.0, w.t, w.t + stale_at))
+        w.planned()                          # stamped w.t: the stale status's trajectory stamp
+        assert not w.run.finished, w.run.result.message
+        w.motion()
+        assert w.run.feedback.phase_name == 'dump'
+
+
 def test_a_plan_load_that_never_answers_fails_naming_the_planner():
     w = start()
     w.advance(0.7)
