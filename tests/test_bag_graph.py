@@ -206,8 +206,11 @@ def test_round_trip_matches_the_wire(recorded):
     # it was taken late, and is stamped so).
     assert all(m.timestamp == clock_stamp_ns(m.data) for m in clocks)
     first = clocks[0].timestamp
+    # How far behind the recorder took them depends on how busy the machine is (beside two
+    # busy loops it was 4 s of sim time behind, 1 s of wall time at 4x real time), so only sim
+    # time against wall time is told apart here: a wall-time stamp would be 1.8e18 ns off.
     lag = sorted(abs(m.timestamp - s) for m, s in zip(joints, stamps) if first <= s < held)
-    assert len(lag) > 100 and lag[len(lag) // 2] < 100_000_000
+    assert len(lag) > 100 and lag[len(lag) // 2] < 30_000_000_000
     # Byte for byte what this process got over DDS, over the window both saw.
     wire = {_stamp_ns(m): m for m in wire_joints}
     lo, hi = max(min(wire), stamps[0]), min(max(wire), stamps[-1])
@@ -295,9 +298,10 @@ def test_all_but_what_exclude_regex_matches(sim):
                  env, logs / 'exclude.log')
     listener.wait_for(lambda: 'recording /clock ' in rec.output(), 30.0,
                       f'the recorder to subscribe to /clock\n{rec.output()[-2000:]}')
-    listener.clear()
-    listener.wait_for(lambda: listener.get('/clock'), 10.0, '/clock')
-    _wait_sim_ns(listener, _sim_now(listener) + int(1e9), '1 s of sim time')
+    # Subscribed is not matched yet: wait until data reaches the bag (it flushes every 0.2 s
+    # of wall time; the scans alone are 17 kB each).
+    listener.wait_for(lambda: sum(f.stat().st_size for f in out.glob('*.mcap')) > 65536,
+                      60.0, f'the recorder to write data to {out}')
     assert rec.stop(signal.SIGINT) == 0, _log(rec)[-3000:]
     with open_bag(out) as bag:
         assert '/clock' in bag.topics and bag.topics['/clock'].count > 0
