@@ -1,7 +1,7 @@
 """Parameters that explain themselves: unit, range, and a refusal with a reason."""
 from dataclasses import dataclass
 import math
-from typing import Any, Callable, Dict, Iterable, Optional
+from typing import Any, Callable, Dict, Iterable, Optional, Sequence
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import SetParametersResult
@@ -85,5 +85,14 @@ def length_check(n: int) -> Callable[[Any], Optional[str]]:
     def check(value: Any) -> Optional[str]:
         if len(value) != n:
             return f'expected {n} values, got {len(value)}'
+        return None
+    return check
+
+
+def choice_check(choices: Sequence[str]) -> Callable[[Any], Optional[str]]:
+    """A check that a string parameter is one of choices."""
+    def check(value: Any) -> Optional[str]:
+        if value not in choices:
+            return f'must be one of {", ".join(choices)}; got {value!r}'
         return None
     return check

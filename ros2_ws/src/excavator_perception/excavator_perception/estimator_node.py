@@ -50,7 +50,7 @@ from typing import Dict, List, Optional, Tuple
 
 from excavator_common.diagnostics import Diagnostics, expected_rate
 from excavator_common.images import decode as decode_compressed
-from excavator_common.params import declare, length_check, Param
+from excavator_common.params import choice_check, declare, length_check, Param
 from excavator_common.qos import LATCHED, NEWEST, reliable, SENSOR
 from excavator_common.spin import spin
 from excavator_common.timeutil import stamp_s, to_stamp
@@ -103,9 +103,7 @@ class EstimatorNode(Node):
             Param('use_stereo', True, 'use the stereo camera', read_only=True),
             Param('image_transport', 'raw', 'the stereo images: raw (stereo/{left,right}/'
                   'image_raw) or compressed (.../image_raw/compressed, PNG or JPEG; PNG is '
-                  'lossless)', read_only=True,
-                  check=lambda v: None if v in ('raw', 'compressed') else
-                  f"must be 'raw' or 'compressed'; got {v!r}"),
+                  'lossless)', read_only=True, check=choice_check(('raw', 'compressed'))),
             Param('scan_topics', ['scan/upper', 'scan/lower', 'scan/low'], 'laser scan topics; '
                   "each scan's frame_id names its site in the description model",
                   read_only=True),

@@ -12,7 +12,7 @@ from typing import Optional
 
 from excavator_common import images
 from excavator_common.diagnostics import Diagnostics
-from excavator_common.params import declare, Param
+from excavator_common.params import choice_check, declare, Param
 from excavator_common.qos import SENSOR
 from excavator_common.spin import spin
 from excavator_common.timeutil import to_stamp
@@ -44,7 +44,7 @@ class StereoNode(Node):
                   'last pair published again with new stamps)',
                   check=faults.check(faults.STEREO_FAULTS)),
             Param('compressed_format', 'png', 'image_raw/compressed: png (lossless) or jpeg',
-                  check=faults.check(images.FORMATS)),
+                  check=choice_check(images.FORMATS)),
             Param('jpeg_quality', 90, 'JPEG quality of image_raw/compressed', '', 1, 100),
             Param('png_level', 1, 'PNG compression level of image_raw/compressed (0: none, '
                   '9: smallest and slowest)', '', 0, 9),
