@@ -14,7 +14,8 @@
 #     --moments N  moments per fault (default 1)
 #     --seed S     the moments' seed (default: from the clock, printed)
 #     --out DIR    outputs (default runs/faults_<date>): fault_table.md/.json, logs/ (each
-#                  process's log, pid and restart count), bags/ (with recorder_kill)
+#                  process's log, pid and restart count), arm/ (each row's pivot and joint
+#                  speed around the fault, CSV), bags/ (with recorder_kill)
 #     --no-stereo  the simulator without its stereo process (faster; not with stereo_freeze)
 #     --recover-from  the next load after a reset (start, the default) or from where the arm
 #                  was held (held)
@@ -32,7 +33,7 @@ while [ $# -gt 0 ]; do
     --library) library="$(realpath -m "$2")"; shift ;;
     --no-stereo) sim+=(--no-stereo) ;;
     --recover-from) args+=(--recover-from "$2"); shift ;;
-    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
     *) echo "fault_test.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift

@@ -42,6 +42,7 @@ from .evaluate import load_runner, seeded
 
 ROOT = Path(os.environ.get('EXCAVATOR_ROOT', Path(__file__).resolve().parents[4]))
 WALL_PATIENCE = 300.0   # [s] of wall time for a restarted part to come back (a hung run only)
+HOLD_WATCH = 1.0        # [s] of sim time the held arm is watched before the next load
 
 
 class Watch:
@@ -215,7 +216,11 @@ class FaultTest:
                     seen = [s for s in self.watch.statuses if s[0] > t_kill_wall
                             and s[1] == 'holding']
                 if seen:
-                    return f'control back: {seen[0][2]}'
+                    # The hold is judged over HOLD_WATCH of sim time, not only up to the status.
+                    t0 = self.runner.sim_now()
+                    self.runner.wait_sim(lambda: False, HOLD_WATCH, WALL_PATIENCE)
+                    return (f'control back: {seen[0][2]} (watched {self.runner.sim_now() - t0:.1f}'
+                            ' s of sim time holding)')
                 time.sleep(0.1)
             return 'control restarted but never said holding'
         if fault.name == 'planner_kill':
@@ -295,6 +300,7 @@ class FaultTest:
             self._repair(row, info.get('bag'), bags_before)
         t_next = runner.sim_now()
         times, pivots, speeds = watch.arm()
+        self._write_arm(row, times, pivots, speeds, t_next)
         if not row.goal_success and fault.holds:
             h = F.hold_figures(times, pivots, speeds, row.t_fault, t_next,
                                self.limits.rest_speed)
@@ -326,6 +332,19 @@ class FaultTest:
                                             'in_flight': p.in_flight}
         row.restarts = self.restarts()
         return F.judge(row, fault, self.limits)
+
+    def _write_arm(self, row: F.Row, times, pivots, speeds, t_next: float) -> None:
+        """arm/FAULT_MOMENT.csv: the pivot and the largest joint speed from 1 s before the
+        fault to the next load's start (what the stop and hold figures are made of)."""
+        keep = (times >= row.t_fault - 1.0) & (times <= max(t_next, row.t_fault))
+        folder = self.out / 'arm'
+        folder.mkdir(exist_ok=True)
+        lines = ['t_s,pivot_x_m,pivot_y_m,pivot_z_m,max_joint_speed_rad_s']
+        lines += [f'{t:.3f},{p[0]:.4f},{p[1]:.4f},{p[2]:.4f},{v:.4f}'
+                  for t, p, v in zip(times[keep], pivots[keep], speeds[keep])]
+        path = folder / f'{row.fault}_{row.moment:.3f}.csv'
+        path.write_text('\n'.join(lines) + '\n')
+        row.extra['arm_trace'] = str(path.relative_to(self.out))
 
     def _message(self, fault: F.Fault, row: F.Row, result: str, t_fault: float) -> str:
         """Who named the failed part: the result, /diagnostics, or the supervisor's log."""

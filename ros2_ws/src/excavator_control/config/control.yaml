@@ -20,6 +20,8 @@ joint_controller:
     watchdog_timeout: 0.1        # [s] sim time without a fresh joint state: stop, brakes hold
     estop_stop_time: 0.5         # [s] longest damping to rest after an e-stop, then no commands
     estop_rest_speed: 0.01       # [rad/s] joint speed that counts as at rest after an e-stop
+    settle_window: 0.2           # [s] at start-up / joint states back: held once every joint
+    # stayed within estop_rest_speed * settle_window this long; until then nothing is commanded
     joint_names: [swing_joint, boom_joint, stick_joint, bucket_joint]  # command order (read-only)
     # Teleoperation (teleop/command): rates integrated into the reference within these limits.
     teleop_deadman_timeout: 0.3  # [s] of sim time without a command: come to rest and hold

@@ -56,7 +56,7 @@ TELEOP_PARAMS = {  # parameter name: TeleopConfig field
     'teleop_task_speed_limit': 'task_speed_limit',
     'teleop_pitch_rate_limit': 'pitch_rate_limit', 'teleop_accel_limit': 'accel_limit',
     'teleop_limit_margin': 'limit_margin', 'teleop_max_lead': 'max_lead'}
-SUPERVISOR_PARAMS = ('watchdog_timeout', 'estop_stop_time', 'estop_rest_speed')
+SUPERVISOR_PARAMS = ('watchdog_timeout', 'estop_stop_time', 'estop_rest_speed', 'settle_window')
 FIELD_PARAMS = {'field_stop_time': 'stop_time', 'field_reaction_time': 'reaction_time',
                 'field_margin': 'margin', 'field_clear_time': 'clear_time',
                 'field_stale_time': 'stale_time'}
@@ -102,6 +102,10 @@ class JointControllerNode(Node):
                   'commanding', 's', 0.0, 5.0),
             Param('estop_rest_speed', d.number('estop_rest_speed'), 'joint speed under which '
                   'the arm counts as at rest after an emergency stop', 'rad/s', 0.0, 1.0),
+            Param('settle_window', d.number('settle_window'), 'at start-up and when joint states '
+                  'come back, the sim time every joint must stay within estop_rest_speed times '
+                  'this before the arm is held; nothing is commanded (the brakes hold) until '
+                  'then', 's', 0.02, 5.0),
             Param('joint_names', d.strings('joint_names'), 'the joints in command order (as in '
                   'the model)', read_only=True, check=length_check(4)),
             Param('teleop_deadman_timeout', d.number('teleop_deadman_timeout'), 'sim time '

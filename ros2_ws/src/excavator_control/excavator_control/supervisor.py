@@ -23,11 +23,12 @@ hold after its command timeout), the statuses to publish in order (the state and
 a person), the lines to log, and for the e-stop the answer to the request. `status` is the
 current status for the periodic heartbeat.
 
-States: idle (no joint state yet), holding, executing, done (holding the plan's last point),
-rejected (the last plan was refused; holding), teleop, watchdog, estop, stopped (control/stop:
-brought to rest, then nothing commanded), protective (the same, because something entered the
-arm's field; until it is clear). The node publishes each with its ControlStatus
-constant (the same name in capitals).
+States: idle (no joint state yet, or settling: at start-up and when joint states come back
+after the watchdog, nothing is commanded until the arm is at rest; see SupervisorConfig),
+holding, executing, done (holding the plan's last point), rejected (the last plan was refused;
+holding), teleop, watchdog, estop, stopped (control/stop: brought to rest, then nothing
+commanded), protective (the same, because something entered the arm's field; until it is
+clear). The node publishes each with its ControlStatus constant (the same name in capitals).
 """
 from __future__ import annotations
 
@@ -54,6 +55,12 @@ class SupervisorConfig:
     watchdog_timeout: float = 0.1   # [s] of sim time without a fresh joint state: stop commanding
     estop_stop_time: float = 0.5    # [s] longest damping to rest after an e-stop
     estop_rest_speed: float = 0.01  # [rad/s] joint speed that counts as at rest
+    # [s] of sim time: at start-up, and when joint states come back after the watchdog, the arm
+    # is held only once every joint has stayed within estop_rest_speed * settle_window [rad]
+    # for this long; until then nothing is commanded and the brakes hold. (Taking hold of an
+    # arm still coasting, as a control restarted mid-swing finds it, would pull it back to
+    # where it was first measured: up to 1.8 m of pivot travel, measured.)
+    settle_window: float = 0.2
 
 
 @dataclass
@@ -96,6 +103,9 @@ def _cm(metres: float) -> str:
 ESTOP_REFUSAL = ('the emergency stop is engaged; release it (control/emergency_stop with '
                  'data: false) before sending a plan')
 WATCHDOG_REFUSAL = "no fresh joint states (watchdog): the arm's pose is unknown"
+SETTLE_REFUSAL = ('the arm is still coming to rest under the brakes (control takes hold of it '
+                  'once it is at rest; a control that just started or whose joint states just '
+                  'came back); send the plan once control/status says holding')
 TELEOP_REFUSAL = ('an operator is driving the arm (teleop/command); stop teleoperating (no '
                   'non-zero command for teleop_deadman_timeout, the arm at rest) before sending '
                   'a plan')
@@ -122,8 +132,11 @@ class Supervisor:
         self.qd: Optional[np.ndarray] = None
         self.last_stamp: Optional[float] = None  # [s] sim time of the newest joint state
         # Reference.
-        self.hold_q: Optional[np.ndarray] = None
+        self.hold_q: Optional[np.ndarray] = None   # None with q known: settling (see below)
         self._hold_task = None  # (hold_q, its FK)
+        self._settle: List[tuple] = []   # (t, q) of the settle window
+        self._settle_why = 'at start-up'
+        self._settle_said = False
         self.plan: Optional[JointPlan] = None
         self.plan_start = 0.0  # [s] sim time of the plan's t = 0
         self._stats: Dict[str, float] = {}
@@ -146,6 +159,13 @@ class Supervisor:
     @property
     def state(self) -> str:
         return self.status.state
+
+    @property
+    def settling(self) -> bool:
+        """Waiting for the arm to come to rest before holding it (at start-up, or joint states
+        back after the watchdog): nothing is commanded, plans and teleop are refused."""
+        return self.q is not None and self.hold_q is None and not self.estop and \
+            not self.stopped
 
     @property
     def payload_kg(self) -> float:
@@ -201,6 +221,8 @@ class Supervisor:
             return layout
         if self.q is None or not self.fresh(now):
             return WATCHDOG_REFUSAL
+        if self.settling:
+            return SETTLE_REFUSAL
         if self.teleop.driving(self.last_stamp if self.last_stamp is not None else 0.0):
             return TELEOP_REFUSAL
         return None
@@ -323,16 +345,19 @@ class Supervisor:
             if self.stopped and not self.estop:  # the stop stays: the brakes go on holding
                 self._set_state('stopped', 'joint states are back; still stopped (control/'
                                 'stop): nothing is commanded until the next plan')
-            elif not self.estop:
-                self._set_state('holding', 'joint states are back: holding the pose where the '
-                                'brakes stopped the arm')
+            elif not self.estop:  # held where the brakes stopped it, once it is at rest there
+                self.hold_q = None
+                self._begin_settle('joint states are back')
             self._say('info', 'joint states are back' + (
-                '; still stopped' if self.stopped else '; holding the measured pose'))
+                '; still stopped' if self.stopped else '' if self.estop else
+                '; the arm is held once it is at rest'))
             dt = 0.0
-        if self.hold_q is None:
+        if self.settling:
+            if not self._settled(t, q):
+                return out   # nothing commanded: the brakes hold
             self.hold_q = q.copy()
-            self._set_state('holding', 'holding the pose at start-up '
-                            f'{np.array2string(q, precision=3)} rad')
+            self._set_state('holding', f'{self._settle_why}: holding the pose where the arm '
+                            f'came to rest {np.array2string(q, precision=3)} rad')
         if not 0.0 < dt <= MAX_DT:
             dt = 0.0
         if self.estop:
@@ -344,6 +369,33 @@ class Supervisor:
         else:
             self._plan_or_hold_step(q, qd, t, dt)
         return out
+
+    def _begin_settle(self, why: str) -> None:
+        self._settle, self._settle_why, self._settle_said = [], why, False
+
+    def _settled(self, t: float, q: np.ndarray) -> bool:
+        """Settling: add the measurement at t [s]; True once every joint has stayed within
+        estop_rest_speed * settle_window [rad] over the last settle_window of sim time (a mean
+        speed: under the brakes a full bucket makes the joints jitter at up to 0.04 rad/s about
+        a pose that holds within millimetres). Says once what it waits for."""
+        cfg = self.config
+        w = self._settle
+        w.append((t, q.copy()))
+        while len(w) > 1 and w[1][0] <= t - cfg.settle_window:
+            w.pop(0)
+        span = np.ptp(np.array([x[1] for x in w]), axis=0)
+        limit = cfg.estop_rest_speed * cfg.settle_window
+        if t - w[0][0] >= cfg.settle_window - 1e-9 and np.all(span <= limit):
+            self._settle = []
+            return True
+        if not self._settle_said:
+            self._settle_said = True
+            text = (f'{self._settle_why}: waiting for the arm to come to rest (every joint within '
+                    f'{limit:g} rad over {cfg.settle_window:g} s of sim time) before holding it; '
+                    'nothing is commanded meanwhile, the brakes hold')
+            self._say('info', text)
+            self._set_state('idle', text)
+        return False
 
     def _plan_or_hold_step(self, q: np.ndarray, qd: np.ndarray, t: float, dt: float) -> None:
         zero = np.zeros(4)
@@ -426,6 +478,10 @@ class Supervisor:
             return self._out
         if self.q is None or self.watchdog_tripped or not self.fresh(now):
             self._ignore_teleop('watchdog', 'no fresh joint states: the arm cannot be driven')
+            return self._out
+        if self.settling:
+            self._ignore_teleop('settling', 'the arm is still coming to rest under the brakes; '
+                                'drive it once control/status says holding')
             return self._out
         self._ignored_teleop = ''
         if self.teleop.active:
@@ -518,8 +574,10 @@ class Supervisor:
             if self.estop:
                 out.answer = 'the emergency stop was already engaged'
                 return out
+            # A settling arm is the brakes' already: nothing to damp.
+            self.estop_commanding = self.q is not None and self.fresh(now) and \
+                not self.settling
             self.estop = True
-            self.estop_commanding = self.q is not None and self.fresh(now)
             self.estop_time = self.last_stamp if self.last_stamp is not None else now
             note = self._abort('emergency stop')
             out.answer = (f'emergency stop engaged at t = {now:.3f} s: the arm is brought to '
@@ -564,8 +622,9 @@ class Supervisor:
             out.answer = ('already stopped: nothing is commanded once the arm is at rest, the '
                           'brakes hold until the next plan')
             return out
+        self.stop_commanding = not self.watchdog_tripped and self.fresh(now) and \
+            not self.settling
         self.stopped = True
-        self.stop_commanding = not self.watchdog_tripped and self.fresh(now)
         self.stop_time = self.last_stamp if self.last_stamp is not None else now
         note = self._abort('stop (control/stop)')
         if self.watchdog_tripped:

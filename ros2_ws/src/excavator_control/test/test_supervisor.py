@@ -6,6 +6,8 @@ sim time at which each input arrives. `kin` is the shared fixture (conftest.py a
 
 Transitions covered (from -> to: the test):
     idle -> holding: test_idle_until_the_first_joint_state_then_holding
+    idle (settling a moving arm) -> holding:
+        test_a_control_started_on_a_moving_arm_waits_for_the_brakes_then_holds_the_rest_pose
     idle -> estop -> idle: test_emergency_stop_before_any_joint_state
     holding -> executing -> done: test_a_plan_executes_and_ends_done_holding_its_last_point
     executing -> executing: test_a_plan_replaces_the_plan_in_progress
@@ -17,7 +19,7 @@ Transitions covered (from -> to: the test):
     teleop -> (plan refused) -> teleop: test_plans_are_refused_while_the_operator_drives
     teleop -> executing: test_plans_are_refused_while_the_operator_drives
     teleop -> holding: test_the_deadman_brings_the_arm_to_rest_and_holds
-    executing, teleop -> watchdog -> holding: test_watchdog_trips_and_recovers
+    executing, teleop -> watchdog -> idle -> holding: test_watchdog_trips_and_recovers
     executing -> estop -> holding: test_emergency_stop_brings_to_rest_then_stops_commanding
     teleop -> estop: test_emergency_stop_ends_teleop_and_ignores_commands
     watchdog -> estop -> watchdog: test_emergency_stop_during_a_watchdog
@@ -38,7 +40,7 @@ import math
 from excavator_control.follower import DIMS, FollowerConfig, validate, Validation
 from excavator_control.pid import PidGains
 from excavator_control.supervisor import ESTOP_REFUSAL, MAX_DT, Supervisor, SupervisorConfig
-from excavator_control.supervisor import TELEOP_REFUSAL, WATCHDOG_REFUSAL
+from excavator_control.supervisor import SETTLE_REFUSAL, TELEOP_REFUSAL, WATCHDOG_REFUSAL
 from excavator_control.teleop_reference import TeleopConfig
 import numpy as np
 import pytest
@@ -70,6 +72,14 @@ class Arm:
             outs.append(self.sup.joint_state(self.t, self.q, self.qd, self.t + latency))
             if follow:
                 self._follow()
+        return outs
+
+    def settle(self, limit: int = 100):
+        """Joint states at the pose until the supervisor holds it; returns the outputs."""
+        outs = []
+        while self.sup.state != 'holding':
+            assert len(outs) < limit, states(outs)
+            outs += self.tick()
         return outs
 
     def _follow(self) -> None:
@@ -125,8 +135,7 @@ def sup(kin):
 def arm(sup):
     """An arm at Q0 whose first joint state the supervisor has taken: holding."""
     a = Arm(sup)
-    a.tick()
-    assert sup.state == 'holding'
+    a.settle()
     return a
 
 
@@ -145,8 +154,14 @@ def test_idle_until_the_first_joint_state_then_holding(sup):
     out = sup.teleop_command('joint', SWING, T0, T0)
     assert not out.statuses and 'no fresh joint states' in notes([out])
     arm = Arm(sup)
-    out = arm.tick()[0]
-    assert states([out]) == ['holding'] and 'at start-up' in out.statuses[0].message
+    outs = arm.settle()
+    # settle_window (0.2 s) at rest first, commanding nothing, saying so once.
+    assert states(outs) == ['idle', 'holding'], states(outs)
+    assert 'waiting for the arm to come to rest' in outs[0].statuses[0].message
+    assert all(o.command is None for o in outs[:-1]) and len(outs) == 21
+    assert sup.plan_refusal(arm.t - PERIOD) is None
+    out = outs[-1]
+    assert 'at start-up' in out.statuses[0].message
     # The first command holds the measured pose: at rest there, only gravity (0 kg payload).
     assert out.command == pytest.approx(sup.control.feed_forward.gravity(Q0), rel=1e-9)
     # Holding goes on without new statuses; the PID pulls the arm back to the held pose.
@@ -157,10 +172,49 @@ def test_idle_until_the_first_joint_state_then_holding(sup):
     assert sup.plan_refusal(arm.t) is None
 
 
+def test_a_control_started_on_a_moving_arm_waits_for_the_brakes_then_holds_the_rest_pose(sup):
+    """A control restarted mid-swing (or joint states back while the arm coasts): taking hold
+    at once would pull the arm back to its first measured pose (up to 1.8 m of pivot travel,
+    measured in the real scene). It commands nothing, refuses plans and teleop, and takes hold
+    only where the arm has come to rest, also through the jitter of a braked full bucket."""
+    arm = Arm(sup, q=Q0)
+    arm.qd = np.array([0.6, 0.0, 0.0, 0.0])
+    outs = []
+    for _ in range(15):                    # coasting at 0.6 rad/s for 0.15 s
+        arm.q = arm.q + arm.qd * PERIOD
+        outs += arm.tick()
+    assert states(outs) == ['idle'] and all(o.command is None for o in outs)
+    assert sup.plan_refusal(arm.t) == SETTLE_REFUSAL
+    assert 'coming to rest' in notes([arm.teleop(SWING)]) and not sup.teleop.active
+    sup.emergency_stop(True, arm.t)   # the brakes have it already: nothing to damp
+    assert not sup.estop_commanding and arm.tick()[0].command is None
+    sup.emergency_stop(False, arm.t)
+    assert sup.state == 'holding'           # the e-stop's release holds, as it says
+    sup2 = Supervisor(sup.kin, GAINS, 0.0, TeleopConfig(), SupervisorConfig(**CONFIG))
+    arm = Arm(sup2, q=arm.q, t=arm.t)
+    arm.qd = np.array([0.6, 0.0, 0.0, 0.0])
+    for _ in range(10):
+        arm.q = arm.q + arm.qd * PERIOD
+        assert arm.tick()[0].command is None
+    rest = arm.q.copy()
+    rng = np.random.default_rng(3)
+    outs = []
+    for k in range(40):                     # braked: jitter of up to 0.04 rad/s about rest
+        arm.qd = rng.uniform(-0.04, 0.04, 4)
+        arm.q = rest + rng.uniform(-3e-4, 3e-4, 4)
+        outs += arm.tick()
+        if sup2.state == 'holding':
+            break
+    assert states(outs) == ['holding'] and len(outs) == 21, states(outs)
+    assert np.abs(sup2.hold_q - rest).max() <= 3e-4 and outs[-1].command is not None
+    assert 'holding the pose where the arm came to rest' in outs[-1].statuses[0].message
+    assert sup2.plan_refusal(arm.t) is None
+
+
 def test_unstamped_and_velocity_free_joint_states(sup):
     """Stamp 0 is taken as now; missing velocities are differenced from the previous state."""
     out = sup.joint_state(0.0, Q0, None, T0)
-    assert states([out]) == ['holding'] and sup.last_stamp == T0
+    assert states([out]) == ['idle'] and sup.last_stamp == T0 and sup.settling
     q1 = Q0 + np.array([0.001, 0.0, 0.0, 0.0])
     sup.joint_state(T0 + 0.01, q1, None, T0 + 0.01)
     assert sup.qd == pytest.approx([0.1, 0.0, 0.0, 0.0])
@@ -400,6 +454,10 @@ def test_watchdog_trips_and_recovers(arm, kin):
     assert 'no fresh joint states' in notes([arm.teleop(SWING, now=arm.t + 0.2)])
     arm.q = arm.q + np.array([0.0, 0.002, 0.0, 0.0])  # where the brakes stopped it
     out = arm.tick()[0]
+    # Held once at rest there (settle_window), commanding nothing until then.
+    assert states([out]) == ['idle'] and 'joint states are back' in out.statuses[0].message
+    assert out.command is None and sup.plan_refusal(arm.t) == SETTLE_REFUSAL
+    out = arm.settle()[-1]
     assert states([out]) == ['holding'] and 'joint states are back' in out.statuses[0].message
     assert sup.hold_q == pytest.approx(arm.q) and out.command is not None
     # From teleop too: the session ends.
@@ -421,13 +479,15 @@ def test_a_gap_in_the_joint_states_is_a_watchdog_trip_even_unchecked(arm, kin):
     held = arm.q.copy()
     arm.t = round(arm.t + 2.1, 9)      # no joint state, and no watchdog check, for 2.1 s
     out = sup.joint_state(arm.t, held, np.zeros(4), arm.t)
-    assert states([out]) == ['watchdog', 'holding'], states([out])
+    assert states([out]) == ['watchdog', 'idle'], states([out])
     assert 'the trajectory was aborted at 30 %' in out.statuses[0].message
-    assert sup.plan is None and sup.hold_q == pytest.approx(held)
-    # What it commands holds the measured pose: no lead of the old plan's reference.
-    outs = arm.tick(20)
-    assert all(states([o]) == [] for o in outs) and sup.state == 'holding'
+    assert sup.plan is None and out.command is None
+    # Once at rest, what it commands holds the measured pose: no lead of the old plan's
+    # reference.
+    outs = arm.settle()
+    assert states(outs) == ['holding'] and len(outs) == 20
     assert sup.hold_q == pytest.approx(held)
+    assert all(states([o]) == [] and o.command is not None for o in arm.tick(20))
 
 
 def test_emergency_stop_brings_to_rest_then_stops_commanding(arm, kin):
@@ -555,7 +615,7 @@ def test_a_long_gap_between_joint_states_does_not_integrate(kin):
     sup = Supervisor(kin, GAINS, 0.0, TeleopConfig(),
                      SupervisorConfig(**{**CONFIG, 'watchdog_timeout': 0.5}))
     arm = Arm(sup)
-    arm.tick()
+    arm.settle()
     arm.q = Q0 + np.array([0.0, 0.01, 0.0, 0.0])
     arm.tick()
     i_before = sup.control.pid.i_term.copy()
