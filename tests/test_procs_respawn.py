@@ -9,6 +9,7 @@ import os
 from pathlib import Path
 import signal
 import subprocess
+import sys
 import time
 import uuid
 
@@ -96,9 +97,12 @@ export PROCS_LOG_DIR="$1"
 graph_traps
 procs_start --respawn node bash -c 'exec sleep 1000'
 rc=0
-graph_client python3 -c 'import os, time
-open(os.environ["PROCS_LOG_DIR"] + "/client.up", "w").close()
-time.sleep(1000)' || rc=$?
+graph_client "$PY" -c 'import os, time
+from excavator_common.spin import background_node
+with background_node("client_test"):
+    open(os.environ["PROCS_LOG_DIR"] + "/client.up", "w").close()
+    while True:
+        time.sleep(0.05)' || rc=$?
 echo "the client ended by itself" > "$PROCS_LOG_DIR/done"
 exit "$rc"
 '''
@@ -107,10 +111,12 @@ exit "$rc"
 def test_a_sigterm_to_the_script_ends_its_client_and_its_graph_at_once(tmp_path):
     """graph_client: a SIGTERM to the script (a user's kill, a CI timeout) stops the client
     and every child within the stop's grace, not after the client's own end (bash runs a trap
-    only after its foreground command: an evaluation went on for all its loads)."""
+    only after its foreground command: an evaluation went on for all its loads). The client is
+    an rclpy one, as every client of the graph is (background_node): started in the background
+    by a script it inherits SIGINT ignored, and rclpy's SIGTERM handling left it running."""
     logs = tmp_path / 'logs'
     mark = uuid.uuid4().hex
-    env = dict(os.environ, ROOT=str(ROOT), MARK=mark, PROCS_GRACE='5')
+    env = dict(os.environ, ROOT=str(ROOT), MARK=mark, PROCS_GRACE='5', PY=sys.executable)
     proc = subprocess.Popen(['bash', '-c', CLIENT_SCRIPT, 'client_test', str(logs)], env=env,
                             start_new_session=True)
     try:

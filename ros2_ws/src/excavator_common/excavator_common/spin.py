@@ -17,6 +17,7 @@ with status 2, so that a script sees why it failed.
 """
 import _thread
 import contextlib
+import signal
 import sys
 import threading
 from typing import Callable, Iterator, List, Optional, Sequence
@@ -79,6 +80,13 @@ def background_node(name: str, use_sim_time: bool = False, args: Optional[List[s
     /clock (for clients that wait in sim time; they only ever run against a simulator).
     domain_id: the ROS domain; None: ROS_DOMAIN_ID from the environment.
     """
+    if threading.current_thread() is threading.main_thread() and \
+            signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        # A client that a script started in the background (graph_client: `cmd &`) inherits
+        # SIGINT ignored, and then interrupt_main() below does nothing: a SIGTERM shut rclpy down
+        # and left the main thread waiting (an evaluation's client went on after its script's
+        # trap had stopped the graph). Before rclpy.init, which chains to this handler.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     rclpy.init(args=args, domain_id=domain_id)
     node = rclpy.create_node(name, parameter_overrides=[
         Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])
