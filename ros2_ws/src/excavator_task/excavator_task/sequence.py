@@ -71,6 +71,9 @@ ERROR_NONE, ERROR_INVALID_GOAL, ERROR_BUSY, ERROR_PERCEPTION, ERROR_PLANNING, ER
 # holding: dropped, e.g. by a reset of the sim).
 EXECUTING, DONE_STATE, PROTECTIVE, STOPPED_STATE = 'executing', 'done', 'protective', 'stopped'
 SIDES = ('left', 'right')
+# Control's state while it cannot take a plan yet (no joint state, or the arm still coming to
+# rest at start-up): a pass waits for it to pass, within goal_timeout, before it is planned.
+CONTROL_NOT_READY = 'idle'
 FOLLOW = -1   # after the stop: the truck moved, load to where it is now
 # plan_load's refusals for something in the way (avoid.py) say this: asked again a while.
 OBSTACLE_REFUSAL = ' m from '
@@ -253,6 +256,7 @@ class LoadSequence:
         self._previous_goal = None    # the goal before the newest (steadiness)
         self._heard = 0.0             # [s] the newest control/status, or the motion's start
         self._executed = False        # control said executing about the motion awaited
+        self._control_wait = ''       # a fresh goal waits for control to be ready: its status
         self._out: List[Any] = []
 
     # --- helpers ------------------------------------------------------------------------------
@@ -331,7 +335,10 @@ class LoadSequence:
 
     def _timeout(self, now: float) -> None:
         cfg = self.config
-        if self._step == 'goal':
+        if self._step == 'goal' and self._control_wait:
+            self._fail(ERROR_CONTROL, f'control was not ready for a plan within '
+                       f'{cfg.goal_timeout:g} s of sim time: it says {self._control_wait}')
+        elif self._step == 'goal':
             self._fail(ERROR_PERCEPTION, f'no fresh dump goal within {cfg.goal_timeout:g} s of '
                        "sim time: is the truck in the lasers' view and within reach?")
         elif self._step == 'stop' and self._stop_answer is not None:
@@ -397,6 +404,14 @@ class LoadSequence:
             if prev is None or prev[0] < self._asked or \
                     np.linalg.norm(np.subtract(goal[:3], prev[2][:3])) > cfg.goal_steady:
                 return
+        st = self._status
+        if st is not None and st['state'] == CONTROL_NOT_READY:
+            # A control that has just started would refuse the plan: wait for it to hold.
+            if not self._control_wait:
+                self._say(f'waiting for control to be ready ({st["message"]})')
+            self._control_wait = f'{st["state"]}: {st["message"]}'
+            return
+        self._control_wait = ''
         self._used = (side, goal, where)
         self.result.goal = list(goal)
         self._step = 'payload'
@@ -523,6 +538,8 @@ class LoadSequence:
             fb.progress = float(progress)
         if not self.finished and self._step == 'motion':
             self._check_motion(now)
+        elif not self.finished and self._step == 'goal' and self._control_wait:
+            self._check_goal(now)
         elif not self.finished and self._step == 'protected' and state == STOPPED_STATE \
                 and not math.isfinite(self._retry_at):
             self._ask_plan(' again, from where the protective stop left the arm')

@@ -7,6 +7,8 @@ Transitions covered (from -> to: the test):
     perceive -> load -> dump -> return -> pass_done -> perceive ... -> succeeded:
         test_passes_run_every_phase_in_order
     perceive -> failed (no fresh goal): test_a_stale_or_early_goal_is_not_used
+    perceive (control not ready) -> load, or -> failed:
+        test_a_pass_waits_for_a_control_that_is_not_ready_yet
     load -> failed (payload refused, plan refused, control refused): test_failures_end_the_goal
     load, return -> stopping -> failed (motion timeout): test_a_motion_that_never_ends_is_stopped
     perceive, load, dump, return -> stopping -> canceled: test_cancel_in_every_phase_stops_the_arm
@@ -260,6 +262,31 @@ def test_a_stale_or_early_goal_is_not_used():
     r = w3.run.result
     assert w3.run.finished and not r.success and r.error_code == seq.ERROR_PERCEPTION
     assert 'no fresh dump goal within 20 s' in r.message and not w3.requests
+
+
+def test_a_pass_waits_for_a_control_that_is_not_ready_yet():
+    """A control that has just started (idle: no joint state yet, or the arm coming to rest
+    before it holds) would refuse the plan: the fresh goal waits for it, within goal_timeout."""
+    w = start()
+    w.status('idle', stamp=None)
+    w.heartbeat = None
+    w.advance(0.7)
+    w.goal()
+    assert w.run.feedback.phase_name == 'perceive' and not w.requests
+    w.advance(0.3)
+    w.goal()
+    w.status('holding', stamp=None)        # ready: the next fresh goal is taken at once
+    assert w.run.feedback.phase_name == 'load'
+    assert isinstance(w.requests[-1], seq.SetPayload)
+    w2 = start()
+    w2.status('idle', stamp=None)
+    w2.advance(0.7)
+    w2.goal()
+    w2.advance(CFG.goal_timeout)
+    r = w2.run.result
+    assert w2.run.finished and not r.success and r.error_code == seq.ERROR_CONTROL
+    assert 'control was not ready for a plan within 20 s' in r.message, r.message
+    assert 'control idle' in r.message and not w2.requests
 
 
 # --- failures -----------------------------------------------------------------------------------
