@@ -43,6 +43,7 @@ import threading
 import time
 from typing import Dict, List, Optional, Tuple
 
+from excavator_common.spin import SpinThread
 from excavator_interfaces.msg import LoadGoal
 from excavator_interfaces.srv import SetTruckPose
 from excavator_perception.machine import _inside, joints_from_state, MachineModel
@@ -103,8 +104,7 @@ class Wire:
         n.create_subscription(LoadGoal, '/truck/load_goal', self._on_goal, LATCHED)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(n)
-        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self.thread.start()
+        self.spinner = SpinThread(self.executor, 'eval_perception_spin')
 
     def _on_clock(self, m: Clock) -> None:
         self.clock = st(m.clock)
@@ -154,8 +154,8 @@ class Wire:
         return res.success, res.message
 
     def close(self) -> None:
+        self.spinner.stop()
         self.executor.shutdown()
-        self.thread.join(timeout=2.0)
         self.node.destroy_node()
         rclpy.try_shutdown()
 

@@ -17,6 +17,7 @@ import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import uuid
 
+from excavator_common.spin import SpinThread
 from excavator_common.timeutil import stamp_s
 import numpy as np
 import rclpy
@@ -126,18 +127,9 @@ class Listener:
         self.node = Node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.closing = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
+        self.spinner = SpinThread(self.executor, f'{name}_spin')
         self.lock = threading.Lock()
         self.messages: Dict[str, list] = {}
-
-    def _spin(self) -> None:
-        # spin_once in a loop that close() ends, joined before the executor's shutdown: an
-        # executor shut down while its thread is in spin() can fail there (rclpy 7.1: 'cannot
-        # use Destroyable because destruction was requested', its guard condition gone).
-        while not self.closing.is_set() and self.context.ok():
-            self.executor.spin_once(timeout_sec=0.1)
 
     def record(self, msg_type, topic: str, qos, keep: Optional[int] = None,
                raw: bool = False, time_base: bool = False) -> None:
@@ -214,8 +206,7 @@ class Listener:
         return result
 
     def close(self) -> None:
-        self.closing.set()
-        self.thread.join(timeout=5.0)
+        self.spinner.stop()
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)

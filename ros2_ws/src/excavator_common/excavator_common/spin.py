@@ -3,6 +3,8 @@
 `background_node` is the client side: a node spinning on a thread while a command calls services.
 Ctrl-C or SIGTERM ends its spin and raises KeyboardInterrupt in the main thread.
 `in_executor` makes an action request from another thread without losing its answer.
+`SpinThread` spins an executor on a thread of its own that can be stopped before the executor is
+shut down.
 
     def main(args=None):
         spin(lambda: [MyNode()], args=args, name='my_node')
@@ -92,32 +94,54 @@ def background_node(name: str, use_sim_time: bool = False, args: Optional[List[s
         Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    closing = threading.Event()
-
-    def run() -> None:
-        # spin_once in a loop that the exit ends, not spin(): an executor shut down while its
-        # thread waits in spin() can fail there ('NoneType' object has no attribute 'handle',
-        # rclpy 7.1's guard condition gone); this thread is joined before the shutdown.
-        try:
-            while not closing.is_set() and executor.context.ok():
-                executor.spin_once(timeout_sec=0.1)
-        except ExternalShutdownException:
-            pass
-        if not closing.is_set():
-            # Ctrl-C or SIGTERM: rclpy's handlers shut the context down, and the main thread,
-            # which waits on what this node hears, would wait on: interrupt it (a
-            # KeyboardInterrupt in the main thread).
-            _thread.interrupt_main()
-    thread = threading.Thread(target=run, name=f'{name}_spin', daemon=True)
-    thread.start()
+    # Ctrl-C or SIGTERM: rclpy's handlers shut the context down, and the main thread, which
+    # waits on what this node hears, would wait on: interrupt it (a KeyboardInterrupt there).
+    spinner = SpinThread(executor, f'{name}_spin', on_shutdown=_thread.interrupt_main)
     try:
         yield node
     finally:
-        closing.set()
-        thread.join(5.0)
+        spinner.stop()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+class SpinThread:
+    """executor spun on a daemon thread of its own (started at once), in spin_once steps that
+    stop() ends: stop() joins the thread, so that the executor can be shut down after it. (An
+    executor shut down while its thread waits in spin() can fail there: rclpy 7.1's guard
+    condition gone, 'destruction was requested' or 'NoneType' object has no attribute 'handle'.)
+
+        spinner = SpinThread(executor, 'listener_spin')
+        ...
+        spinner.stop()
+        executor.shutdown()
+
+    The spin also ends when the executor's context is shut down (rclpy's signal handlers);
+    on_shutdown, if given, is then called on the thread (not after stop()).
+    """
+
+    def __init__(self, executor, name: str = 'spin',
+                 on_shutdown: Optional[Callable[[], None]] = None):
+        self.executor = executor
+        self._on_shutdown = on_shutdown
+        self._closing = threading.Event()
+        self.thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        try:
+            while not self._closing.is_set() and self.executor.context.ok():
+                self.executor.spin_once(timeout_sec=0.1)
+        except ExternalShutdownException:
+            pass
+        if not self._closing.is_set() and self._on_shutdown is not None:
+            self._on_shutdown()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """End the spin and wait for the thread (at most timeout [s] of wall time)."""
+        self._closing.set()
+        self.thread.join(timeout)
 
 
 def in_executor(node: Node, request: Callable[..., Future], *args, **kwargs) -> Future:

@@ -8,7 +8,7 @@ import sys
 import threading
 import time
 
-from excavator_common.spin import in_executor
+from excavator_common.spin import in_executor, SpinThread
 import pytest
 import rclpy
 from rclpy.context import Context
@@ -26,11 +26,10 @@ def spinning():
     node = Node('in_executor_test', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
-    yield node, thread
+    spinner = SpinThread(executor, 'in_executor_test_spin')
+    yield node, spinner.thread
+    spinner.stop()
     executor.shutdown()
-    thread.join(2.0)
     node.destroy_node()
     rclpy.try_shutdown(context=context)
 

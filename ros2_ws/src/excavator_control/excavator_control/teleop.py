@@ -35,6 +35,7 @@ import tty
 from typing import Optional
 
 from excavator_common.qos import LATCHED, NEWEST, RELIABLE
+from excavator_common.spin import SpinThread
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_interfaces.msg import ControlStatus, TeleopCommand
 import numpy as np
@@ -211,8 +212,7 @@ def main(args=None) -> None:
     node = TeleopNode()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
+    spinner = SpinThread(executor, 'teleop_spin')
     fd = sys.stdin.fileno()
     saved = termios.tcgetattr(fd)
     code = 0
@@ -228,8 +228,8 @@ def main(args=None) -> None:
         sys.stdout.write('\r\n')
         sys.stdout.flush()
         time.sleep(0.1)  # let the last zero command go out
+        spinner.stop()
         executor.shutdown()
-        spinner.join(timeout=2.0)
         node.destroy_node()
         rclpy.try_shutdown()
     sys.exit(code)

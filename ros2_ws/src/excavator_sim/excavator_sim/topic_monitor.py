@@ -14,6 +14,7 @@ import time
 from typing import Dict
 
 from excavator_common.qos import LATCHED, reliable, SENSOR
+from excavator_common.spin import SpinThread
 from excavator_common.timeutil import stamp_s
 from excavator_interfaces.msg import PayloadStatus
 from geometry_msgs.msg import PoseStamped
@@ -99,8 +100,7 @@ def main(args=None) -> int:
     node = Monitor()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
+    spinner = SpinThread(executor, 'monitor_spin')
     rc = 0
     try:
         deadline = time.monotonic() + ns.timeout
@@ -133,8 +133,8 @@ def main(args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         rc = 130
     finally:
+        spinner.stop()
         executor.shutdown()
-        thread.join(timeout=2.0)
         node.destroy_node()
         rclpy.try_shutdown()
     return rc

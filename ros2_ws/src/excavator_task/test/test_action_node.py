@@ -7,11 +7,10 @@ nothing here can reach a graph that runs beside it (the node's planner and contr
 no servers there). The whole load over the real graph is tests/test_action_graph.py.
 """
 import os
-import threading
 import time
 
 from action_msgs.msg import GoalStatus
-from excavator_common.spin import in_executor
+from excavator_common.spin import in_executor, SpinThread
 from excavator_interfaces.action import LoadTruck
 from excavator_task import load_truck_node
 from excavator_task.load_truck_node import LoadTruckNode
@@ -30,17 +29,16 @@ WALL = 20.0  # [s] bound on each wait (these tests use no sim time)
 def ros():
     rclpy.init(args=['test', '--ros-args', '-r', f'__ns:={NS}'])
     executor = SingleThreadedExecutor()
-    thread = threading.Thread(target=executor.spin, daemon=True)
     nodes = []
 
     def add(node):
         nodes.append(node)
         executor.add_node(node)
         return node
-    thread.start()
+    spinner = SpinThread(executor, 'load_truck_test_spin')
     yield add
+    spinner.stop()
     executor.shutdown()
-    thread.join(2.0)
     for node in nodes:
         node.destroy_node()
     rclpy.try_shutdown()
