@@ -3,7 +3,10 @@
 # mujoco_lasers, one process: the lasers cast rays in the physics state) and the stereo camera
 # (mujoco_stereo). Runs in the foreground until Ctrl-C or SIGTERM.
 #
-#   scripts/start_sim.sh [--no-stereo] [--no-lasers] [--fast] [-p NAME:=VALUE ...]
+#   scripts/start_sim.sh [--no-stereo] [--no-lasers] [--fast] [--pile [X Y]] [-p NAME:=VALUE ...]
+#     --pile [X Y]    a soil pile that the bucket digs, its centre at X, Y [m] in base_link
+#                     (default 9.5 -1.5), and the truck bed keeps its load (240 particles; the
+#                     bucket starts empty); /sim/soil says where the soil is, in kg
 #     --fast          as fast as the machine can (real_time_factor 0); sim time stays exact. A
 #                     site asleep at rest (braked, still) runs hundreds of times real time, its
 #                     /clock and joint states at 100 Hz of sim time: bound it with
@@ -19,8 +22,15 @@ while [ $# -gt 0 ]; do
     --no-stereo) stereo=0 ;;
     --no-lasers) sim_args+=(-p enable_lasers:=false) ;;
     --fast) sim_args+=(-p real_time_factor:=0.0) ;;
+    --pile)
+      sim_args+=(-p pile_enabled:=true -p n_particles:=240)
+      if [ $# -ge 3 ] && [[ "$2" =~ ^-?[0-9.]+$ ]] && [[ "$3" =~ ^-?[0-9.]+$ ]]; then
+        sim_args+=(-p "pile_xy:=[$2, $3]"); shift 2
+      elif [ $# -ge 2 ] && [[ "$2" =~ ^-?[0-9.]+$ ]]; then
+        echo "start_sim.sh: --pile takes no numbers or two (X Y [m]), got '$2' alone" >&2; exit 2
+      fi ;;
     -p) sim_args+=(-p "$2"); shift ;;
-    -h|--help) sed -n '2,9p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
     *) echo "start_sim.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift

@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TaskTrajectory.msg"
   "msg/LoadGoal.msg"
   "msg/PayloadStatus.msg"
+  "msg/SoilStatus.msg"
   "msg/ControlStatus.msg"
   "msg/Clearance.msg"
   "msg/TeleopCommand.msg"

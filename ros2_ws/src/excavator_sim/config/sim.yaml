@@ -12,6 +12,10 @@ mujoco_sim:
     truck_pose: [1.0, 6.0, 0.0]  # x [m], y [m], yaw [rad] in base_link
     truck_move_time: 1.0         # [s] of sim time a set_truck_pose glide takes; 0: at once
     max_obstacles: 8             # cylinder slots of set_obstacles (read-only)
+    pile_enabled: false          # a soil pile to dig and a bed that keeps its load (read-only;
+                                 # start_sim.sh --pile sets it and n_particles 240)
+    pile_xy: [9.5, -1.5]         # [m] the pile's centre in base_link (read-only)
+    pile_mass: 30000.0           # [kg] the pile at reset (read-only)
     clock_rate: 100.0            # [Hz]
     joint_state_rate: 100.0      # [Hz]
     ground_truth_rate: 10.0      # [Hz] /sim/truck_pose, /sim/payload

@@ -13,7 +13,8 @@ from typing import List, Optional
 
 import numpy as np
 
-from .scene import Scene, SceneConfig, state_layout
+from .scene import Scene, scene_for_state, SceneConfig, split_soil, state_layout
+from .sensors import upload_hfields_to
 
 
 def write_gif(path: Path, states: List[np.ndarray], n_particles: int, fps: float = 5.0,
@@ -28,13 +29,20 @@ def write_gif(path: Path, states: List[np.ndarray], n_particles: int, fps: float
     from PIL import Image
     if obstacle_slots is None:
         obstacle_slots = state_layout(states[0])[1] if len(states) else 0
-    scene = Scene(SceneConfig(n_particles=n_particles, max_obstacles=obstacle_slots,
-                              settle_time=0.0))
+    if len(states) and split_soil(states[0])[1] is not None:
+        scene = scene_for_state(states[0])
+    else:
+        scene = Scene(SceneConfig(n_particles=n_particles, max_obstacles=obstacle_slots,
+                                  settle_time=0.0))
     renderer = mujoco.Renderer(scene.model, height=height, width=width)
     frames = []
+    shown = -1
     try:
         for state in states:
             scene.apply_state_vector(state)
+            if scene.soil is not None and scene.soil.version != shown:
+                upload_hfields_to(renderer, scene.model)
+                shown = scene.soil.version
             renderer.update_scene(scene.data, camera=camera)
             frames.append(Image.fromarray(renderer.render()).convert(
                 'P', palette=Image.ADAPTIVE, colors=128))

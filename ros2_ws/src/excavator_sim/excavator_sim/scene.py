@@ -19,6 +19,9 @@ from excavator_description.paths import scene_path
 import mujoco
 import numpy as np
 
+from .soil import SoilConfig
+from .soil_sim import SoilSim
+
 JOINT_NAMES = ('swing_joint', 'boom_joint', 'stick_joint', 'bucket_joint')
 BRAKE_NAMES = ('brake_swing', 'brake_boom', 'brake_stick', 'brake_bucket')
 
@@ -42,6 +45,9 @@ _PARKED_SIZE = 0.01      # [m]
 # The render state's last value is _OBSTACLE_TAG + K, after K obstacle slots of 4 values each.
 # A state vector from before the obstacles ends with the truck's quaternion, within [-1, 1].
 _OBSTACLE_TAG = 1000.0
+# With soil, the render state ends with the soil's block (SoilSim.render_block) and then
+# _SOIL_TAG + the block's size; a state without soil ends as before (at most _OBSTACLE_TAG + 64).
+_SOIL_TAG = 1.0e7
 
 
 @dataclass
@@ -67,6 +73,8 @@ class SceneConfig:
     sleep_tolerance: float = 0.01    # [m/s]
     sleep_window: float = 0.1        # [s] of sim time
     scene_file: Optional[str] = None  # default: excavator_description's scene.xml
+    # A soil pile that the bucket digs, and a bed that keeps its load (soil_sim.py); None: none.
+    soil: Optional[SoilConfig] = None
     extra: Dict[str, float] = field(default_factory=dict)
 
     def validate(self) -> None:
@@ -154,11 +162,37 @@ def state_layout(state: Sequence[float]) -> Tuple[int, int]:
     (4), then, since the obstacles, 4 values a slot (x, y, radius, height; radius 0: free) and
     _OBSTACLE_TAG + the number of slots. A vector from before holds no slots (0).
     """
-    state = np.asarray(state, dtype=float).reshape(-1)
+    state, _ = split_soil(state)
     tagged = bool(state.size) and state[-1] >= _OBSTACLE_TAG
     slots = int(round(state[-1] - _OBSTACLE_TAG)) if tagged else 0
     rest = state.size - (4 * slots + 1 if tagged else 0)
     return (rest - 1 - 7 - 4) // 3, slots
+
+
+def split_soil(state: Sequence[float]) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    """Split a Scene.state_vector into the state without soil and the soil's block (None if it
+    has none)."""
+    state = np.asarray(state, dtype=float).reshape(-1)
+    if state.size and state[-1] >= _SOIL_TAG:
+        n = int(round(state[-1] - _SOIL_TAG))
+        if n + 1 > state.size:
+            raise ValueError(f'state vector says it ends with {n} soil values but holds only '
+                             f'{state.size} values')
+        return state[:-(n + 1)], state[-(n + 1):-1]
+    return state, None
+
+
+def scene_for_state(state: Sequence[float]) -> 'Scene':
+    """A scene that can show a state vector of another process's scene: as many particles and
+    obstacle slots, and its soil (the pile where it is, the same grid), with no settling."""
+    n_particles, slots = state_layout(state)
+    _, block = split_soil(state)
+    soil = None
+    if block is not None:
+        x, y, half, cell = SoilSim.block_geometry(block)
+        soil = SoilConfig(pile_xy=(x, y), pile_half_size=half, cell=cell)
+    return Scene(SceneConfig(n_particles=n_particles, max_obstacles=slots, settle_time=0.0,
+                             fill=soil is None, soil=soil))
 
 
 def read_velocity_limits(mjcf_file: str) -> np.ndarray:
@@ -199,6 +233,10 @@ class Scene:
         path = self.config.scene_file or str(scene_path())
         spec = mujoco.MjSpec.from_file(path)
         self._add_particles(spec)
+        self.soil = None
+        if self.config.soil is not None:
+            self.soil = SoilSim(self, self.config.soil)
+            self.soil.add_to_spec(spec)
         self._add_obstacle_slots(spec)
         self._tune(spec)
         self.model = spec.compile()
@@ -235,6 +273,8 @@ class Scene:
         self.particle_bodies = np.array(
             [m.body(f'particle_{i}').id for i in range(self.config.n_particles)], dtype=int)
         self._particle_mass = m.body_mass[self.particle_bodies].copy()
+        if self.soil is not None:
+            self.soil.bind()
         # Obstacle slots: one mocap body with one cylinder each (see _add_obstacle_slots).
         k = self.config.max_obstacles
         self.obstacle_geoms = np.array([m.geom(f'obstacle_{i}').id for i in range(k)], dtype=int)
@@ -381,7 +421,9 @@ class Scene:
         self._clear_obstacles()
         self._place_truck(*cfg.truck_pose)
         mujoco.mj_forward(m, d)
-        self._fill_bucket()
+        filled = self._fill_bucket()
+        if self.soil is not None:
+            self.soil.reset(keep=filled)
         self._command[:] = 0.0
         self._command_time = -math.inf
         self._engage_brakes()
@@ -392,11 +434,12 @@ class Scene:
         d.time = 0.0
         mujoco.mj_forward(m, d)
 
-    def _fill_bucket(self) -> None:
-        """Place the particles on a grid inside the bucket cavity, or off to the side."""
+    def _fill_bucket(self) -> int:
+        """Place the particles on a grid inside the bucket cavity, or off to the side; return how
+        many are in the cavity."""
         cfg = self.config
         if not cfg.n_particles:
-            return
+            return 0
         d = self.data
         spacing = 2.05 * cfg.particle_radius
         (x0, x1), (y0, y1), (z0, z1) = BUCKET_CAVITY
@@ -414,6 +457,7 @@ class Scene:
                 world = np.array([-6.0 - spacing * (i % 10), spacing * (i // 10 % 10),
                                   cfg.particle_radius + spacing * (i // 100)])
             d.qpos[adr:adr + 3] = world
+        return min(len(grid), cfg.n_particles) if cfg.fill else 0
 
     # --- commands -------------------------------------------------------------------------------
     def set_command(self, efforts: Sequence[float]) -> np.ndarray:
@@ -485,6 +529,8 @@ class Scene:
             np.minimum(qd, self.velocity_limit, out=qd)
             if joints is self.dadr:  # indices, not a slice: qd is a copy
                 d.qvel[joints] = qd
+            if self.soil is not None:
+                self.soil.step()
             if self._glide is not None or self._obs_moving:
                 self._move_kinematic()  # and no sleep while something moves on its own
             elif self.braked and self._sleep_steps:
@@ -859,7 +905,8 @@ class Scene:
         return in_bucket, in_truck
 
     def payload_status(self) -> Dict[str, int]:
-        """Count the particles in the bucket, in the truck bed, spilled and in flight."""
+        """Count the particles in the bucket, in the truck bed, spilled and in flight (with soil,
+        the free ones: a parked particle is in no count, see soil_sim.py)."""
         pts = self.particle_positions()
         d = self.data
         r = self.config.particle_radius
@@ -869,6 +916,10 @@ class Scene:
         speed = np.linalg.norm(d.qvel[idx], axis=1) if len(pts) else np.zeros(0)
         spilled = ((pts[:, 2] < 3.0 * r) | (speed < 0.05)) & ~in_truck & ~in_bucket
         total = len(pts)
+        if self.soil is not None:
+            free = ~self.soil.parked
+            in_bucket, in_truck, spilled = in_bucket & free, in_truck & free, spilled & free
+            total = int(free.sum())
         counts = {'total': total, 'in_bucket': int(in_bucket.sum()),
                   'in_truck': int(in_truck.sum()), 'spilled': int(spilled.sum())}
         counts['in_flight'] = total - counts['in_bucket'] - counts['in_truck'] - counts['spilled']
@@ -878,22 +929,28 @@ class Scene:
     def state_vector(self) -> np.ndarray:
         """Return what rendering needs: [time, qpos..., truck x, y, z, qw, qx, qy, qz, then for
         each obstacle slot x, y, radius, height (radius 0: free), and 1000 + the slots]
-        (state_layout)."""
+        (state_layout); with soil, then the soil's block and 1e7 + its size (split_soil)."""
         d = self.data
         slots = np.zeros((self.config.max_obstacles, 4))
         slots[:, :2] = d.mocap_pos[self.obstacle_mocap, :2]
         slots[:, 2:] = self._obs_size
         slots[~self._obs_used] = 0.0
-        return np.concatenate(([d.time], d.qpos, d.mocap_pos[self.truck_mocap],
-                               d.mocap_quat[self.truck_mocap], slots.reshape(-1),
-                               [_OBSTACLE_TAG + self.config.max_obstacles]))
+        parts = [[d.time], d.qpos, d.mocap_pos[self.truck_mocap], d.mocap_quat[self.truck_mocap],
+                 slots.reshape(-1), [_OBSTACLE_TAG + self.config.max_obstacles]]
+        if self.soil is not None:
+            block = self.soil.render_block()
+            parts += [block, [_SOIL_TAG + block.size]]
+        return np.concatenate(parts)
 
     def apply_state_vector(self, state: Sequence[float]) -> float:
         """Set the kinematic state from state_vector() output; return its time [s].
 
         A vector from before the obstacles (no slots) is taken too: it shows none.
         """
-        state = np.asarray(state, dtype=float).reshape(-1)
+        state, block = split_soil(state)
+        if block is not None and self.soil is None:
+            raise ValueError('state vector holds soil; this scene has none (build it with '
+                             'scene_for_state)')
         nq = self.model.nq
         _, slots = state_layout(state)
         tagged = bool(state.size) and state[-1] >= _OBSTACLE_TAG
@@ -919,6 +976,8 @@ class Scene:
             elif self._obs_used[i] or not tagged:
                 self._park_slot(i)
         self._obs_moving = False  # a picture: the next state says where they went
+        if block is not None:
+            self.soil.apply_render_block(block)
         mujoco.mj_kinematics(self.model, d)
         return float(state[0])
 

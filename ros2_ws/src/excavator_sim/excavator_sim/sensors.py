@@ -64,6 +64,16 @@ class PlanarLaser:
         return ranges.astype(np.float32)
 
 
+def upload_hfields_to(renderer: mujoco.Renderer, model: mujoco.MjModel) -> None:
+    """Send the model's height fields to a Renderer's GPU context (after they changed).
+
+    mujoco.Renderer keeps its MjrContext private; mjr_uploadHField needs it, current.
+    """
+    renderer._gl_context.make_current()
+    for i in range(model.nhfield):
+        mujoco.mjr_uploadHField(model, renderer._mjr_context, i)
+
+
 @dataclass
 class CameraModel:
     """A rectified pinhole camera: intrinsics [px] and size."""
@@ -102,8 +112,15 @@ class StereoRig:
                                              - model.cam_pos[self.right_id]))
         self.renderer = mujoco.Renderer(model, height=height, width=width)
 
-    def render(self, data: mujoco.MjData) -> Tuple[np.ndarray, np.ndarray]:
-        """Render both cameras; return (left, right) RGB uint8 arrays (H, W, 3)."""
+    def render(self, data: mujoco.MjData, upload_hfields: bool = False
+               ) -> Tuple[np.ndarray, np.ndarray]:
+        """Render both cameras; return (left, right) RGB uint8 arrays (H, W, 3).
+
+        upload_hfields: the model's height fields changed (the soil): send them to the GPU
+        first (the renderer keeps its own copy of their meshes).
+        """
+        if upload_hfields:
+            upload_hfields_to(self.renderer, self.model)
         images = []
         for cam in (self.left_id, self.right_id):
             self.renderer.update_scene(data, camera=cam)

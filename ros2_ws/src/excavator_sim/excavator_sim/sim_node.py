@@ -17,7 +17,7 @@ from excavator_common.params import declare, length_check, Param
 from excavator_common.qos import LATCHED, RELIABLE, reliable, SENSOR
 from excavator_common.spin import spin
 from excavator_common.timeutil import to_stamp
-from excavator_interfaces.msg import Clearance, Obstacles, PayloadStatus
+from excavator_interfaces.msg import Clearance, Obstacles, PayloadStatus, SoilStatus
 from excavator_interfaces.srv import SetObstacles, SetTruckPose
 from geometry_msgs.msg import PoseStamped
 import numpy as np
@@ -31,6 +31,10 @@ from std_srvs.srv import Trigger
 from . import faults
 from .scene import JOINT_NAMES, quat_to_yaw, Scene, SceneConfig, yaw_to_quat
 from .sensors import LaserConfig, PlanarLaser
+from .soil import SoilConfig
+
+# [m] the pile's field spans +-this about its centre: room for 60 t at its slopes, and to spread.
+PILE_HALF_SIZE = 4.5
 
 # What a recorder takes: reliable, with a history deep enough that a subscriber that falls
 # behind for a while (a recorder on a busy machine) is repaired instead of losing messages.
@@ -147,6 +151,14 @@ class SimNode(Node):
             Param('truck_move_time', 1.0, 'sim time over which mujoco_sim/set_truck_pose moves '
                   'the truck (a quintic smoothstep of x, y and yaw; the load in its bed rides '
                   'along); 0: at once', 's', 0.0, 60.0),
+            Param('pile_enabled', False, 'a soil pile that the bucket digs, and a truck bed that '
+                  'keeps its load as a height field (soil_sim.py); needs n_particles of at least '
+                  'two heaped buckets', read_only=True),
+            Param('pile_xy', [9.5, -1.5], "the pile's centre in base_link at reset", 'm',
+                  check=length_check(2), read_only=True),
+            Param('pile_mass', 30000.0, "the pile's mass at reset (bulk density 1600 kg/m^3, "
+                  'a flat top 1.8 m high, 30 deg slopes)', 'kg', 1000.0, 60000.0,
+                  read_only=True),
             Param('max_obstacles', 8, 'obstacle slots for mujoco_sim/set_obstacles (upright '
                   'cylinders on mocap bodies)', '', 0, 64, read_only=True),
             Param('clock_rate', 100.0, '/clock publishing rate in sim time', 'Hz', 10.0, 500.0),
@@ -182,7 +194,10 @@ class SimNode(Node):
             particle_mass=p['particle_mass'], command_timeout=p['command_timeout'],
             start_joints=tuple(p['start_joints']), truck_pose=tuple(p['truck_pose']),
             sleep_tolerance=p['sleep_tolerance'], max_obstacles=p['max_obstacles'],
-            truck_move_time=p['truck_move_time']))
+            truck_move_time=p['truck_move_time'],
+            fill=not p['pile_enabled'],
+            soil=SoilConfig(pile_xy=tuple(p['pile_xy']), pile_mass=p['pile_mass'],
+                            pile_half_size=PILE_HALF_SIZE) if p['pile_enabled'] else None))
         err = self.scene.check_truck_pose(*p['truck_pose'])
         if err:
             raise ValueError(f'parameter truck_pose refused: {err}')
@@ -196,6 +211,8 @@ class SimNode(Node):
         self.payload_pub = self.create_publisher(PayloadStatus, 'sim/payload', RECORDED)
         self.clearance_pub = self.create_publisher(Clearance, 'sim/clearance', RELIABLE)
         self.obstacles_pub = self.create_publisher(Obstacles, 'sim/obstacles', LATCHED)
+        self.soil_pub = (self.create_publisher(SoilStatus, 'sim/soil', RECORDED)
+                         if self.scene.soil is not None else None)
         self.state_pub = self.create_publisher(Float64MultiArray, STATE_TOPIC, STATE_QOS)
         self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command, RELIABLE)
         self.lockstep = p['lockstep']
@@ -427,6 +444,8 @@ class SimNode(Node):
             out.append((self.truck_pub, self._truck_msg(t)))
             out.append((self.payload_pub, self._payload_msg(t)))
             out.append((self.obstacles_pub, self._obstacles_msg(t)))
+            if self.soil_pub is not None:
+                out.append((self.soil_pub, self._soil_msg(t)))
         if s['clearance'].due(t):
             c = self.scene.clearance()
             msg = Clearance(bucket_truck=c['bucket_truck'], arm_truck=c['arm_truck'],
@@ -486,6 +505,15 @@ class SimNode(Node):
         msg.header.frame_id = 'world'
         return msg
 
+    def _soil_msg(self, t: float) -> SoilStatus:
+        c = self.scene.soil.status()
+        msg = SoilStatus(pile_kg=c['pile'], bucket_kg=c['bucket'], truck_kg=c['truck'],
+                         spilled_kg=c['spilled'], in_flight_kg=c['in_flight'],
+                         total_kg=c['total'], dug_kg=self.scene.soil.cut_total)
+        msg.header.stamp = to_stamp(t)
+        msg.header.frame_id = 'world'
+        return msg
+
     # --- inputs ---------------------------------------------------------------------------------
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:
@@ -520,7 +548,8 @@ class SimNode(Node):
                 self.lasers.schedule.restart()
         response.success = True
         response.message = ('machine, payload and truck are back in their starting state, no '
-                            'obstacles; t = 0')
+                            'obstacles' + (', the pile restored and the bed emptied'
+                                           if self.scene.soil is not None else '') + '; t = 0')
         self.get_logger().info(response.message)
         return response
 

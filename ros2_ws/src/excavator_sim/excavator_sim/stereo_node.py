@@ -23,7 +23,7 @@ from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 from std_msgs.msg import Float64, Float64MultiArray
 
 from . import faults
-from .scene import Scene, SceneConfig, state_layout
+from .scene import Scene, scene_for_state, state_layout
 from .sensors import StereoRig
 from .sim_node import ACK_TOPIC, STATE_QOS, STATE_TOPIC
 
@@ -55,6 +55,7 @@ class StereoNode(Node):
         self.p = p
         self.scene: Optional[Scene] = None
         self.rig: Optional[StereoRig] = None
+        self._soil_version = -1  # the soil heights last sent to the GPU (SoilSim.version)
         self._latest = None
         self._last_stamp = -1.0
         self._cv = threading.Condition()
@@ -103,11 +104,13 @@ class StereoNode(Node):
         if self.scene is not None:
             return
         n_particles, slots = state_layout(state)
-        self.scene = Scene(SceneConfig(n_particles=n_particles, max_obstacles=slots,
-                                       settle_time=0.0))
+        self.scene = scene_for_state(state)
         self.rig = StereoRig(self.scene.model, self.p['width'], self.p['height'])
+        soil = self.scene.soil
         self.get_logger().info(f'scene built with {n_particles} particles and {slots} obstacle '
-                               f'slots; baseline {self.rig.baseline:.3f} m, fx '
+                               f'slots' + (f', the pile at ({soil.cfg.pile_xy[0]:.2f}, '
+                                           f'{soil.cfg.pile_xy[1]:.2f}) m' if soil else '')
+                               + f'; baseline {self.rig.baseline:.3f} m, fx '
                                f'{self.rig.camera.fx:.1f} px')
 
     def _render_loop(self) -> None:
@@ -129,7 +132,11 @@ class StereoNode(Node):
                     continue
                 began = time.monotonic()
                 self.scene.apply_state_vector(state)
-                left, right = self.rig.render(self.scene.data)
+                soil = self.scene.soil
+                changed = soil is not None and soil.version != self._soil_version
+                if changed:
+                    self._soil_version = soil.version
+                left, right = self.rig.render(self.scene.data, upload_hfields=changed)
                 self.render_time.add(time.monotonic() - began)
                 self._publish(t, *self.freeze.pair(left, right))
                 self.pair_rate.tick(t)

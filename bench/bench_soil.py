@@ -1,0 +1,138 @@
+#!/usr/bin/env python3
+"""Real-time factor of the physics with the soil pile, against the payload without it.
+
+    python bench/bench_soil.py [--repeat N]
+
+Rows, each stepped in this process (MuJoCo, 2 ms steps) under the same joint PD with gravity
+compensation:
+1. the pile at rest under the brakes (the site sleeps after 0.1 s, as without soil);
+2. a whole pass with the pile: into the pile's face, a drag that fills the bucket, a curl, the
+   lift, a swing of about 90 deg over the bed, the dump and 2 s for the load to settle and merge
+   into the bed's height field (240 particles, those not in use parked);
+3. the same pass with the bed already holding 18 t (the height field: the cost must not grow as
+   the truck fills);
+4. the peer: the scene without soil, its bucket filled with 100 particles at reset, the same
+   swing, dump and settling from the same carry pose (the payload of the single-pass job).
+Also the share of a step that the soil's own Python (SoilSim.step) takes in row 2.
+"""
+import argparse
+import math
+import os
+from pathlib import Path
+import platform
+import statistics
+import sys
+import time
+
+from excavator_description.kinematics import ExcavatorKinematics
+from excavator_sim.scene import Scene, SceneConfig
+from excavator_sim.soil import SoilConfig
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / 'ros2_ws' / 'src' / 'excavator_sim' / 'test'))
+import test_scene_soil as digs  # noqa: E402  the tests' dig waypoints and PD drive
+
+KIN = ExcavatorKinematics()
+CARRY = np.array([0.9, 5.4, 4.6, 2.9])
+DUMP = np.array([0.9, 5.4, 4.6, 0.4])
+
+
+def soil_scene() -> Scene:
+    return Scene(SceneConfig(n_particles=240, fill=False,
+                             soil=SoilConfig(pile_xy=digs.PILE, pile_half_size=4.5)))
+
+
+def pass_with_soil(scene: Scene, bed_kg: float = 0.0):
+    """(sim seconds, wall seconds, soil step seconds, kg dumped into the bed) of one pass."""
+    scene.reset()
+    if bed_kg:
+        scene.soil.bed.mass[:] = bed_kg / scene.soil.bed.mass.size
+        scene.soil.total += bed_kg
+        scene.soil._upload()
+    spent = [0.0]
+    step = scene.soil.step
+
+    def timed():
+        t0 = time.perf_counter()
+        step()
+        spent[0] += time.perf_counter() - t0
+    scene.soil.step = timed
+    try:
+        t0, w0 = scene.time, time.perf_counter()
+        q = digs._dig(scene, KIN, 0.0, reset=False)
+        swing(scene, q)
+        wall = time.perf_counter() - w0
+    finally:
+        del scene.soil.step
+    st = scene.soil.status()
+    return scene.time - t0, wall, spent[0], st['truck'] - bed_kg
+
+
+def swing(scene: Scene, q) -> None:
+    carry = KIN.ik(CARRY, q).q
+    dump = KIN.ik(DUMP, carry).q
+    digs._drive(scene, q, carry, 4.0)
+    digs._drive(scene, carry, dump, 2.0)
+    digs._drive(scene, dump, dump, 2.0)
+
+
+def pass_without_soil(scene: Scene):
+    scene.reset()
+    t0, w0 = scene.time, time.perf_counter()
+    start = KIN.ik(np.array([*digs._radial(scene, 6.3)[:2], 3.0, 3.1]), scene.joint_state()[0])
+    digs._drive(scene, scene.joint_state()[0], start.q, 2.0)
+    swing(scene, start.q)
+    return scene.time - t0, time.perf_counter() - w0, scene.payload_status()['in_truck']
+
+
+def at_rest(scene: Scene, seconds: float = 10.0) -> float:
+    scene.reset()
+    w0 = time.perf_counter()
+    scene.step(int(seconds / scene.model.opt.timestep))
+    return seconds / (time.perf_counter() - w0)
+
+
+def figure(values) -> str:
+    if len(values) == 1:
+        return f'{values[0]:.1f}x'
+    return f'{statistics.median(values):.1f}x ({min(values):.1f} to {max(values):.1f})'
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--repeat', type=int, default=3, help='runs of each row (interleaved)')
+    ns = ap.parse_args()
+    print(f'machine: {platform.machine()}, {os.cpu_count()} cores, Python '
+          f'{platform.python_version()}, MuJoCo {__import__("mujoco").__version__}')
+    soil, plain = soil_scene(), Scene(SceneConfig(n_particles=100))
+    rows = {k: [] for k in ('rest', 'pass', 'full', 'peer')}
+    share, dumped, dumped_full, peer_in = [], [], [], []
+    for _ in range(max(1, ns.repeat)):
+        rows['rest'].append(at_rest(soil))
+        sim, wall, spent, kg = pass_with_soil(soil)
+        rows['pass'].append(sim / wall)
+        share.append(spent / wall)
+        dumped.append(kg)
+        sim, wall, _, kg = pass_with_soil(soil, bed_kg=18000.0)
+        rows['full'].append(sim / wall)
+        dumped_full.append(kg)
+        sim, wall, n = pass_without_soil(plain)
+        rows['peer'].append(sim / wall)
+        peer_in.append(n)
+    print('\n| configuration | real-time factor |\n|---|---:|')
+    print(f'| pile at rest, brakes | {figure(rows["rest"])} |')
+    print(f'| a pass with the pile: dig, swing, dump, settle (240 particles) | '
+          f'{figure(rows["pass"])} |')
+    print(f'| the same pass, 18 t already in the bed | {figure(rows["full"])} |')
+    print(f'| peer: no soil, 100 particles filled at reset, the same swing, dump, settle | '
+          f'{figure(rows["peer"])} |')
+    print(f'\nsoil step (SoilSim.step) share of the pass wall time: '
+          f'{100 * statistics.median(share):.1f} % (median); kg into the bed per pass: '
+          f'{statistics.median(dumped):.0f} (empty bed), {statistics.median(dumped_full):.0f} '
+          f'(18 t in it); peer particles in the bed: {statistics.median(peer_in):.0f} of 100')
+    assert all(math.isfinite(v) for r in rows.values() for v in r)
+
+
+if __name__ == '__main__':
+    main()

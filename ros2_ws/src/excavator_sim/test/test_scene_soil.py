@@ -1,0 +1,219 @@
+"""The soil in the real MuJoCo scene (no ROS): a dig, a swing and a dump under a joint PD, the
+masses accounted for in every step."""
+import math
+
+from excavator_description.kinematics import ExcavatorKinematics
+from excavator_sim.scene import Scene, SceneConfig
+from excavator_sim.soil import SoilConfig
+import mujoco
+import numpy as np
+import pytest
+
+PILE = (9.5, -1.5)
+N_PARTICLES = 240
+KP = np.array([4e5, 3e6, 1.5e6, 4e5])   # [N m/rad] a stiff joint PD with gravity compensation
+KD = np.array([2e5, 1e6, 4e5, 1e5])     # [N m s/rad]
+
+
+@pytest.fixture(scope='module')
+def kin():
+    return ExcavatorKinematics()
+
+
+@pytest.fixture(scope='module')
+def scene():
+    return Scene(SceneConfig(n_particles=N_PARTICLES, fill=False,
+                             soil=SoilConfig(pile_xy=PILE, pile_half_size=4.5)))
+
+
+def _radial(scene, r):
+    phi = math.atan2(PILE[1], PILE[0])
+    return r * math.cos(phi), r * math.sin(phi), phi
+
+
+def _tip_to_pivot(scene, r, z, q):
+    """The pivot target [x, y, z, q] that puts the bucket's tip (1.5 m out along its chord) at
+    radius r and height z on the line from the swing axis to the pile's centre."""
+    x, y, phi = _radial(scene, r - 1.5 * math.cos(q))
+    return np.array([x, y, z + 1.5 * math.sin(q), q])
+
+
+def _dig_waypoints(scene, kin, depth, face=8.0, drag=1.8):
+    """Joint waypoints of a dig: above the face, into it `depth` [m] below the surface at the
+    tip, dragged `drag` [m] towards the machine along the face, curled, lifted out."""
+    def surface(r):
+        x, y, _ = _radial(scene, r)
+        return scene.soil.pile.surface(x, y)
+    tips = [(face, surface(face) + 0.6, 1.2), (face, surface(face) - depth, 1.2),
+            (face - drag, surface(face - drag) - depth, 1.7),
+            (face - drag - 0.2, surface(face - drag) + 0.2, 2.7)]
+    targets = [np.array([6.3 * math.cos(_radial(scene, 1)[2]),
+                         6.3 * math.sin(_radial(scene, 1)[2]), 3.2, 2.2])]
+    targets += [_tip_to_pivot(scene, *t) for t in tips]
+    targets.append(np.array([*_radial(scene, 6.3)[:2], 3.0, 3.1]))
+    q, out = scene.joint_state()[0], []
+    for target in targets:
+        res = kin.ik(target, q)
+        assert res.success, res.reason
+        q = res.q
+        out.append(q)
+    return out
+
+
+def _drive(scene, qa, qb, duration, each_step=None):
+    """Move the joints from qa to qb over `duration` [s] of sim time (a smoothstep) under a PD
+    with gravity compensation; call each_step() after every physics step."""
+    d = scene.data
+    n = int(round(duration / scene.model.opt.timestep))
+    for k in range(n):
+        s = (k + 1) / n
+        s = s * s * (3.0 - 2.0 * s)
+        q, qd, _ = scene.joint_state()
+        tau = KP * (qa + (qb - qa) * s - q) - KD * qd + d.qfrc_bias[scene.dadr]
+        scene.set_command(tau)
+        scene.step(1)
+        if each_step is not None:
+            each_step()
+
+
+def _dig(scene, kin, depth, each_step=None, durations=(2.0, 2.0, 3.0, 2.0, 2.0, 2.0),
+         reset=True):
+    if reset:
+        scene.reset()
+    path = [scene.joint_state()[0]] + _dig_waypoints(scene, kin, depth)
+    for qa, qb, t in zip(path[:-1], path[1:], durations):
+        _drive(scene, qa, qb, t, each_step)
+    return path[-1]
+
+
+def _sum(status):
+    return sum(v for k, v in status.items() if k != 'total')
+
+
+def test_mass_is_conserved_in_every_step_of_a_dig_swing_and_dump(scene, kin):
+    worst = [0.0]
+
+    def check():
+        st = scene.soil.status()
+        worst[0] = max(worst[0], abs(_sum(st) - st['total']))
+    q = _dig(scene, kin, 0.0, check)
+    dug = scene.soil.status()['bucket']
+    assert dug > 1000.0, f'the dig took only {dug:.0f} kg into the bucket'
+    # Swing over the bed (the default truck, at (1, 6)) and dump.
+    carry = kin.ik(np.array([0.9, 5.4, 4.6, 2.9]), q)
+    dump = kin.ik(np.array([0.9, 5.4, 4.6, 0.4]), carry.q)
+    assert carry.success and dump.success
+    _drive(scene, q, carry.q, 4.0, check)
+    _drive(scene, carry.q, dump.q, 2.0, check)
+    _drive(scene, dump.q, dump.q, 3.0, check)
+    st = scene.soil.status()
+    total = scene.soil.total
+    assert total == pytest.approx(30000.0)
+    assert worst[0] < 1e-6 * total, f'the accounts missed the total by {worst[0]} kg'
+    # The dump reached the bed, and what came to rest there merged into its height field.
+    assert st['truck'] > 0.6 * dug
+    assert scene.soil.bed.total() > 0.5 * dug
+    assert st['pile'] + st['bucket'] + st['truck'] + st['spilled'] + st['in_flight'] == \
+        pytest.approx(total, rel=1e-9)
+
+
+def test_a_shallower_cut_fills_the_bucket_less(scene, kin):
+    fills = []
+    for depth in (-0.4, -0.25, 0.0):
+        _dig(scene, kin, depth)
+        fills.append(scene.soil.status()['bucket'])
+    assert fills[0] < fills[1] < fills[2], fills
+    assert fills[0] < 0.5 * scene.soil.cfg.bucket_capacity
+    assert fills[2] > 0.85 * scene.soil.cfg.bucket_capacity
+
+
+def test_a_cut_too_deep_stalls_against_the_effort_limits(scene, kin):
+    """Dragged 0.8 m below the surface, the soil's resistance reaches the machine's limits: the
+    efforts saturate and the bucket falls behind the drag."""
+    scene.reset()
+    path = [scene.joint_state()[0]] + _dig_waypoints(scene, kin, 0.8)
+    saturated, force = [0], [0.0]
+
+    def watch():
+        tau = scene.joint_state()[2]
+        if np.abs(tau / scene.effort_limit).max() > 0.999:
+            saturated[0] += 1
+        force[0] = max(force[0], float(np.linalg.norm(scene.soil.force)))
+    # To the start, above the face, into it, and the drag.
+    for qa, qb, t in zip(path[:4], path[1:5], (2.0, 2.0, 2.0, 3.0)):
+        _drive(scene, qa, qb, t, watch)
+    reached = kin.fk(scene.joint_state()[0])
+    aimed = kin.fk(path[4])
+    assert saturated[0] * scene.model.opt.timestep > 0.5, 'the efforts never saturated'
+    assert force[0] > 40000.0
+    assert np.linalg.norm(reached[:3] - aimed[:3]) > 0.3, 'the deep drag did not stall'
+    # Shallow, the same drag follows its path.
+    scene.reset()
+    path = [scene.joint_state()[0]] + _dig_waypoints(scene, kin, -0.25)
+    for qa, qb, t in zip(path[:4], path[1:5], (2.0, 2.0, 2.0, 3.0)):
+        _drive(scene, qa, qb, t)
+    assert np.linalg.norm(kin.fk(scene.joint_state()[0])[:3] - kin.fk(path[4])[:3]) < 0.15
+
+
+def test_reset_restores_the_pile_and_empties_the_bed(scene, kin):
+    _dig(scene, kin, 0.0)
+    assert scene.soil.status()['pile'] < 29000.0
+    scene.reset()
+    st = scene.soil.status()
+    assert st['pile'] == pytest.approx(30000.0)
+    assert st['bucket'] == st['truck'] == st['spilled'] == st['in_flight'] == 0.0
+    assert scene.soil.parked.all()
+    assert scene.payload_status()['total'] == 0
+
+
+def test_the_pile_is_solid_to_rays_and_to_particles_but_not_to_the_bucket(scene):
+    """The lasers cast rays into the model: they see the pile's surface. The machine passes
+    through it (the cut is the soil model's, not a contact)."""
+    scene.reset()
+    m, d = scene.model, scene.data
+    x, y = PILE
+    geom = np.zeros(1, dtype=np.int32)
+    dist = mujoco.mj_ray(m, d, np.array([x, y, 10.0]), np.array([0.0, 0.0, -1.0]), None, 1, -1,
+                         geom)
+    assert m.geom(int(geom[0])).name == 'pile'
+    assert 10.0 - dist == pytest.approx(scene.soil.pile.surface(x, y), abs=0.02)
+    pile = m.geom('pile').id
+    bucket = scene.bucket_geoms[0]
+    assert not (m.geom_contype[pile] & m.geom_conaffinity[bucket]
+                or m.geom_contype[bucket] & m.geom_conaffinity[pile])
+    p = scene.soil._geoms[0]
+    scene.soil._free(0)
+    assert m.geom_contype[p] & m.geom_conaffinity[pile]
+    scene.reset()
+
+
+def test_parked_particles_make_no_contacts_and_let_the_site_sleep(scene):
+    scene.reset()
+    scene.step(int(0.5 / scene.model.opt.timestep))
+    assert scene.data.ncon < 60  # the machine on the ground; none of the parked particles
+    assert scene.asleep
+
+
+def test_too_few_particles_for_the_soil_are_refused_with_the_number():
+    with pytest.raises(ValueError, match='at least 230 particles'):
+        Scene(SceneConfig(n_particles=100, fill=False, soil=SoilConfig(pile_xy=PILE)))
+
+
+def test_the_render_state_carries_the_soil_to_another_scene(scene, kin):
+    """state_vector() with soil ends with the fields' heights; scene_for_state builds a scene with
+    the same pile and shows them; a state without soil still parses as before."""
+    from excavator_sim.scene import scene_for_state, split_soil, state_layout
+    _dig(scene, kin, 0.0)
+    state = scene.state_vector()
+    assert state_layout(state) == (N_PARTICLES, scene.config.max_obstacles)
+    other = scene_for_state(state)
+    assert other.soil.cfg.pile_xy == PILE
+    other.apply_state_vector(state)
+    np.testing.assert_allclose(other.soil.pile.heights(), scene.soil.pile.heights())
+    np.testing.assert_allclose(other.model.hfield_data, scene.model.hfield_data)
+    np.testing.assert_allclose(other.particle_positions(), scene.particle_positions())
+    plain = Scene(SceneConfig(n_particles=3, settle_time=0.0))
+    old = plain.state_vector()
+    assert split_soil(old)[1] is None and state_layout(old) == (3, plain.config.max_obstacles)
+    with pytest.raises(ValueError, match='holds soil; this scene has none'):
+        Scene(SceneConfig(n_particles=N_PARTICLES, settle_time=0.0)).apply_state_vector(state)
