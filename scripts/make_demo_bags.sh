@@ -13,6 +13,11 @@
 #
 #   scripts/make_demo_bags.sh [--side left|right|both] [--seed-left N] [--seed-right N]
 #                             [--out DIR] [--force] [--keep-logs]
+#   scripts/make_demo_bags.sh --dig [--seed-dig N] [--pile X Y] [--out DIR] [--force]
+#     --dig         make bags/demo_dig instead: the simulator with the soil pile (start_sim.sh
+#                   --pile X Y, default 9.5 -1.5), the operator's approach to the pile's face
+#                   (not recorded), then the recorded dig: into the face, the drag that fills
+#                   the bucket, the curl and the lift to the load's start (seed default 3)
 #     --side        which bag(s) to make (default both)
 #     --seed-left   the operator's seed for the left load (default 1)
 #     --seed-right  the operator's seed for the right load (default 2)
@@ -24,6 +29,7 @@ set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 ROOT="$(cd "$HERE/.." && pwd)"
 sides=(left right); seed_left=1; seed_right=2; out="$ROOT/bags"; force=0; keep=0
+dig=0; seed_dig=3; pile_x=9.5; pile_y=-1.5; record_topics=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --side)
@@ -34,8 +40,11 @@ while [ $# -gt 0 ]; do
     --seed-right) seed_right="${2:?--seed-right needs a number}"; shift ;;
     --out) out="${2:?--out needs a directory}"; shift ;;
     --force) force=1 ;;
+    --dig) dig=1 ;;
+    --seed-dig) seed_dig="${2:?--seed-dig needs a number}"; shift ;;
+    --pile) pile_x="${2:?--pile needs X Y}"; pile_y="${3:?--pile needs X Y}"; shift 2 ;;
     --keep-logs) keep=1 ;;
-    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
     *) echo "make_demo_bags.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift
@@ -91,16 +100,18 @@ wait_log() {  # NAME WORDS TIMEOUT: wait until NAME's log has WORDS
   return 1
 }
 
-record_one() {  # SIDE SEED TASK DEST: a recorder and the scripted operator for one demonstration
+record_one() {  # SIDE SEED TASK DEST [ARGS...]: a recorder and the scripted operator for one
+  # demonstration; ARGS go to the operator
   local side="$1" seed="$2" task="$3" dest="$4" rc=0 name="$(basename "$4")"
+  shift 4
   # The recorder first (its 'start' marker and the arm at rest open the bag), then the operator,
   # which waits for control to hold the arm and for the recorder to subscribe to its commands
   # (2 subscribers), and keeps the arm at rest for 1 s before it moves.
-  start recorder "$HERE/record_demo.sh" "$work/$name" --zstd
+  start recorder "$HERE/record_demo.sh" "$work/$name" ${record_topics[@]+"${record_topics[@]}"} --zstd
   wait_log recorder 'recording /joint_states' 60 || return 1
   wait_log recorder 'recording /effort_controller/commands' 60 || return 1
   start operator "$LIB/scripted_operator" --side "$side" --task "$task" --seed "$seed" \
-    --wait-subscribers 2
+    --wait-subscribers 2 "$@"
   wait "$PID_operator" || rc=$?
   if [ "$rc" != 0 ]; then
     log "the scripted operator failed ($rc); its log:"; tail -n 20 "$work/operator.log" >&2
@@ -137,6 +148,35 @@ make_one() {  # SIDE SEED: the load, then (the arm held over the bed) the return
   record_one "$side" "$seed" return "$out/demo_return_$side" || return 1
   stop_all
 }
+
+make_dig() {  # SEED: the approach to the pile's face (not recorded), then the dig (demo_dig)
+  local seed="$1" rc=0
+  if [ -e "$out/demo_dig" ] && [ "$force" != 1 ]; then
+    log "$out/demo_dig exists; give --force to replace it"; return 1
+  fi
+  log "dig: simulator with the pile at ($pile_x, $pile_y), control, scripted operator (seed $seed)"
+  start sim "$HERE/start_sim.sh" --no-stereo --no-lasers --pile "$pile_x" "$pile_y"
+  start control "$HERE/start_control.sh" -p "joint_controller:teleop_accel_limit:=[0.6, 1.0, 1.5, 6.0]" \
+    -p joint_controller:teleop_task_speed_limit:=4.0
+  wait_log control 'trajectory follower:' 90 || return 1
+  start operator "$LIB/scripted_operator" --task approach --seed "$seed" \
+    --pile "$pile_x" "$pile_y" --hold 1
+  wait "$PID_operator" || rc=$?
+  if [ "$rc" != 0 ]; then
+    log "the approach failed ($rc); its log:"; tail -n 20 "$work/operator.log" >&2; return 1
+  fi
+  mv "$work/operator.log" "$work/operator_approach.log"
+  # The default topics and the soil's masses (what the dig took into the bucket).
+  record_topics=(/clock /joint_states /sim/payload /sim/soil /teleop/command
+                 /effort_controller/commands)
+  record_one left "$seed" dig "$out/demo_dig" --pile "$pile_x" "$pile_y" || return 1
+  stop_all
+}
+
+if [ "$dig" = 1 ]; then
+  make_dig "$seed_dig" || { log "dig failed"; exit 1; }
+  exit 0
+fi
 
 for side in "${sides[@]}"; do
   seed="$seed_left"; [ "$side" = right ] && seed="$seed_right"

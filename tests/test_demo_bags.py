@@ -202,3 +202,81 @@ def test_the_learned_primitive_reproduces_the_demonstration(planner, demo):
           f'{demo.duration:.2f} s')
     assert rms <= 0.01
     assert pitch <= 0.02
+
+
+# --- the dig (issue 12): bags/demo_dig --------------------------------------------------------
+DIG = ROOT / 'bags' / 'demo_dig'
+NOMINAL_BUCKET_KG = 1600.0   # 1.0 m^3 at 1600 kg/m^3
+
+
+def _dig_messages(topic):
+    with open_bag(DIG, recover=False) as bag:
+        return [(m.timestamp * 1e-9, bag.deserialize(m)) for m in bag.messages([topic])]
+
+
+def test_the_dig_bag_holds_its_topics_and_is_small():
+    out = subprocess.run([str(ROOT / 'scripts' / 'bag_info.sh'), str(DIG), '--strict',
+                          '--json'], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    info = json.loads(out.stdout)
+    counts = {t['name']: t['count'] for t in info['topics']}
+    assert set(counts) == (TOPICS | {'/sim/soil'})
+    assert info['compression'] == 'zstd' and sum(f['bytes'] for f in info['files']) <= 5 << 20
+    assert counts['/sim/soil'] >= 9 * info['duration_s']
+    assert [m.data for _, m in _dig_messages('/demo/marker')] == ['start', 'stop']
+
+
+def test_the_dig_fills_the_bucket_from_the_pile_and_loses_nothing():
+    soil = [m for _, m in _dig_messages('/sim/soil')]
+    first, last = soil[0], soil[-1]
+    print(f'\ndig: the bucket {first.bucket_kg:.0f} -> {last.bucket_kg:.0f} kg (fill factor '
+          f'{last.bucket_kg / NOMINAL_BUCKET_KG:.2f}), dug {last.dug_kg:.0f} kg, spilled '
+          f'{last.spilled_kg:.0f} kg, the pile {first.pile_kg:.0f} -> {last.pile_kg:.0f} kg')
+    assert first.bucket_kg == 0.0 and first.dug_kg == 0.0
+    assert 0.9 * NOMINAL_BUCKET_KG <= last.bucket_kg <= 1.2 * NOMINAL_BUCKET_KG
+    assert last.spilled_kg <= 0.02 * last.dug_kg
+    for m in soil:
+        parts = m.pile_kg + m.bucket_kg + m.truck_kg + m.spilled_kg + m.in_flight_kg
+        assert parts == pytest.approx(m.total_kg, rel=1e-9)
+        assert m.total_kg == pytest.approx(first.total_kg)
+    # What left the pile is in the bucket, spilled, or fell back onto the pile and merged.
+    assert first.pile_kg - last.pile_kg <= last.dug_kg + 1e-6
+
+
+def test_the_dig_goes_from_the_entry_into_the_pile_and_ends_where_the_load_starts():
+    rec = read_demo(str(DIG), kinematics=KIN)
+    start, end = rec.task[0], rec.task[-1]
+    assert abs(start[3] - 1.2) < 0.02                      # teeth down at the entry
+    assert np.allclose(end, [7.0, 0.0, 2.95, 3.1], atol=0.06)  # the load's start
+    tip_z = rec.task[:, 2] - 1.5 * np.sin(rec.task[:, 3])  # the tip below the pivot
+    assert tip_z.min() < 0.9                               # into the face (0.9 m high there)
+    qd = np.gradient(rec.joints, rec.t, axis=0)
+    assert np.all(np.abs(qd).max(axis=0) < 0.95 * SIM_SPEED_LIMITS)
+
+
+def test_dig_is_learned_from_the_shipped_bag_and_reproduces_it(planner):
+    """learn_from_bag over DDS gives `dig`; a plan from the demonstration's start to its goal
+    follows the demonstrated path within 2 cm RMS (the DMP's fit of a 13 s dig with its
+    penetration, drag and curl), and the cut's deepest point within 3 cm."""
+    req = LearnFromBag.Request(bag_path=str(DIG), name='dig', topic='')
+    res = planner['listener'].call(LearnFromBag, '/dmp_planner/learn_from_bag', req, 60.0)
+    print(f'\ndig: {res.message}')
+    assert res.success, res.message
+    assert 0.0 < res.fit_rms <= 0.015
+    raw = read_demo(str(DIG), kinematics=KIN)
+    rec = preprocess(raw.t, raw.task)
+    req = PlanLoad.Request(primitive='dig', use_start=True, start=np.asarray(rec.pos[0]),
+                           use_goal=True, goal=np.asarray(rec.pos[-1]), bucket_empty=True)
+    res = planner['listener'].call(PlanLoad, '/dmp_planner/plan_load', req, 30.0)
+    assert res.success, res.message
+    n = len(res.trajectory.time_from_start)
+    pos = np.asarray(res.trajectory.positions).reshape(n, 4)
+    # Compare along the path (the planner may retime it): each demonstrated point to the
+    # nearest planned one, in x, y, z.
+    d = np.linalg.norm(rec.pos[:, None, :3] - pos[None, ::2, :3], axis=2).min(axis=1)
+    rms = float(np.sqrt(np.mean(d ** 2)))
+    tip = lambda p: p[:, 2] - 1.5 * np.sin(p[:, 3])  # noqa: E731
+    print(f'dig plan: {res.message}; path RMS {rms * 1000:.1f} mm, deepest tip '
+          f'{tip(pos).min():.3f} m against {tip(rec.pos).min():.3f} m')
+    assert rms <= 0.02
+    assert abs(tip(pos).min() - tip(rec.pos).min()) <= 0.03

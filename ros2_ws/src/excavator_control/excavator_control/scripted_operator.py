@@ -1,7 +1,8 @@
 """scripted_operator: a deterministic stand-in for a person, loading a truck through teleop.
 
-    scripted_operator --side left|right [--task load|return] [--seed N] [--wait-marker]
-                      [--wait-subscribers N] [--settle S] [--hold S] [--timeout S]
+    scripted_operator --side left|right [--task load|return|approach|dig] [--pile X Y]
+                      [--seed N] [--wait-marker] [--wait-subscribers N] [--settle S]
+                      [--hold S] [--timeout S]
 
 It drives the same interface a person at scripts/teleop.sh does: TeleopCommand messages on
 teleop/command (task-space rates), which the control node integrates into its reference. The
@@ -9,7 +10,9 @@ decisions are operator_profile.OperatorProfile's (--task load: lift, swing over 
 dump; --task return: from where the load ended, swing back to the dig pose, closing the bucket
 and lowering it once clear of the truck), made on each joint state from the FK of the
 measured joints, and stamped with that joint state's sim time; nothing depends on the wall
-clock, so a seed gives the same operator every run.
+clock, so a seed gives the same operator every run. --task approach and --task dig are
+dig_profile.DigProfile's (to the entry above the pile's face at --pile; the dig into it, the
+drag, the curl and the lift to the load's start).
 
 Start-up: it waits for joint states, for control to hold the arm (control/status) and for
 --wait-subscribers subscribers of teleop/command (control, and a recorder that is to record
@@ -39,6 +42,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from .dig_profile import DIG_TASKS, DigProfile
 from .operator_profile import OperatorProfile
 from .sim_time import prefer_sim_time
 
@@ -52,13 +56,17 @@ class ScriptedOperator(Node):
     """Sends the profile's TeleopCommands, one per joint state, until the dump is done."""
 
     def __init__(self, side: str, seed: int, wait_marker: bool, settle: float, hold: float,
-                 subscribers: int = 1, task: str = 'load', timeout: float = 180.0):
+                 subscribers: int = 1, task: str = 'load', timeout: float = 180.0,
+                 pile_xy=(9.5, -1.5)):
         super().__init__('scripted_operator')
         prefer_sim_time(self)  # true unless -p use_sim_time:=false
         self.timeout = timeout  # [s] of wall time
         self.code: Optional[int] = None  # the exit status, once it is decided
         self.kin = ExcavatorKinematics()
-        self.profile = OperatorProfile(side, seed, task=task)
+        if task in DIG_TASKS:
+            self.profile = DigProfile(pile_xy, seed, task=task)
+        else:
+            self.profile = OperatorProfile(side, seed, task=task)
         self.settle, self.hold = settle, hold
         self.wait_marker = wait_marker
         self.subscribers = subscribers
@@ -76,10 +84,17 @@ class ScriptedOperator(Node):
             self.create_subscription(String, '/demo/marker', self._on_marker, MARKER_QOS)
         self._index = None
         p = self.profile
-        plan = (f'carry point ({p.carry_xy[0]:.2f}, {p.carry_xy[1]:.2f}, {p.carry_z:.2f}) m, '
-                f'dump to q {p.dump_q:.2f} rad') if task == 'load' else (
-            f'back to the dig pose ({p.dig_xy[0]:.2f}, {p.dig_xy[1]:.2f}, {p.dig_z:.2f}) m, '
-            f'q {p.dig_q:.2f} rad')
+        if task == 'load':
+            plan = (f'carry point ({p.carry_xy[0]:.2f}, {p.carry_xy[1]:.2f}, {p.carry_z:.2f}) '
+                    f'm, dump to q {p.dump_q:.2f} rad')
+        elif task == 'return':
+            plan = (f'back to the dig pose ({p.dig_xy[0]:.2f}, {p.dig_xy[1]:.2f}, '
+                    f'{p.dig_z:.2f}) m, q {p.dig_q:.2f} rad')
+        else:
+            plan = (f'the pile at ({pile_xy[0]:.2f}, {pile_xy[1]:.2f}) m: entry '
+                    f'({p.entry[0]:.2f}, {p.entry[1]:.2f}, {p.entry[2]:.2f}) m, q '
+                    f'{p.entry[3]:.2f} rad, the tip {p.depth:.2f} m under the face, a '
+                    f'{p.drag:.2f} m drag')
         self.get_logger().info(
             f'scripted operator, {task}, side {side}, seed {seed}: {plan}; waiting for joint '
             'states, control' + (" and the recorder's start marker" if wait_marker else ''))
@@ -168,9 +183,15 @@ def main(args=None) -> None:
         'the truck through teleop/command (lift, swing, stop over the bed, dump).')
     parser.add_argument('--side', choices=['left', 'right'], default='left',
                         help="the truck's side (the simulator's default pose for that side)")
-    parser.add_argument('--task', choices=['load', 'return'], default='load',
+    parser.add_argument('--task', choices=['load', 'return', 'approach', 'dig'],
+                        default='load',
                         help='load: from the dig pose to the dump over the bed; return: from '
-                        'where the load ended back to the dig pose')
+                        'where the load ended back to the dig pose; approach: from the dig '
+                        "pose to the entry above the pile's face; dig: from the entry into the "
+                        'pile, a drag that fills the bucket, the curl and the lift to the '
+                        "load's start (dig_profile.py)")
+    parser.add_argument('--pile', type=float, nargs=2, default=[9.5, -1.5], metavar=('X', 'Y'),
+                        help="[m] the pile's centre in base_link (approach and dig)")
     parser.add_argument('--seed', type=int, default=0, help='seed of every random choice')
     parser.add_argument('--wait-marker', action='store_true',
                         help="wait for the recorder's 'start' on /demo/marker before moving")
@@ -194,7 +215,8 @@ def main(args=None) -> None:
 
     def make_nodes():
         nodes.append(ScriptedOperator(opts.side, opts.seed, opts.wait_marker, opts.settle,
-                                      opts.hold, opts.wait_subscribers, opts.task, opts.timeout))
+                                      opts.hold, opts.wait_subscribers, opts.task, opts.timeout,
+                                      tuple(opts.pile)))
         return nodes
 
     spin(make_nodes, args=args, name='scripted_operator')
