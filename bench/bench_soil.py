@@ -8,7 +8,7 @@ compensation:
 1. the pile at rest under the brakes (the site sleeps after 0.1 s, as without soil);
 2. a whole pass with the pile: into the pile's face, a drag that fills the bucket, a curl, the
    lift, a swing of about 90 deg over the bed, the dump and 2 s for the load to settle and merge
-   into the bed's height field (240 particles, those not in use parked);
+   into the bed's height field (150 particles, those not in use parked);
 3. the same pass with the bed already holding 18 t (the height field: the cost must not grow as
    the truck fills);
 4. the peer: the scene without soil, its bucket filled with 100 particles at reset, the same
@@ -39,7 +39,7 @@ DUMP = np.array([0.9, 5.4, 4.6, 0.4])
 
 
 def soil_scene() -> Scene:
-    return Scene(SceneConfig(n_particles=240, fill=False,
+    return Scene(SceneConfig(n_particles=150, fill=False,
                              soil=SoilConfig(pile_xy=digs.PILE, pile_half_size=4.5)))
 
 
@@ -122,7 +122,7 @@ def main() -> None:
         peer_in.append(n)
     print('\n| configuration | real-time factor |\n|---|---:|')
     print(f'| pile at rest, brakes | {figure(rows["rest"])} |')
-    print(f'| a pass with the pile: dig, swing, dump, settle (240 particles) | '
+    print(f'| a pass with the pile: dig, swing, dump, settle (150 particles) | '
           f'{figure(rows["pass"])} |')
     print(f'| the same pass, 18 t already in the bed | {figure(rows["full"])} |')
     print(f'| peer: no soil, 100 particles filled at reset, the same swing, dump, settle | '

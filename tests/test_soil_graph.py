@@ -110,7 +110,7 @@ def test_the_stereo_camera_shows_the_pile(sim):
     from excavator_sim.sensors import StereoRig
     errors = []
     for soil in (SoilConfig(pile_xy=PILE, pile_half_size=4.5), None):
-        scene = Scene(SceneConfig(n_particles=240 if soil else 0, settle_time=0.0,
+        scene = Scene(SceneConfig(n_particles=150 if soil else 0, settle_time=0.0,
                                   fill=soil is None, soil=soil))
         scene.data.qpos[scene.qadr] = joints.position
         mujoco.mj_kinematics(scene.model, scene.data)

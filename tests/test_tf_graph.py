@@ -29,7 +29,8 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CHAIN = ('base_link', 'turret', 'boom', 'stick', 'bucket')
 SENSORS = ('laser_upper', 'laser_lower', 'laser_low',
-           'stereo_left_optical', 'stereo_right_optical')
+           'stereo_left_optical', 'stereo_right_optical',
+           'boom_stereo_left_optical', 'boom_stereo_right_optical')
 TYPES = {'/tf': 'tf2_msgs/msg/TFMessage', '/tf_static': 'tf2_msgs/msg/TFMessage',
          '/robot_description': 'std_msgs/msg/String'}
 # The arm's motion: centre [rad], amplitude [rad], period [s] of sim time, per joint.

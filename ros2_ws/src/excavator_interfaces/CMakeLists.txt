@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/LoadGoal.msg"
   "msg/PayloadStatus.msg"
   "msg/SoilStatus.msg"
+  "msg/HeightMap.msg"
   "msg/ControlStatus.msg"
   "msg/Clearance.msg"
   "msg/TeleopCommand.msg"

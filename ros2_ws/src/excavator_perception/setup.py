@@ -22,6 +22,7 @@ setup(
     entry_points={
         'console_scripts': [
             'estimator_node = excavator_perception.estimator_node:main',
+            'terrain_node = excavator_perception.terrain_node:main',
         ],
     },
 )

@@ -88,6 +88,17 @@
                 size="0.33"/>
           <geom class="machine" name="boom_upper" type="capsule" fromto="3.0 0 0.75 5.7 0 0"
                 size="0.28"/>
+          <!-- Boom stereo pair, for the soil: on the boom's left side near its tip (5.3 m out),
+               0.5 m baseline across the boom, looking 95 deg down from its axis (a little back
+               towards the machine). At the dump the boom tip is high over the truck's near
+               side: the pair looks down into the bed (68 % of it seen over a pass, where a pair
+               on the cab sees the walls from below their top); while the bucket digs it looks
+               down onto the pile's face. CMU's autonomous loader (Stentz et al. 1998) scanned
+               the dig face and the truck from sensors on the boom for the same reason. -->
+          <camera name="boom_stereo_left" pos="5.3 0.85 0.35" fovy="73.7398"
+                  xyaxes="0 -1 0 0.9962 0 -0.0872"/>
+          <camera name="boom_stereo_right" pos="5.3 0.35 0.35" fovy="73.7398"
+                  xyaxes="0 -1 0 0.9962 0 -0.0872"/>
 
           <!-- stick (arm): 2.9 m from the boom tip to the bucket pivot. -->
           <body name="stick" pos="5.7 0 0">

@@ -18,7 +18,8 @@ import pytest
 N_CONFIGS = 250
 LINKS = ('base_link', 'turret', 'boom', 'stick', 'bucket')
 SENSOR_FRAMES = ('laser_upper', 'laser_lower', 'laser_low',
-                 'stereo_left_optical', 'stereo_right_optical')
+                 'stereo_left_optical', 'stereo_right_optical',
+                 'boom_stereo_left_optical', 'boom_stereo_right_optical')
 POS_TOL = 1e-3    # [m] the bound
 ROT_TOL = 1e-6    # [rad]
 OPTICAL = np.diag([1.0, -1.0, -1.0])

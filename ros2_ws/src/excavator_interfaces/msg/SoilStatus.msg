@@ -9,3 +9,5 @@ float64 spilled_kg            # [kg] at rest outside the bucket, the bed and the
 float64 in_flight_kg          # [kg] moving outside the bucket and the bed
 float64 total_kg              # [kg] all the soil in the scene
 float64 dug_kg                # [kg] taken into the bucket from the pile since the reset
+float64 truck_centre_offset_m # [m] the load's centre of mass in the bed from the bed's centre,
+                              # horizontally (0 when the bed is empty)

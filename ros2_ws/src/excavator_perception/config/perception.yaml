@@ -50,6 +50,9 @@ truck_pose_estimator:
     expected_image_rate: 5.0          # [Hz] stereo/left/image_raw (the newest is kept: stereo_rate's worth)
     # perception/obstacles: laser points that are neither ground (ground_height), truck nor
     # machine, within max_range, as tracked upright cylinders (excavator_perception/obstacles.py)
+    dig_zones: [0.0]                # x, y, radius [m] triples where the machine digs: echoes
+                                    # there are soil, not obstacles (run_demo.sh gives the
+                                    # pile's); [0.0]: none
     obstacle_cluster_gap: 0.3       # [m] laser points closer than this are one obstacle
     obstacle_min_points: 3          # laser points an obstacle needs (fewer: noise)
     obstacle_max_radius: 1.0        # [m] wider clusters (a wall) are cut into cylinders this size
@@ -66,3 +69,19 @@ truck_pose_estimator:
     obstacle_height_margin: 0.25    # [m] added to the top that stereo saw (it loses ~0.1 m)
     obstacle_column_gap: 0.5        # [m] stereo points count from the ground up to a gap this wide
     obstacle_moving_distance: 0.5   # [m] velocity published once a track moved this far (else 0)
+terrain:                   # the soil's height maps from the boom's stereo pair (terrain_node.py)
+  ros__parameters:
+    use_sim_time: true
+    # PREFIX/{left,right}/image_raw and camera_info; cameras PREFIX_left/right of the model:
+    # the cab's pair sees the pile's face, the boom's the bed (and the pile while digging)
+    image_prefixes: [stereo, boom_stereo]
+    rate: 1.0                      # [Hz] of sim time, each pair used at most
+    mask_margin: 0.3               # [m] points this near the machine are not used
+    scan_topics: [scan/low]        # lasers whose echoes go into the pile map (the face at 1.1 m)
+    scan_rate: 2.0                 # [Hz] of sim time, each laser used at most
+    density: 1600.0                # [kg/m^3] loose soil: the bed's mass = its volume x this
+    resolution: 0.2                # [m] cells of both maps
+    max_depth: 16.0                # [m] farther stereo points are not used
+    min_points: 3                  # points a cell needs in one cloud to be updated
+    truck_frame: truck
+    base_frame: base_link

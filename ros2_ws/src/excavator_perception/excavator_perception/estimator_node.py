@@ -220,6 +220,11 @@ class EstimatorNode(Node):
                   'heights', 's', 0.0, 10.0),
             Param('obstacle_stereo_min_points', 10, "stereo points over an obstacle's footprint "
                   'needed for its height', '', 1, 100000),
+            Param('dig_zones', [0.0], 'circles x, y, radius [m] in base_link where the machine '
+                  'digs (the soil pile; people are kept out by the site): echoes there are '
+                  'soil, not obstacles; [0.0]: none', read_only=True,
+                  check=lambda v: None if len(v) == 1 or len(v) % 3 == 0 else
+                  f'dig_zones takes x, y, radius triples, got {len(v)} values'),
             Param('obstacle_height_margin', 0.25, 'added to the top seen by stereo (its cloud '
                   'loses about 0.1 m of the top edge)', 'm', 0.0, 2.0),
             Param('obstacle_column_gap', 0.5, "stereo points over an obstacle's footprint count "
@@ -264,6 +269,9 @@ class EstimatorNode(Node):
         # Used by the laser thread; the stereo thread only looks at it, under _obstacle_lock.
         self.obstacles = ObstacleTracker(self._obstacle_config(),
                                          footprint=self.laser_fitter.model.footprint)
+        zones = list(p['dig_zones'])
+        if len(zones) >= 3:
+            self.obstacles.zones = np.asarray(zones, dtype=float).reshape(-1, 3)
         self._obstacle_lock = threading.Lock()
         self._stereo_cloud: Optional[StereoCloud] = None  # the newest, for the heights
         for cam in (p['left_camera'], p['right_camera']):

@@ -262,10 +262,16 @@ def in_footprint(points: np.ndarray, truck: Tuple[float, float, float], footprin
 
 
 def obstacle_mask(points: np.ndarray, truck: Optional[Tuple[float, float, float]],
-                  footprint: np.ndarray, cfg: ObstacleConfig) -> np.ndarray:
-    """Points (N, 3) that may be an obstacle: above the ground, within range, off the truck."""
+                  footprint: np.ndarray, cfg: ObstacleConfig,
+                  zones: Optional[np.ndarray] = None) -> np.ndarray:
+    """Points (N, 3) that may be an obstacle: above the ground, within range, off the truck,
+    outside the dig zones (zones: (K, 3) circles x, y, radius [m]: the soil the machine digs,
+    which the site keeps people out of; what the lasers see there is soil)."""
     keep = (points[:, 2] > cfg.ground_height) & \
         (np.hypot(points[:, 0], points[:, 1]) <= cfg.max_range)
+    if zones is not None and len(zones) and keep.any():
+        for x, y, r in np.asarray(zones, dtype=float).reshape(-1, 3):
+            keep &= np.hypot(points[:, 0] - x, points[:, 1] - y) > r
     if truck is not None and keep.any():
         keep[keep] = ~in_footprint(points[keep], truck, footprint, cfg.truck_margin)
     return keep
@@ -388,10 +394,12 @@ def split_wide(xy: np.ndarray, max_radius: float) -> List[np.ndarray]:
 
 def detect(points: np.ndarray, eyes: np.ndarray, truck: Optional[Tuple[float, float, float]],
            footprint: np.ndarray, cfg: ObstacleConfig,
-           beam_angle: Optional[float] = None) -> List[Detection]:
+           beam_angle: Optional[float] = None,
+           zones: Optional[np.ndarray] = None) -> List[Detection]:
     """The cylinders of one laser cycle: points (N, 3) [m] in base_link after the self filter,
-    the lasers' positions `eyes` (K, 3) [m], the truck's (x, y, yaw) or None."""
-    keep = obstacle_mask(points, truck, footprint, cfg)
+    the lasers' positions `eyes` (K, 3) [m], the truck's (x, y, yaw) or None, the dig zones
+    (obstacle_mask)."""
+    keep = obstacle_mask(points, truck, footprint, cfg, zones)
     xy = points[keep, :2]
     zs = points[keep, 2]
     eyes_xy = eyes[:, :2]
@@ -500,6 +508,7 @@ class ObstacleTracker:
         self.t: Optional[float] = None
         self._next_id = 1
         self.last_detections: List[Detection] = []
+        self.zones = np.zeros((0, 3))   # dig zones (obstacle_mask): x, y, radius [m]
 
     def reset(self) -> None:
         """Forget every track (ids keep counting up)."""
@@ -574,7 +583,7 @@ class ObstacleTracker:
             self.reset()  # sim time went back: a reset or a replayed bag
         self.t = t
         cfg = self.cfg
-        dets = detect(pts, eye, pose, self.footprint, cfg, beam_angle)
+        dets = detect(pts, eye, pose, self.footprint, cfg, beam_angle, self.zones)
         self.last_detections = dets
         for tr in self.tracks:
             self._predict(tr, t)

@@ -255,15 +255,19 @@ def stereo_cloud(matcher: StereoMatcher, cam: StereoCamera, left: np.ndarray,
                  right: np.ndarray, colour: Optional[np.ndarray],
                  left_pose: Tuple[np.ndarray, np.ndarray],
                  right_pose: Tuple[np.ndarray, np.ndarray], machine: Optional[MachineModel],
-                 mask_margin: float = 0.1, voxel: float = 0.05, view_window: int = 2
+                 mask_margin: float = 0.1, voxel: float = 0.05, view_window: int = 2,
+                 bodies: Sequence[str] = ('boom', 'stick', 'bucket')
                  ) -> Tuple[np.ndarray, np.ndarray, DepthView]:
     """The pair's cloud in base_link: SGBM on the grey images, the machine masked out of both
     (if a MachineModel at the images' joints is given), reprojection, then a voxel filter
     (open3d, averaging) of `voxel` [m]. Returns (points (N, 3) [m], colours (N, 3) 0..255,
-    the left camera's depth image as free-space evidence for the fit)."""
+    the left camera's depth image as free-space evidence for the fit). `bodies`: the machine's
+    bodies masked in the images (a camera on the boom leaves the boom out: its outline seen
+    from on it covers the image; the caller filters those points in 3D)."""
     masks = (None, None)
-    if machine is not None:
-        masks = machine_masks(machine, cam, (left_pose, right_pose), margin=mask_margin)
+    if machine is not None and bodies:
+        masks = machine_masks(machine, cam, (left_pose, right_pose), bodies=bodies,
+                              margin=mask_margin)
     pts, pix = matcher.points(left, right, cam, masks[0], masks[1])
     pos, rot = left_pose
     # The depth image for the free-space check holds, at each pixel, the nearest depth seen

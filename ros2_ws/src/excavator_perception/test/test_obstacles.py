@@ -528,3 +528,14 @@ def test_passes_over_needs_beams_aimed_at_it_that_went_past():
     assert not passes_over((origin, dirs, blocked), 5.0, 0.0, 0.5)
     # Not aimed at it at all: no bound.
     assert not passes_over((origin, dirs, far), -5.0, 0.0, 0.5)
+
+
+def test_echoes_in_a_dig_zone_are_soil_not_obstacles():
+    from excavator_perception.obstacles import obstacle_mask, ObstacleConfig
+    pts = np.array([[9.0, -1.0, 1.1], [4.0, 3.0, 1.1], [9.0, -1.0, 0.1]])
+    fp = np.array([[-2.65, 4.05], [-1.2, 1.2]])
+    keep = obstacle_mask(pts, None, fp, ObstacleConfig())
+    assert keep.tolist() == [True, True, False]
+    zones = np.array([[9.5, -1.5, 2.0]])
+    keep = obstacle_mask(pts, None, fp, ObstacleConfig(), zones)
+    assert keep.tolist() == [False, True, False]

@@ -46,6 +46,8 @@ mujoco_stereo:
     width: 640                   # [px]
     height: 480                  # [px]
     rate: 10.0                   # [Hz] of sim time
+    boom_rate: 0.0               # [Hz] the boom pair (boom_stereo/...; read-only; 0: off;
+                                 # start_sim.sh --pile sets 2.0)
     fault_stereo: none           # injected fault, settable while running: none | freeze (the
                                  # last pair's pixels again, with new stamps)
     compressed_format: png       # image_raw/compressed (only while subscribed): png | jpeg

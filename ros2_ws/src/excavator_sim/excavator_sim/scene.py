@@ -978,6 +978,7 @@ class Scene:
         self._obs_moving = False  # a picture: the next state says where they went
         if block is not None:
             self.soil.apply_render_block(block)
+            self.soil.show_parked()
         mujoco.mj_kinematics(self.model, d)
         return float(state[0])
 

@@ -24,6 +24,9 @@ class LaserConfig:
         return int(round((self.angle_max - self.angle_min) / self.angle_increment)) + 1
 
 
+SURFACE_GROUP = 2   # geom group of the height fields (soil_sim.py): visible, left out of rays
+
+
 class PlanarLaser:
     """Casts one scan from a site of the model with mj_multiRay.
 
@@ -45,17 +48,35 @@ class PlanarLaser:
         self._geomid = np.zeros(n, dtype=np.int32)
         self._dist = np.zeros(n, dtype=np.float64)
         self._rng = np.random.default_rng(seed)
+        # Height fields (the soil) answered by `surfaces` instead of mj_multiRay, which casts a
+        # ray against every prism of a field (35 ms a scan over the pile, against 1.4 ms):
+        # surfaces(origin, dirs, range_max) -> (N,) distances (inf: no hit); their geoms are
+        # in geom group SURFACE_GROUP, which the rays then leave out.
+        self.surfaces = None
+        self._groups = None
 
     def scan(self, data: mujoco.MjData) -> np.ndarray:
         """Return ranges [m] as float32; +inf where nothing is within range_max (REP-117)."""
         cfg = self.config
         rot = data.site_xmat[self.site_id].reshape(3, 3)
         origin = data.site_xpos[self.site_id].copy()
-        dirs = (self.local_dirs @ rot.T).reshape(-1)
-        mujoco.mj_multiRay(self.model, data, origin, dirs, None, 1, self.exclude,
+        dirs3 = self.local_dirs @ rot.T
+        dirs = dirs3.reshape(-1)
+        groups = None
+        if self.surfaces is not None:
+            if self._groups is None:
+                self._groups = np.ones(6, dtype=np.uint8)
+                self._groups[SURFACE_GROUP] = 0
+            groups = self._groups
+        mujoco.mj_multiRay(self.model, data, origin, dirs, groups, 1, self.exclude,
                            self._geomid, self._dist, None, cfg.n_beams, cfg.range_max)
         ranges = self._dist.copy()
         hit = self._geomid >= 0
+        if self.surfaces is not None:
+            soil = self.surfaces(origin, dirs3, cfg.range_max)
+            closer = soil < np.where(hit, ranges, np.inf)
+            ranges[closer] = soil[closer]
+            hit = hit | closer
         if cfg.noise_std > 0.0:
             ranges[hit] += self._rng.normal(0.0, cfg.noise_std, int(hit.sum()))
         ranges[~hit] = np.inf
@@ -94,7 +115,7 @@ class StereoRig:
 
     def __init__(self, model: mujoco.MjModel, width: int = 640, height: int = 480,
                  left: str = 'stereo_left', right: str = 'stereo_right',
-                 shadows: bool = False):
+                 shadows: bool = False, renderer: Optional[mujoco.Renderer] = None):
         self.model = model
         # Shadow maps cost 100 ms of the 160 ms a pair takes here, and cameras with an
         # exposure control see little of them on a bright site.
@@ -110,7 +131,9 @@ class StereoRig:
         self.camera = CameraModel(width, height, fy, fy, (width - 1) / 2.0, (height - 1) / 2.0)
         self.baseline = float(np.linalg.norm(model.cam_pos[self.left_id]
                                              - model.cam_pos[self.right_id]))
-        self.renderer = mujoco.Renderer(model, height=height, width=width)
+        # Another rig's renderer may be shared (one GL context for both pairs; same size).
+        self._owns_renderer = renderer is None
+        self.renderer = renderer or mujoco.Renderer(model, height=height, width=width)
 
     def render(self, data: mujoco.MjData, upload_hfields: bool = False
                ) -> Tuple[np.ndarray, np.ndarray]:
@@ -140,4 +163,5 @@ class StereoRig:
         return data.cam_xpos[cam].copy(), rot
 
     def close(self) -> None:
-        self.renderer.close()
+        if self._owns_renderer:
+            self.renderer.close()

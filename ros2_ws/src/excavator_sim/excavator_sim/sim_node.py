@@ -78,6 +78,8 @@ class LaserNode(Node):
         self.pubs = {}
         for i, name in enumerate(names):
             self.lasers[name] = PlanarLaser(scene.model, f'laser_{name}', config, seed=seed + i)
+            if scene.soil is not None:   # the soil's height fields: marched, not mj_multiRay
+                self.lasers[name].surfaces = scene.soil.ray_hits
             self.pubs[name] = self.create_publisher(LaserScan, f'scan/{name}',
                                                     SENSOR)
         self.config = config
@@ -509,7 +511,8 @@ class SimNode(Node):
         c = self.scene.soil.status()
         msg = SoilStatus(pile_kg=c['pile'], bucket_kg=c['bucket'], truck_kg=c['truck'],
                          spilled_kg=c['spilled'], in_flight_kg=c['in_flight'],
-                         total_kg=c['total'], dug_kg=self.scene.soil.cut_total)
+                         total_kg=c['total'], dug_kg=self.scene.soil.cut_total,
+                         truck_centre_offset_m=c['truck_centre_offset'])
         msg.header.stamp = to_stamp(t)
         msg.header.frame_id = 'world'
         return msg

@@ -23,14 +23,16 @@ Their sum is the total in every step.
 import math
 from typing import Dict, Tuple
 
+from excavator_common.heightfield import BUCKET_CUT_BOX
 import mujoco
 import numpy as np
 
+from .sensors import SURFACE_GROUP
 from .soil import earthmoving_force, HeightField, make_pile, SoilConfig
 
-# The bucket's volume in the bucket frame [m] (excavator.xml: the rear plate, the shell, the lip
-# and the side plates): the box that cuts.
-BUCKET_BOX = ((0.02, 1.57), (-0.60, 0.60), (0.0, 0.88))
+# The bucket's volume in the bucket frame [m]: the box that cuts (excavator_common's, the one
+# the planner predicts a dig's fill with).
+BUCKET_BOX = BUCKET_CUT_BOX
 BUCKET_WIDTH = 1.2       # [m] the cutting edge
 TIP = np.array([1.5, 0.0, 0.0])  # [m] the cutting edge's middle in the bucket frame (bucket_tip)
 # The bed's field in the truck frame: inside the walls (BED_INSIDE) less half a cell, on the floor.
@@ -58,12 +60,14 @@ class SoilSim:
         pc = scene.config
         self.particle_mass = float(pc.particle_mass)
         self.radius = float(pc.particle_radius)
-        need = int(math.ceil(cfg.bucket_capacity / self.particle_mass)) * 2
+        # A heaped bucket's, and a fifth more for those still falling or settling in the bed
+        # when the next cut draws (they merge within rest_time of coming to rest).
+        need = int(math.ceil(1.2 * cfg.bucket_capacity / self.particle_mass))
         if pc.n_particles < need:
             raise ValueError(
-                f'soil needs at least {need} particles (two heaped buckets of '
-                f'{cfg.bucket_capacity:.0f} kg at {self.particle_mass:.0f} kg each); '
-                f'n_particles is {pc.n_particles}')
+                f'soil needs at least {need} particles (a heaped bucket of '
+                f'{cfg.bucket_capacity:.0f} kg at {self.particle_mass:.0f} kg each, and a fifth '
+                f'more); n_particles is {pc.n_particles}')
         self.pile = make_pile(cfg)
         nx = int(round(2 * BED_HALF[0] / cfg.cell)) + 1
         ny = int(round(2 * BED_HALF[1] / cfg.cell)) + 1
@@ -101,11 +105,12 @@ class SoilSim:
         spec.worldbody.add_geom(
             name='pile', type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname='pile',
             pos=[cfg.pile_xy[0], cfg.pile_xy[1], 0.0], contype=_SOIL_BITS,
-            conaffinity=_SOIL_BITS, friction=[0.9, 0.005, 0.0001], material='soil_mat')
+            conaffinity=_SOIL_BITS, friction=[0.9, 0.005, 0.0001], material='soil_mat',
+            group=SURFACE_GROUP)
         spec.body('truck').add_geom(
             name='bed_soil', type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname='bed_soil',
             pos=[0.0, 0.0, BED_FLOOR], contype=_SOIL_BITS, conaffinity=_SOIL_BITS,
-            friction=[0.9, 0.005, 0.0001], material='soil_mat')
+            friction=[0.9, 0.005, 0.0001], material='soil_mat', group=SURFACE_GROUP)
         for i in range(self.scene.config.n_particles):
             spec.body(f'particle_{i}').gravcomp = 1.0  # parked ones float; free ones get 0
             geom = spec.geom(f'particle_{i}')
@@ -161,6 +166,7 @@ class SoilSim:
         m.geom_contype[self._geoms[k]] = 0
         m.geom_conaffinity[self._geoms[k]] = 0
         m.body_gravcomp[s.particle_bodies[k]] = 1.0
+        m.geom_rgba[self._geoms[k], 3] = 0.0   # not drawn: a hidden sphere still costs a render
         self.parked[k] = True
         self._rest[k] = 0
 
@@ -169,6 +175,7 @@ class SoilSim:
         m.geom_contype[self._geoms[k]] = 1 | _SOIL_BITS
         m.geom_conaffinity[self._geoms[k]] = 1 | _SOIL_BITS
         m.body_gravcomp[s.particle_bodies[k]] = 0.0
+        m.geom_rgba[self._geoms[k], 3] = 1.0
         self.parked[k] = False
         self._rest[k] = 0
 
@@ -183,6 +190,69 @@ class SoilSim:
         if bed:
             h = np.clip(self.bed.heights() / BED_TOP, 0.0, 1.0).ravel()
             data[self._bed_adr:self._bed_adr + h.size] = h
+
+    # --- the lasers (sensors.PlanarLaser.surfaces) ---------------------------------------------
+    def ray_hits(self, origin: np.ndarray, dirs: np.ndarray, range_max: float) -> np.ndarray:
+        """Distances [m] along rays (dirs (N, 3), unit) from `origin` to the soil's surfaces
+        (the pile, the bed's load); inf where none is hit within range_max. The rays march
+        over each field's cells (half a cell a step) and stop at the first column as high as
+        the ray there (a surface between two samples is found at the later one)."""
+        out = np.full(len(dirs), np.inf)
+        s = self.scene
+        tx, ty, tyaw = s.truck_pose()
+        for field, (fx, fy, fyaw), zmax in ((self.pile, (0.0, 0.0, 0.0), self._pile_top),
+                                            (self.bed, (tx, ty, tyaw), None)):
+            top = zmax if zmax is not None else \
+                field.base + float(field.mass.max()) / field.kg_per_m
+            c, sn = math.cos(fyaw), math.sin(fyaw)
+            ox, oy = c * (origin[0] - fx) + sn * (origin[1] - fy), \
+                -sn * (origin[0] - fx) + c * (origin[1] - fy)
+            dx, dy = c * dirs[:, 0] + sn * dirs[:, 1], -sn * dirs[:, 0] + c * dirs[:, 1]
+            dz = dirs[:, 2]
+            # Only rays that can be below the field's top somewhere within range.
+            low = (origin[2] <= top) | (dz < 0.0)
+            x0, x1 = field.x0, field.x0 + (field.nx - 1) * field.cell
+            y0, y1 = field.y0, field.y0 + (field.ny - 1) * field.cell
+            if np.abs(dz).max() < 1e-6:
+                # Level rays (the lasers scan parallel to the ground): only the columns as
+                # high as the scan plane can be hit; march over their bounding box.
+                if origin[2] < field.base:
+                    continue   # under the field's floor (the truck's body is MuJoCo's)
+                high = field.mass >= (origin[2] - field.base) * field.kg_per_m
+                if not high.any():
+                    continue
+                jj, ii = np.nonzero(high)
+                h = field.cell
+                x0, x1 = field.x0 + h * (ii.min() - 1), field.x0 + h * (ii.max() + 1)
+                y0, y1 = field.y0 + h * (jj.min() - 1), field.y0 + h * (jj.max() + 1)
+            with np.errstate(divide='ignore', invalid='ignore'):
+                tx0, tx1 = (x0 - ox) / dx, (x1 - ox) / dx
+                ty0, ty1 = (y0 - oy) / dy, (y1 - oy) / dy
+            t_in = np.maximum(np.fmin(np.minimum(tx0, tx1), np.inf), np.minimum(ty0, ty1))
+            t_out = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
+            t_in = np.nan_to_num(t_in, nan=-np.inf)
+            t_out = np.nan_to_num(t_out, nan=np.inf)
+            t_in = np.maximum(t_in, 0.0)
+            t_out = np.minimum(t_out, range_max)
+            rays = np.flatnonzero(low & (t_out > t_in))
+            if not len(rays):
+                continue
+            step = 0.5 * field.cell
+            n = int(math.ceil(float((t_out[rays] - t_in[rays]).max()) / step)) + 1
+            t = t_in[rays, None] + step * np.arange(n)[None, :]
+            inside = t <= t_out[rays, None]
+            px = ox + dx[rays, None] * t
+            py = oy + dy[rays, None] * t
+            pz = origin[2] + dz[rays, None] * t
+            i = np.clip(np.rint((px - field.x0) / field.cell).astype(int), 0, field.nx - 1)
+            j = np.clip(np.rint((py - field.y0) / field.cell).astype(int), 0, field.ny - 1)
+            surface = field.base + field.mass[j, i] / field.kg_per_m
+            hit = inside & (field.mass[j, i] > 0.0) & (surface >= pz) & (pz >= field.base)
+            any_hit = hit.any(axis=1)
+            first = np.argmax(hit, axis=1)
+            d = np.where(any_hit, t[np.arange(len(rays)), first], np.inf)
+            out[rays] = np.minimum(out[rays], d)
+        return out
 
     # --- the render state (Scene.state_vector) -------------------------------------------------
     _HEAD = 8  # pile x, y, half size, cell, pile nx, ny, bed nx, ny
@@ -215,6 +285,12 @@ class SoilSim:
         p.mass = block[self._HEAD:k].reshape(p.ny, p.nx) * p.kg_per_m
         b.mass = block[k:].reshape(b.ny, b.nx) * b.kg_per_m
         self._upload()
+
+    def show_parked(self) -> None:
+        """In a scene that only shows another's state (render, stereo): hide the particles
+        parked under the ground (their spheres cost a render each, drawn or not in view)."""
+        z = self.scene.particle_positions()[:, 2]
+        self.scene.model.geom_rgba[self._geoms, 3] = np.where(z < _PARKED_Z + 5.0, 0.0, 1.0)
 
     # --- the step -------------------------------------------------------------------------------
     def step(self) -> None:
@@ -393,4 +469,28 @@ class SoilSim:
                'spilled': self.spill + counts['spilled'] * pm,
                'in_flight': counts['in_flight'] * pm}
         out['total'] = self.total
+        out['truck_centre_offset'] = self.bed_centre_offset(counts)
         return out
+
+    def bed_centre_offset(self, counts=None) -> float:
+        """[m] the bed's load's centre of mass (the field's and the particles' in the bed) from
+        the bed's centre, horizontally; 0 when empty."""
+        s = self.scene
+        b = self.bed
+        gx, gy = np.meshgrid(b.xs, b.ys)
+        m = b.mass
+        total, mx, my = float(m.sum()), float((m * gx).sum()), float((m * gy).sum())
+        _, in_truck = s._payload_masks()
+        in_truck &= ~self.parked
+        if in_truck.any():
+            tx, ty, tyaw = s.truck_pose()
+            c, sn = math.cos(tyaw), math.sin(tyaw)
+            pts = s.particle_positions()[in_truck]
+            dx, dy = pts[:, 0] - tx, pts[:, 1] - ty
+            lx, ly = c * dx + sn * dy, -sn * dx + c * dy
+            total += self.particle_mass * len(pts)
+            mx += self.particle_mass * float(lx.sum())
+            my += self.particle_mass * float(ly.sum())
+        if total <= 0.0:
+            return 0.0
+        return math.hypot(mx / total, my / total)

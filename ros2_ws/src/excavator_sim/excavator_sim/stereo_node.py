@@ -48,6 +48,9 @@ class StereoNode(Node):
             Param('jpeg_quality', 90, 'JPEG quality of image_raw/compressed', '', 1, 100),
             Param('png_level', 1, 'PNG compression level of image_raw/compressed (0: none, '
                   '9: smallest and slowest)', '', 0, 9),
+            Param('boom_rate', 0.0, 'rate of the boom pair (cameras boom_stereo_left/right, '
+                  'looking down from the boom at the pile and the bed) in sim time; 0: off',
+                  'Hz', 0.0, 30.0, read_only=True),
         ])
         self.freeze = faults.StereoFreeze()
         self.freeze.set(p['fault_stereo'])
@@ -55,6 +58,8 @@ class StereoNode(Node):
         self.p = p
         self.scene: Optional[Scene] = None
         self.rig: Optional[StereoRig] = None
+        self.boom_rig: Optional[StereoRig] = None
+        self._boom_last = -1.0  # sim time of the last boom pair
         self._soil_version = -1  # the soil heights last sent to the GPU (SoilSim.version)
         self._latest = None
         self._last_stamp = -1.0
@@ -76,6 +81,13 @@ class StereoNode(Node):
         self.compressed_pubs = {side: self.create_publisher(
             CompressedImage, f'stereo/{side}/image_raw/compressed', qos)
             for side in ('left', 'right')}
+        self.boom_pubs = {}
+        if p['boom_rate'] > 0.0:
+            self.boom_pubs = {side: (
+                self.create_publisher(Image, f'boom_stereo/{side}/image_raw', qos),
+                self.create_publisher(CameraInfo, f'boom_stereo/{side}/camera_info', qos))
+                for side in ('left', 'right')}
+            self.boom_rate = self.diag.rate('boom pair rate', p['boom_rate'])
         self.create_subscription(Float64MultiArray, STATE_TOPIC, self._on_state, STATE_QOS)
         # Tells the physics which state was rendered (or skipped, or failed), for its
         # stereo_sync: the physics waits for this as long as this node is in the graph.
@@ -106,6 +118,10 @@ class StereoNode(Node):
         n_particles, slots = state_layout(state)
         self.scene = scene_for_state(state)
         self.rig = StereoRig(self.scene.model, self.p['width'], self.p['height'])
+        if self.boom_pubs:
+            self.boom_rig = StereoRig(self.scene.model, self.p['width'], self.p['height'],
+                                      'boom_stereo_left', 'boom_stereo_right',
+                                      renderer=self.rig.renderer)
         soil = self.scene.soil
         self.get_logger().info(f'scene built with {n_particles} particles and {slots} obstacle '
                                f'slots' + (f', the pile at ({soil.cfg.pile_xy[0]:.2f}, '
@@ -139,6 +155,13 @@ class StereoNode(Node):
                 left, right = self.rig.render(self.scene.data, upload_hfields=changed)
                 self.render_time.add(time.monotonic() - began)
                 self._publish(t, *self.freeze.pair(left, right))
+                if self.boom_rig is not None and (
+                        self._boom_last < 0.0 or t < self._boom_last
+                        or t - self._boom_last >= 1.0 / self.p['boom_rate'] - 1e-6):
+                    self._publish_pair(t, self.boom_rig, self.boom_rig.render(self.scene.data),
+                                       self.boom_pubs, 'boom_stereo')
+                    self.boom_rate.tick(t)
+                    self._boom_last = t
                 self.pair_rate.tick(t)
                 self.ack_pub.publish(Float64(data=float(t)))
                 self._last_stamp = t
@@ -153,11 +176,14 @@ class StereoNode(Node):
                     self.ack_pub.publish(Float64(data=float(state[0])))
                 except Exception:  # noqa: BLE001 - a state without a time: nothing to ack
                     pass
+        if self.boom_rig:
+            self.boom_rig.close()  # shares the rig's renderer: closes nothing of its own
         if self.rig:  # the GL context belongs to this thread: free it here
             self.rig.close()
 
-    def camera_info(self, side: str, stamp) -> CameraInfo:
-        cam = self.rig.camera
+    def camera_info(self, side: str, stamp, rig: Optional[StereoRig] = None) -> CameraInfo:
+        rig = rig or self.rig
+        cam = rig.camera
         info = CameraInfo()
         info.header.stamp = stamp
         info.header.frame_id = self.p[f'{side}_frame_id']
@@ -166,9 +192,26 @@ class StereoNode(Node):
         info.d = [0.0] * 5
         info.k = cam.k().reshape(-1).tolist()
         info.r = np.eye(3).reshape(-1).tolist()
-        tx = -cam.fx * self.rig.baseline if side == 'right' else 0.0
+        tx = -cam.fx * rig.baseline if side == 'right' else 0.0
         info.p = [cam.fx, 0.0, cam.cx, tx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
         return info
+
+    def _publish_pair(self, t: float, rig: StereoRig, pair, pubs, prefix: str) -> None:
+        """A pair of another rig (the boom's): images and camera_info, no compressed."""
+        stamp = to_stamp(t)
+        for side, pixels in zip(('left', 'right'), pair):
+            frame = f'{prefix}_{side}_optical'
+            img = Image()
+            img.header.stamp = stamp
+            img.header.frame_id = frame
+            img.height, img.width = pixels.shape[:2]
+            img.encoding = 'rgb8'
+            img.step = img.width * 3
+            img.data = pixels.tobytes()
+            info = self.camera_info(side, stamp, rig)
+            info.header.frame_id = frame
+            pubs[side][0].publish(img)
+            pubs[side][1].publish(info)
 
     def _publish(self, t: float, left: np.ndarray, right: np.ndarray) -> None:
         stamp = to_stamp(t)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 PILE = (9.5, -1.5)
-N_PARTICLES = 240
+N_PARTICLES = 150
 KP = np.array([4e5, 3e6, 1.5e6, 4e5])   # [N m/rad] a stiff joint PD with gravity compensation
 KD = np.array([2e5, 1e6, 4e5, 1e5])     # [N m s/rad]
 
@@ -87,7 +87,7 @@ def _dig(scene, kin, depth, each_step=None, durations=(2.0, 2.0, 3.0, 2.0, 2.0, 
 
 
 def _sum(status):
-    return sum(v for k, v in status.items() if k != 'total')
+    return sum(status[k] for k in ('pile', 'bucket', 'truck', 'spilled', 'in_flight'))
 
 
 def test_mass_is_conserved_in_every_step_of_a_dig_swing_and_dump(scene, kin):
@@ -113,6 +113,7 @@ def test_mass_is_conserved_in_every_step_of_a_dig_swing_and_dump(scene, kin):
     # The dump reached the bed, and what came to rest there merged into its height field.
     assert st['truck'] > 0.6 * dug
     assert scene.soil.bed.total() > 0.5 * dug
+    assert 0.0 <= st['truck_centre_offset'] < 1.5   # the dump went near the bed's middle
     assert st['pile'] + st['bucket'] + st['truck'] + st['spilled'] + st['in_flight'] == \
         pytest.approx(total, rel=1e-9)
 
@@ -195,7 +196,7 @@ def test_parked_particles_make_no_contacts_and_let_the_site_sleep(scene):
 
 
 def test_too_few_particles_for_the_soil_are_refused_with_the_number():
-    with pytest.raises(ValueError, match='at least 230 particles'):
+    with pytest.raises(ValueError, match='at least 138 particles'):
         Scene(SceneConfig(n_particles=100, fill=False, soil=SoilConfig(pile_xy=PILE)))
 
 
@@ -217,3 +218,29 @@ def test_the_render_state_carries_the_soil_to_another_scene(scene, kin):
     assert split_soil(old)[1] is None and state_layout(old) == (3, plain.config.max_obstacles)
     with pytest.raises(ValueError, match='holds soil; this scene has none'):
         Scene(SceneConfig(n_particles=N_PARTICLES, settle_time=0.0)).apply_state_vector(state)
+
+
+def test_the_lasers_march_the_soil_and_find_what_ray_casting_finds(scene):
+    """The lasers leave the height fields out of mj_multiRay (too slow over them) and march
+    them instead (SoilSim.ray_hits): the same echoes, to a cell's slope, on the pile and on a
+    load in the bed."""
+    from excavator_sim.sensors import LaserConfig, PlanarLaser
+    scene.reset()
+    scene.soil.bed.deposit(0.0, 0.0, 8000.0, 1.5)
+    scene.soil.bed.relax(0.6, 100)
+    scene.soil._upload()
+    for name in ('laser_low', 'laser_lower', 'laser_upper'):
+        cast = PlanarLaser(scene.model, name, LaserConfig(noise_std=0.0))
+        marched = PlanarLaser(scene.model, name, LaserConfig(noise_std=0.0))
+        marched.surfaces = scene.soil.ray_hits
+        a, b = cast.scan(scene.data), marched.scan(scene.data)
+        assert (np.isfinite(a) == np.isfinite(b)).mean() > 0.995
+        both = np.isfinite(a) & np.isfinite(b)
+        err = np.abs(a[both] - b[both])
+        assert np.median(err) < 0.01 and np.percentile(err, 98) < 0.15, name
+    # The low laser (1.1 m up) sees the pile.
+    low = PlanarLaser(scene.model, 'laser_low', LaserConfig(noise_std=0.0))
+    low.surfaces = scene.soil.ray_hits
+    r = low.scan(scene.data)
+    assert np.isfinite(r).sum() > 100
+    scene.reset()

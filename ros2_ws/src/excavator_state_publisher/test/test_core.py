@@ -40,7 +40,9 @@ def test_the_tree_is_the_graphs_chain(tree):
     assert [j.name for j in tree.chain('bucket')] == list(JOINT_NAMES)
     assert {t.child for t in tree.static()} == {'laser_upper', 'laser_lower', 'laser_low',
                                                 'bucket_tip', 'stereo_left_optical',
-                                                'stereo_right_optical'}
+                                                'stereo_right_optical',
+                                                'boom_stereo_left_optical',
+                                                'boom_stereo_right_optical'}
 
 
 def test_transforms_from_joint_angles_equal_the_kinematics_fk(kin, tree):

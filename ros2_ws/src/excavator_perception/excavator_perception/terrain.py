@@ -1,0 +1,250 @@
+"""Height maps of the soil from point clouds (no rclpy): the pile in the work area, the load in
+the truck's bed.
+
+A TerrainMap is a regular grid of cells in a frame (base_link for the work area, the perceived
+truck frame for the bed). Each cloud updates the cells it sees: a cell with at least
+min_points points takes the `quantile` of their heights (a low quantile in the bed, where a
+cell at a wall also holds points of the wall's face). A cell's height is the median of its
+last `history` observations: a stream of soil falling from the bucket, seen once or twice on
+its way, does not become the surface. Cells a cloud does not see keep what they had: the bucket
+hides part of the bed while it dumps, and the surface does not change where nobody looks. A
+cell never seen is NaN.
+
+The bed's mass is its volume above the floor times the bulk density of the loose soil (the
+autonomy's parameter, not the simulator's truth); cells of the bed never seen count as empty
+once most of the bed has been seen.
+"""
+from dataclasses import dataclass
+import math
+from typing import Optional, Sequence, Tuple
+
+from excavator_common.heightfield import inpaint
+import numpy as np
+
+
+@dataclass
+class GridSpec:
+    """Cells of size `resolution` [m], centres at (x0 + i res, y0 + j res), i < nx, j < ny."""
+
+    x0: float
+    y0: float
+    resolution: float
+    nx: int
+    ny: int
+
+    def __post_init__(self):
+        if not (math.isfinite(self.resolution) and self.resolution > 0.0):
+            raise ValueError(f'resolution must be > 0 [m], got {self.resolution}')
+        if self.nx < 1 or self.ny < 1:
+            raise ValueError(f'a grid needs at least 1 x 1 cells, got {self.nx} x {self.ny}')
+
+    @classmethod
+    def covering(cls, x_range: Sequence[float], y_range: Sequence[float],
+                 resolution: float) -> 'GridSpec':
+        """The grid whose cells tile [x0, x1] x [y0, y1] [m]."""
+        nx = max(1, int(round((x_range[1] - x_range[0]) / resolution)))
+        ny = max(1, int(round((y_range[1] - y_range[0]) / resolution)))
+        return cls(x_range[0] + 0.5 * resolution, y_range[0] + 0.5 * resolution, resolution,
+                   nx, ny)
+
+    def cell(self, x: np.ndarray, y: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(i, j, inside) of points: their cells' indices and whether they fall in the grid."""
+        i = np.floor((np.asarray(x) - self.x0) / self.resolution + 0.5).astype(int)
+        j = np.floor((np.asarray(y) - self.y0) / self.resolution + 0.5).astype(int)
+        return i, j, (i >= 0) & (i < self.nx) & (j >= 0) & (j < self.ny)
+
+    def centres(self) -> Tuple[np.ndarray, np.ndarray]:
+        """Cell centres (ny, nx) x and y [m]."""
+        return np.meshgrid(self.x0 + self.resolution * np.arange(self.nx),
+                           self.y0 + self.resolution * np.arange(self.ny))
+
+
+class TerrainMap:
+    """Surface heights [m] above `floor` on a grid; NaN where never seen."""
+
+    def __init__(self, spec: GridSpec, floor: float = 0.0, min_points: int = 3,
+                 quantile: float = 0.5, history: int = 3, combine: str = 'median'):
+        if not 0.0 <= quantile <= 1.0:
+            raise ValueError(f'quantile must be in [0, 1], got {quantile}')
+        if min_points < 1:
+            raise ValueError(f'min_points must be >= 1, got {min_points}')
+        self.spec, self.floor = spec, float(floor)
+        self.min_points, self.quantile = int(min_points), float(quantile)
+        if history < 1:
+            raise ValueError(f'history must be >= 1, got {history}')
+        if combine not in ('median', 'min'):
+            raise ValueError(f"combine must be 'median' or 'min', got {combine!r}")
+        self.combine = combine
+        self.heights = np.full((spec.ny, spec.nx), np.nan)
+        self.updated = np.full((spec.ny, spec.nx), -np.inf)  # [s] when each cell was seen
+        self.stamp = -math.inf
+        # The last `history` observations of each cell (NaN: none), a ring over the first axis.
+        self._seen = np.full((history, spec.ny, spec.nx), np.nan)
+        self._slot = np.zeros((spec.ny, spec.nx), dtype=int)
+
+    def reset(self) -> None:
+        self.heights[:] = np.nan
+        self.updated[:] = -np.inf
+        self.stamp = -math.inf
+        self._seen[:] = np.nan
+        self._slot[:] = 0
+
+    def update(self, points: np.ndarray, stamp: float,
+               min_points: Optional[int] = None) -> int:
+        """Take a cloud (N, 3) [m] in the map's frame; return how many cells it updated.
+        min_points: this cloud's (default the map's): a laser's contour has a point or two a
+        cell."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        if not len(pts):
+            return 0
+        i, j, inside = self.spec.cell(pts[:, 0], pts[:, 1])
+        if not inside.any():
+            return 0
+        flat = j[inside] * self.spec.nx + i[inside]
+        z = pts[inside, 2] - self.floor
+        order = np.lexsort((z, flat))          # by cell, then by height
+        flat, z = flat[order], z[order]
+        starts = np.flatnonzero(np.r_[True, flat[1:] != flat[:-1]])
+        counts = np.diff(np.r_[starts, len(flat)])
+        keep = counts >= (self.min_points if min_points is None else min_points)
+        starts, counts = starts[keep], counts[keep]
+        # The quantile of each cell's sorted heights (linear between the two nearest).
+        pos = starts + self.quantile * (counts - 1)
+        lo = np.floor(pos).astype(int)
+        hi = np.minimum(lo + 1, starts + counts - 1)
+        value = z[lo] + (pos - lo) * (z[hi] - z[lo])
+        cells = flat[starts]
+        jj, ii = np.divmod(cells, self.spec.nx)
+        slot = self._slot[jj, ii]
+        self._seen[slot, jj, ii] = value
+        self._slot[jj, ii] = (slot + 1) % self._seen.shape[0]
+        seen = self._seen[:, jj, ii]
+        # The median (or the least) of what each cell has seen (1 to history observations).
+        self.heights[jj, ii] = (np.nanmedian(seen, axis=0) if self.combine == 'median'
+                                else np.nanmin(seen, axis=0))
+        self.updated.flat[cells] = stamp
+        self.stamp = max(self.stamp, stamp)
+        return int(len(cells))
+
+    def seen_share(self) -> float:
+        return float(np.isfinite(self.heights).mean())
+
+    def volume(self) -> float:
+        """[m^3] of material above the floor over the cells seen."""
+        h = self.heights[np.isfinite(self.heights)]
+        return float(np.maximum(h, 0.0).sum()) * self.spec.resolution ** 2
+
+    def filled(self, unknown: float = 0.0) -> np.ndarray:
+        """The heights with the cells never seen set to `unknown`."""
+        return np.where(np.isfinite(self.heights), self.heights, unknown)
+
+    def inpainted(self, max_iterations: int = 200) -> np.ndarray:
+        """The heights with each cell never seen filled in from its seen neighbours
+        (excavator_common.heightfield.inpaint); 0 where nothing was seen."""
+        return inpaint(self.heights, max_iterations)
+
+
+def to_frame(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
+    """Points (N, 3) of base_link in a frame at (x, y) [m] turned by yaw [rad] (z unchanged)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = pts[:, 0] - x, pts[:, 1] - y
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy, pts[:, 2]])
+
+
+@dataclass
+class BedConfig:
+    """The bed's inside in the truck frame [m] (the description model's), and the soil."""
+
+    x_range: Tuple[float, float] = (-2.6, 2.6)
+    y_range: Tuple[float, float] = (-1.15, 1.15)
+    floor: float = 1.45          # [m] the floor's top
+    wall_top: float = 2.5        # [m]
+    wall_margin: float = 0.2     # [m] points this close to a wall are not used (its face,
+    #                              its top's edge: stereo puts some of those points inside)
+    resolution: float = 0.2      # [m]
+    density: float = 1600.0      # [kg/m^3] the loose soil's bulk density
+    max_height: float = 1.4      # [m] above the floor: points higher are not the load (the
+    #                              walls' top is 1.05 m up; a heap stands less above it)
+
+
+class BedMap:
+    """The load in the bed from clouds in base_link and the perceived truck pose."""
+
+    def __init__(self, cfg: Optional[BedConfig] = None, min_points: int = 3):
+        self.cfg = cfg or BedConfig()
+        c = self.cfg
+        # The least of a cell's last two observations: soil falling from the bucket passes
+        # above the load, never below it.
+        self.map = TerrainMap(GridSpec.covering(c.x_range, c.y_range, c.resolution),
+                              floor=c.floor, min_points=min_points, quantile=0.3, history=2,
+                              combine='min')
+
+    def update(self, points: np.ndarray, truck: Tuple[float, float, float],
+               stamp: float) -> int:
+        c = self.cfg
+        local = to_frame(points, *truck)
+        m = c.wall_margin
+        keep = ((local[:, 0] > c.x_range[0] + m) & (local[:, 0] < c.x_range[1] - m)
+                & (local[:, 1] > c.y_range[0] + m) & (local[:, 1] < c.y_range[1] - m)
+                & (local[:, 2] > c.floor - 0.2) & (local[:, 2] < c.floor + c.max_height))
+        return self.map.update(local[keep], stamp)
+
+    def heights(self) -> np.ndarray:
+        """The load's height above the floor [m] in every cell: what was seen, and the cells
+        never seen (behind the bucket, at the walls) filled in from their seen neighbours."""
+        return np.maximum(self.map.inpainted(), 0.0)
+
+    def volume(self) -> float:
+        """[m^3] of the load, the cells never seen filled in (heights())."""
+        return float(self.heights().sum()) * self.map.spec.resolution ** 2
+
+    def mass(self) -> float:
+        """[kg]: volume() x the bulk density."""
+        return self.volume() * self.cfg.density
+
+    def centre_offset(self) -> float:
+        """[m] the load's centre of mass from the bed's centre, horizontally (0 if empty)."""
+        h = self.heights()
+        if h.sum() <= 0.0:
+            return 0.0
+        gx, gy = self.map.spec.centres()
+        cx = (self.cfg.x_range[0] + self.cfg.x_range[1]) / 2.0
+        cy = (self.cfg.y_range[0] + self.cfg.y_range[1]) / 2.0
+        return float(math.hypot((h * gx).sum() / h.sum() - cx, (h * gy).sum() / h.sum() - cy))
+
+
+@dataclass
+class WorkAreaConfig:
+    """The work area in base_link [m] where the pile may be."""
+
+    x_range: Tuple[float, float] = (3.0, 15.0)
+    y_range: Tuple[float, float] = (-8.0, 6.0)
+    resolution: float = 0.2      # [m]
+    max_height: float = 4.0      # [m] higher points are not soil
+    truck_margin: float = 0.5    # [m] around the perceived truck: not the pile
+
+
+class PileMap:
+    """The surface of the work area (the pile) from clouds in base_link."""
+
+    def __init__(self, cfg: Optional[WorkAreaConfig] = None, min_points: int = 3,
+                 truck_footprint: Tuple[Tuple[float, float], Tuple[float, float]] = (
+                     (-2.65, 4.05), (-1.2, 1.2))):
+        self.cfg = cfg or WorkAreaConfig()
+        c = self.cfg
+        self.footprint = truck_footprint
+        self.map = TerrainMap(GridSpec.covering(c.x_range, c.y_range, c.resolution),
+                              floor=0.0, min_points=min_points, quantile=0.5)
+
+    def update(self, points: np.ndarray, truck: Optional[Tuple[float, float, float]],
+               stamp: float, min_points: Optional[int] = None) -> int:
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        keep = (pts[:, 2] < self.cfg.max_height) & (pts[:, 2] > -0.5)
+        if truck is not None:
+            local = to_frame(pts, *truck)
+            (x0, x1), (y0, y1) = self.footprint
+            m = self.cfg.truck_margin
+            keep &= ~((local[:, 0] > x0 - m) & (local[:, 0] < x1 + m)
+                      & (local[:, 1] > y0 - m) & (local[:, 1] < y1 + m))
+        return self.map.update(pts[keep], stamp, min_points)

@@ -1,0 +1,97 @@
+"""The soil's height maps from clouds (no ROS): cells, quantiles, history, the bed's mass."""
+import math
+
+from excavator_perception.terrain import BedConfig, BedMap, GridSpec, PileMap, TerrainMap, \
+    to_frame
+import numpy as np
+import pytest
+
+
+def _cloud(x_range, y_range, z, step=0.05, noise=0.0, seed=0):
+    xs = np.arange(x_range[0], x_range[1], step)
+    ys = np.arange(y_range[0], y_range[1], step)
+    gx, gy = np.meshgrid(xs, ys)
+    zz = z(gx, gy) if callable(z) else np.full_like(gx, z)
+    rng = np.random.default_rng(seed)
+    return np.column_stack([gx.ravel(), gy.ravel(), zz.ravel() + rng.normal(0, noise, gx.size)])
+
+
+def test_a_cloud_sets_the_cells_it_sees_and_leaves_the_others_unknown():
+    m = TerrainMap(GridSpec.covering((0.0, 4.0), (0.0, 2.0), 0.2))
+    assert m.spec.nx == 20 and m.spec.ny == 10
+    n = m.update(_cloud((0.0, 2.0), (0.0, 2.0), 0.7), stamp=1.0)
+    assert n == 100
+    assert np.nanmax(np.abs(m.heights - 0.7)) < 1e-9
+    assert np.isnan(m.heights[:, 12:]).all()
+    assert m.seen_share() == pytest.approx(0.5)
+    assert m.volume() == pytest.approx(0.7 * 2.0 * 2.0, rel=1e-6)
+
+
+def test_a_transient_outlier_does_not_become_the_surface():
+    """The median of the last three observations: a stream seen once passes."""
+    m = TerrainMap(GridSpec.covering((0.0, 1.0), (0.0, 1.0), 0.2), history=3)
+    m.update(_cloud((0.0, 1.0), (0.0, 1.0), 0.3), 1.0)
+    m.update(_cloud((0.0, 1.0), (0.0, 1.0), 1.5), 2.0)   # soil falling through the view
+    m.update(_cloud((0.0, 1.0), (0.0, 1.0), 0.35), 3.0)
+    assert np.nanmax(m.heights) == pytest.approx(0.35)
+    low = TerrainMap(GridSpec.covering((0.0, 1.0), (0.0, 1.0), 0.2), history=2, combine='min')
+    low.update(_cloud((0.0, 1.0), (0.0, 1.0), 1.5), 1.0)
+    low.update(_cloud((0.0, 1.0), (0.0, 1.0), 0.4), 2.0)
+    assert np.nanmax(low.heights) == pytest.approx(0.4)
+
+
+def test_reset_forgets_everything():
+    m = TerrainMap(GridSpec.covering((0.0, 1.0), (0.0, 1.0), 0.2))
+    m.update(_cloud((0.0, 1.0), (0.0, 1.0), 0.3), 1.0)
+    m.reset()
+    assert np.isnan(m.heights).all() and m.volume() == 0.0
+
+
+def test_the_bed_map_measures_a_load_in_the_truck_frame():
+    """A truck at (1, 6) turned 30 deg; a load 0.5 m deep over the rear half of its bed, seen
+    as a cloud in base_link; the bed's walls' faces are in the cloud too and are not load."""
+    truck = (1.0, 6.0, math.radians(30.0))
+    cfg = BedConfig()
+    local = _cloud((-2.6, 0.0), (-1.15, 1.15), cfg.floor + 0.5, noise=0.01)
+    local = np.vstack([local, _cloud((0.0, 2.6), (-1.15, 1.15), cfg.floor)])
+    # The walls' inner faces: vertical strips at y = +-1.15 up to 2.5 m.
+    for y in (-1.15, 1.15):
+        zs = np.arange(cfg.floor, cfg.wall_top, 0.05)
+        xs = np.arange(-2.6, 2.6, 0.05)
+        gx, gz = np.meshgrid(xs, zs)
+        local = np.vstack([local, np.column_stack([gx.ravel(), np.full(gx.size, y),
+                                                   gz.ravel()])])
+    c, s = math.cos(truck[2]), math.sin(truck[2])
+    world = np.column_stack([truck[0] + c * local[:, 0] - s * local[:, 1],
+                             truck[1] + s * local[:, 0] + c * local[:, 1], local[:, 2]])
+    np.testing.assert_allclose(to_frame(world, *truck), local, atol=1e-9)
+    bed = BedMap(cfg)
+    bed.update(world, truck, 1.0)
+    expected = 0.5 * 2.6 * 2.3 * cfg.density   # kg
+    assert bed.mass() == pytest.approx(expected, rel=0.08)
+    assert np.nanmax(bed.map.heights) < 0.56   # the walls did not count
+    # The load's centre: over the rear half, about 1.3 m from the bed's centre.
+    assert bed.centre_offset() == pytest.approx(1.3, abs=0.15)
+
+
+def test_unseen_cells_of_the_bed_are_filled_in_from_their_neighbours():
+    bed = BedMap()
+    cfg = bed.cfg
+    cloud = _cloud((-2.4, 2.4), (-0.9, 0.9), cfg.floor + 0.3)
+    hidden = (np.abs(cloud[:, 0]) < 0.6)   # the bucket hides the middle
+    bed.update(cloud[~hidden], (0.0, 0.0, 0.0), 1.0)
+    assert bed.map.seen_share() < 0.7
+    # Filled in, the whole bed holds about 0.3 m (its cells at the walls too).
+    assert bed.mass() == pytest.approx(0.3 * 5.2 * 2.2 * cfg.density, rel=0.1)
+
+
+def test_the_pile_map_leaves_the_truck_out():
+    pile = PileMap()
+    cloud = _cloud((5.0, 12.0), (-4.0, 4.0), lambda x, y: np.clip(1.8 - 0.58 * np.hypot(
+        x - 9.5, y + 1.5), 0.0, 1.8), step=0.1)
+    truck_pts = _cloud((5.0, 7.0), (4.0, 5.5), 2.0, step=0.1)   # the truck's bed, its top
+    n = pile.update(np.vstack([cloud, truck_pts]), (6.0, 4.5, 0.0), 1.0)
+    assert n > 1000
+    assert pile.map.heights[np.isfinite(pile.map.heights)].max() == pytest.approx(1.8, abs=0.1)
+    i, j, inside = pile.map.spec.cell(np.array([6.0]), np.array([5.0]))
+    assert inside[0] and np.isnan(pile.map.heights[j[0], i[0]])   # the truck was left out
