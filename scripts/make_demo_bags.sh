@@ -14,10 +14,11 @@
 #   scripts/make_demo_bags.sh [--side left|right|both] [--seed-left N] [--seed-right N]
 #                             [--out DIR] [--force] [--keep-logs]
 #   scripts/make_demo_bags.sh --dig [--seed-dig N] [--pile X Y] [--out DIR] [--force]
-#     --dig         make bags/demo_dig instead: the simulator with the soil pile (start_sim.sh
-#                   --pile X Y, default 9.5 -1.5), the operator's approach to the pile's face
-#                   (not recorded), then the recorded dig: into the face, the drag that fills
-#                   the bucket, the curl and the lift to the load's start (seed default 3)
+#     --dig         make bags/demo_approach and bags/demo_dig instead: the simulator with the
+#                   soil pile (start_sim.sh --pile X Y, default 9.5 -1.5), the operator's approach
+#                   from the start pose to the entry above the pile's face, then the dig: into
+#                   the face, the drag that fills the bucket, the curl and the lift to the
+#                   load's start (seed default 3)
 #     --side        which bag(s) to make (default both)
 #     --seed-left   the operator's seed for the left load (default 1)
 #     --seed-right  the operator's seed for the right load (default 2)
@@ -149,26 +150,23 @@ make_one() {  # SIDE SEED: the load, then (the arm held over the bed) the return
   stop_all
 }
 
-make_dig() {  # SEED: the approach to the pile's face (not recorded), then the dig (demo_dig)
+make_dig() {  # SEED: the approach to the pile's face (demo_approach), then the dig (demo_dig)
   local seed="$1" rc=0
-  if [ -e "$out/demo_dig" ] && [ "$force" != 1 ]; then
-    log "$out/demo_dig exists; give --force to replace it"; return 1
-  fi
+  local d
+  for d in "$out/demo_approach" "$out/demo_dig"; do
+    if [ -e "$d" ] && [ "$force" != 1 ]; then
+      log "$d exists; give --force to replace it"; return 1
+    fi
+  done
   log "dig: simulator with the pile at ($pile_x, $pile_y), control, scripted operator (seed $seed)"
   start sim "$HERE/start_sim.sh" --no-stereo --no-lasers --pile "$pile_x" "$pile_y"
   start control "$HERE/start_control.sh" -p "joint_controller:teleop_accel_limit:=[0.6, 1.0, 1.5, 6.0]" \
     -p joint_controller:teleop_task_speed_limit:=4.0
   wait_log control 'trajectory follower:' 90 || return 1
-  start operator "$LIB/scripted_operator" --task approach --seed "$seed" \
-    --pile "$pile_x" "$pile_y" --hold 1
-  wait "$PID_operator" || rc=$?
-  if [ "$rc" != 0 ]; then
-    log "the approach failed ($rc); its log:"; tail -n 20 "$work/operator.log" >&2; return 1
-  fi
-  mv "$work/operator.log" "$work/operator_approach.log"
   # The default topics and the soil's masses (what the dig took into the bucket).
   record_topics=(/clock /joint_states /sim/payload /sim/soil /teleop/command
                  /effort_controller/commands)
+  record_one left "$seed" approach "$out/demo_approach" --pile "$pile_x" "$pile_y" || return 1
   record_one left "$seed" dig "$out/demo_dig" --pile "$pile_x" "$pile_y" || return 1
   stop_all
 }

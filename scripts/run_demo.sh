@@ -1,16 +1,23 @@
 #!/usr/bin/env bash
-# The main job: one autonomous truck load in simulation, from the shipped demonstrations.
-# It sets up (first run only takes long), starts the graph as separate processes (simulator,
-# perception, planner, control, and a recorder of every topic), learns the primitives from
-# bags/ if the library lacks them, runs the load, prints a summary and writes its outputs; then
-# it ends every process it started. Exit status 0 only if the load succeeded.
+# The main job: an autonomous truck load in simulation, from the shipped demonstrations. It
+# sets up (first run only takes long), starts the graph as separate processes (simulator,
+# perception, planner, control, the task, and a recorder of every topic), learns the primitives
+# from bags/ if the library lacks them, runs the job printing its progress, prints a summary and
+# writes its outputs; then it ends every process it started. Exit status 0 only if it succeeded.
+# By default one load from a bucket the simulator filled (--single-pass). --whole-truck fills
+# the truck pass after pass, digging each bucket from the soil pile (work in progress, issue 12:
+# it does not yet meet its criteria; see README).
 #
-#   scripts/run_demo.sh [--out DIR] [--truck X Y YAW] [--primitive NAME] [--library DIR]
-#                       [--demo-left BAG] [--demo-right BAG] [--return-left BAG]
-#                       [--return-right BAG] [--no-record] [--no-video]
+#   scripts/run_demo.sh [--out DIR] [--truck X Y YAW] [--single-pass | --whole-truck]
+#                       [--pile X Y] [--primitive NAME] [--library DIR] [--demo-left BAG]
+#                       [--demo-right BAG] [--return-left BAG] [--return-right BAG]
+#                       [--no-record] [--no-video]
+#     --whole-truck    dig, load, dump and return until the truck holds its rated payload
+#     --pile X Y       with --whole-truck: the pile's centre in base_link [m] (default 9.5 -1.5)
 #     --out DIR        outputs (default runs/demo_<date>): summary.txt/json, paths.png, run.gif,
 #                      bag/ (MCAP of every topic), logs/ (each process's log)
 #     --truck X Y YAW  the truck's pose in base_link [m, m, rad] (default 1.0 6.0 0.0)
+#     --no-record      no bag (the whole truck's bag of every topic is large)
 #     --primitive N    use this library entry instead of choosing by the truck's side
 #     --library DIR    the DMP library (default <repo>/library)
 #     --demo-left/right BAG    load demonstrations to learn from when the library lacks them
@@ -21,11 +28,14 @@ set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 ROOT="$(cd "$HERE/.." && pwd)"
 out="$ROOT/runs/demo_$(date +%Y%m%d_%H%M%S)"; truck=(1.0 6.0 0.0); library="$ROOT/library"
-record=1; demo_args=()
+record=1; demo_args=(); pile=(9.5 -1.5); single=1
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) out="$(realpath -m "$2")"; shift ;;
     --truck) truck=("$2" "$3" "$4"); shift 3 ;;
+    --pile) pile=("${2:?--pile needs X Y}" "${3:?--pile needs X Y}"); shift 2 ;;
+    --single-pass) single=1 ;;
+    --whole-truck) single=0 ;;
     --primitive) demo_args+=(--primitive "$2"); shift ;;
     --library) library="$(realpath -m "$2")"; shift ;;
     --demo-left) demo_args+=(--demo-left "$(realpath -m "$2")"); shift ;;
@@ -34,7 +44,7 @@ while [ $# -gt 0 ]; do
     --return-right) demo_args+=(--return-right "$(realpath -m "$2")"); shift ;;
     --no-record) record=0 ;;
     --no-video) demo_args+=(--no-video) ;;
-    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,26p' "$0"; exit 0 ;;
     *) echo "run_demo.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift
@@ -51,8 +61,15 @@ source "$HERE/lib/graph.sh"
 mkdir -p "$out"
 export PROCS_LOG_DIR="$out/logs"
 BIN="$ROOT/ros2_ws/install"
-graph_start "$library" -p "truck_pose:=[${truck[0]}, ${truck[1]}, ${truck[2]}]"
-graph_wait_ready --topic /scan/upper --topic /scan/lower --topic /stereo/left/image_raw
+sim_args=(-p "truck_pose:=[${truck[0]}, ${truck[1]}, ${truck[2]}]")
+[ "$single" = 1 ] && demo_args+=(--single-pass)
+ready=(--topic /scan/upper --topic /scan/lower --topic /stereo/left/image_raw)
+if [ "$single" = 0 ]; then
+  sim_args+=(--pile "${pile[0]}" "${pile[1]}")
+  ready+=(--topic /sim/soil --topic /perception/pile_map)
+fi
+graph_start "$library" "${sim_args[@]}"
+graph_wait_ready "${ready[@]}"
 if [ "$record" = 1 ]; then
   # Not the compressed images: the raw ones are in the bag, and a subscriber to them makes
   # the simulator code every image (bench/bench_compression.py).

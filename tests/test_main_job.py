@@ -1,4 +1,5 @@
-"""The main job as a user runs it: scripts/run_demo.sh, headless, every process its own.
+"""The first round's main job as a user runs it: scripts/run_demo.sh --single-pass (one load
+from a bucket the simulator filled), headless, every process its own.
 
 On the default truck it must succeed by the thresholds (demo --help: delivered, spilled,
 clearance and contacts, final error), and the test checks those figures itself from the
@@ -47,8 +48,8 @@ def test_run_demo_runs_one_load_and_cleans_up(tmp_path):
     # The timeout only ends a hung job: on a busy machine sim time waits for the stereo renders
     # and the controller (lockstep), and the job takes as much wall time as that needs.
     try:
-        proc = subprocess.run([str(ROOT / 'scripts' / 'run_demo.sh'), '--out', str(out),
-                               '--library', str(tmp_path / 'library')],
+        proc = subprocess.run([str(ROOT / 'scripts' / 'run_demo.sh'), '--single-pass',
+                               '--out', str(out), '--library', str(tmp_path / 'library')],
                               env=env, capture_output=True, text=True, timeout=1800)
     finally:
         # The job's processes carry the mark of its environment: what outlives it is left over.

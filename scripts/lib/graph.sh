@@ -1,5 +1,5 @@
 # Sourced by run_demo.sh and the evaluations (after env.sh and procs.sh): the autonomy graph as
-# seven processes, each from its own start script, ended on Ctrl-C, SIGTERM or failure. All but
+# seven processes (eight with the soil pile: the terrain maps), each from its own start script, ended on Ctrl-C, SIGTERM or failure. All but
 # the simulator are respawned when they exit by themselves (procs_start --respawn: restarts in
 # $PROCS_LOG_DIR/NAME.restarts); a simulator that ends is a fault of its own (its clock starts
 # again), restarted only with GRAPH_RESPAWN_SIM=1 (scripts/fault_test.sh).
@@ -50,11 +50,33 @@ graph_start() {
   [ "${GRAPH_RESPAWN_SIM:-0}" = 1 ] && sim=(--respawn)
   procs_start ${sim[@]+"${sim[@]}"} sim "$_GRAPH_HERE/start_sim.sh" "$@"
   procs_start --respawn state_publisher "$_GRAPH_HERE/start_state_publisher.sh"
-  procs_start --respawn perception "$_GRAPH_HERE/start_perception.sh"
+  # With the soil pile (start_sim.sh --pile X Y): its field (+-4.5 m; the circle round it) is
+  # perception's dig zone,
+  # where laser echoes are soil, not obstacles, and the terrain node maps it.
+  local arg pile='' args=("$@") i
+  for ((i = 0; i < ${#args[@]}; i++)); do
+    if [ "${args[$i]}" = --pile ]; then
+      pile="${args[$((i + 1))]:-9.5}, ${args[$((i + 2))]:--1.5}"
+      [[ "${args[$((i + 1))]:-}" =~ ^-?[0-9.]+$ ]] || pile='9.5, -1.5'
+    fi
+  done
+  if [ -n "$pile" ]; then
+    procs_start --respawn perception "$_GRAPH_HERE/start_perception.sh" \
+      -p "dig_zones:=[$pile, 6.4]"
+  else
+    procs_start --respawn perception "$_GRAPH_HERE/start_perception.sh"
+  fi
   procs_start --respawn planner "$_GRAPH_HERE/start_planner.sh" --library "$library"
   procs_start --respawn control "$_GRAPH_HERE/start_control.sh"
   procs_start --respawn markers "$_GRAPH_HERE/start_markers.sh"
-  procs_start --respawn task "$_GRAPH_HERE/start_task.sh"
+  if [ -n "$pile" ]; then
+    procs_start --respawn task "$_GRAPH_HERE/start_task.sh" -p "dig_zone:=[$pile, 4.0]"
+  else
+    procs_start --respawn task "$_GRAPH_HERE/start_task.sh"
+  fi
+  if [ -n "$pile" ]; then
+    procs_start --respawn terrain "$_GRAPH_HERE/start_terrain.sh"
+  fi
 }
 
 graph_wait_ready() {

@@ -1,10 +1,14 @@
-"""The main job's client: one autonomous truck load, with a summary, a plot and a video.
+"""The main job's client: the whole truck (or one load), with a summary, a plot and a video.
 
-    demo --out DIR [--primitive NAME] [--demo-left BAG] [--demo-right BAG] [--no-video]
+    demo --out DIR [--single-pass] [--primitive NAME] [--demo-left BAG] [--demo-right BAG]
+         [--dig BAG] [--approach BAG] [--no-video]
 
-It expects the graph to be running (scripts/run_demo.sh starts it): the simulator, perception,
-the planner, control and the task node, to which it sends one LoadTruck goal of one pass. It
-exits 0 only if the load succeeded by the thresholds in --help.
+It expects the graph to be running (scripts/run_demo.sh starts it): the simulator (with the pile
+unless --single-pass), perception and the terrain maps, the planner, control and the task node.
+By default it sends one LoadTruck goal with dig for the truck's rated payload
+(truck_run.RATED_PAYLOAD_KG) and measures the whole job (truck_run.py); with --single-pass one
+goal of one pass, as the first round's main job. It exits 0 only if the job succeeded by the
+thresholds in --help.
 """
 import argparse
 import json
@@ -23,11 +27,16 @@ from .faults import read_restarts
 from .load_run import LoadRunner, RunConfig
 from .metrics import pose_error, Thresholds
 from .outputs import plot_paths
+from .truck_run import RATED_PAYLOAD_KG, summary_dict, summary_lines, TruckRunner
+
+
+def _root() -> Path:
+    return Path(os.environ.get('EXCAVATOR_ROOT', Path(__file__).resolve().parents[4]))
 
 
 def default_bag(side: str, task: str = 'load') -> Path:
     """The shipped demonstration of a task ('load' or 'return') on a side."""
-    root = Path(os.environ.get('EXCAVATOR_ROOT', Path(__file__).resolve().parents[4]))
+    root = _root()
     names = (f'demo_load_{side}', f'synthetic_load_{side}') if task == 'load' else \
         (f'demo_return_{side}',)
     for name in names:
@@ -104,9 +113,19 @@ def main(argv=None) -> int:
                     help='return demonstration (missing: the load one played backwards)')
     ap.add_argument('--return-right', type=Path, default=default_bag('right', 'return'))
     ap.add_argument('--no-video', action='store_true', help='skip the GIF')
+    ap.add_argument('--single-pass', action='store_true',
+                    help='one load from a bucket the simulator filled (the first round job)')
+    ap.add_argument('--dig', type=Path, default=_root() / 'bags' / 'demo_dig',
+                    help='the dig demonstration (learned as dig when the library lacks it)')
+    ap.add_argument('--approach', type=Path, default=_root() / 'bags' / 'demo_approach',
+                    help='the approach demonstration (learned as approach)')
+    ap.add_argument('--target', type=float, default=RATED_PAYLOAD_KG,
+                    help='[kg] the mass to put in the truck (default its rated payload)')
     ns = ap.parse_args(argv)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
+    if not ns.single_pass:
+        return whole_truck(ns, out)
     wall0 = time.monotonic()
     # A client of the simulated graph only (it reads the sim's ground truth): sim time.
     with background_node('load_demo', use_sim_time=True) as node:
@@ -129,6 +148,42 @@ def main(argv=None) -> int:
         plot_paths(out / 'paths.png', plans, executed, metrics.truck_true,
                    metrics.truck_estimate, metrics.goal,
                    title=f'{metrics.primitive or "load"}: planned and executed bucket pivot')
+    if states and not ns.no_video:
+        render_gif(out, states)
+    print('\n' + text, flush=True)
+    print(f'\noutputs in {out}: {", ".join(sorted(p.name for p in out.iterdir()))}')
+    return 0 if metrics.success else 1
+
+
+def whole_truck(ns, out: Path) -> int:
+    """The whole truck: learn what is missing, one goal with dig, the summary and outputs."""
+    wall0 = time.monotonic()
+    with background_node('truck_demo', use_sim_time=True) as node:
+        runner = TruckRunner(node, RunConfig(record_states=False), Thresholds(),
+                             log=lambda s: print(s, flush=True),
+                             state_every=0 if ns.no_video else 10)
+        runner.ensure_library({'left': ns.demo_left, 'right': ns.demo_right},
+                              {'left': ns.return_left, 'right': ns.return_right})
+        runner.ensure_dig({'dig': ns.dig, 'approach': ns.approach})
+        metrics = runner.run_truck(ns.target)
+        executed, plans = runner.executed_path(), runner.planned_paths()
+        states = runner.kept_states()
+        with runner.obs.lock:
+            true = runner.obs.truck_true
+        truck = None
+        if true is not None:
+            p = true.pose
+            truck = [p.position.x, p.position.y, 2.0 * math.atan2(p.orientation.z,
+                                                                  p.orientation.w)]
+    wall = time.monotonic() - wall0
+    restarts = read_restarts(os.environ.get('PROCS_LOG_DIR'))
+    text = summary_lines(metrics, wall)
+    (out / 'summary.txt').write_text(text + '\n')
+    (out / 'summary.json').write_text(json.dumps(dict(summary_dict(metrics, wall),
+                                                      restarts=restarts), indent=1))
+    if (len(executed) or plans) and truck is not None:
+        plot_paths(out / 'paths.png', plans, executed, truck, None, None,
+                   title='the whole truck: planned and executed bucket pivot')
     if states and not ns.no_video:
         render_gif(out, states)
     print('\n' + text, flush=True)

@@ -18,6 +18,7 @@ Two timings of the same DMP path (its shape in x, y, z and q):
 Every plan also reports its bound: the least time the limits themselves (no margins) allow along
 that path, by the same TOPP-RA, and the plan's time over it.
 """
+import copy
 from dataclasses import dataclass, field, replace
 import math
 from pathlib import Path
@@ -30,6 +31,7 @@ import numpy as np
 
 from .avoid import AvoidConfig, into_reach, keep_clear, Verdict
 from .demo_bag import DemoBagError, read_demo
+from .dig import field_from_map, fit_depth, PileMapState, predict_fill, scaled_weights
 from .dmp import DMP, DMPConfig, finish, Plan
 from .library import load_library, save_primitive, validate_name
 from .timing import Constraints, joint_constraints, Limits, parameterize_each, smooth
@@ -83,6 +85,12 @@ class PlannerConfig:
     # Clearance: every plan is checked against the perceived truck and obstacles with the
     # machine's whole geometry, and bent or refused (avoid.py).
     avoid: AvoidConfig = field(default_factory=AvoidConfig)
+    # A dig fitted to a fill (PlanLoad's fill_kg; dig.py): the bucket's heaped capacity, the
+    # soil's bulk density for the prediction, the pile map's age limit, the rollout's step.
+    bucket_capacity_kg: float = 1840.0  # [kg] 1.15 m^3 at 1600 kg/m^3
+    soil_density: float = 1600.0     # [kg/m^3]
+    pile_max_age: float = 30.0       # [s] of sim time (the pair sees the pile while it digs)
+    dig_fit_dt: float = 0.04         # [s] between the predicted cut's samples
 
 
 @dataclass
@@ -110,6 +118,8 @@ class PlanResult:
     clearance: float = math.inf      # [m] least planned clearance to the truck and obstacles
     obstacle: str = ''               # the nearest of them
     bend: str = ''                   # how the path was bent to keep clear ('': not bent)
+    predicted_fill_kg: float = math.nan  # a dig fitted to a fill: what it is predicted to take
+    depth_scale: float = math.nan    # ... and its z forcing's factor
 
     @property
     def time_over_bound(self) -> float:
@@ -219,7 +229,8 @@ class Planner:
              load_goal: Optional[LoadGoalState] = None, now: float = 0.0,
              time_scale: float = 0.0, payload_kg: Optional[float] = None,
              timing: str = 'demonstration',
-             obstacles: Sequence[Cylinder] = ()) -> PlanResult:
+             obstacles: Sequence[Cylinder] = (), fill_kg: float = 0.0,
+             pile: Optional[PileMapState] = None) -> PlanResult:
         """Plan a load. start/goal None: from the joints (FK) / to the load goal.
 
         timing: 'optimal' (TOPP-RA along the DMP's path) or 'demonstration' (the DMP's own,
@@ -305,11 +316,64 @@ class Planner:
                               f'{reach.reason}', primitive, g)
         payload = cfg.payload_kg if payload_kg is None else payload_kg
         around = self._obstacles(load_goal, obstacles)
+        fit = None
+        if fill_kg:
+            dmp, fit, why = self._fit_dig(dmp, primitive, x0, g, fill_kg, pile, now)
+            if why:
+                return PlanResult(False, why, primitive, g)
+        result = self._timed(dmp, primitive, x0, g, seed, time_scale, payload, around, timing)
+        if fit is not None:
+            result.predicted_fill_kg, result.depth_scale = fit.predicted_kg, fit.scale
+            result.message += (f'; the cut fitted to {fill_kg:.0f} kg: depth x{fit.scale:.2f}, '
+                               f'{fit.predicted_kg:.0f} kg predicted on the perceived pile')
+        return result
+
+    def _timed(self, dmp, primitive, x0, g, seed, time_scale, payload, around, timing):
         if timing == 'optimal':
             return self._plan_optimal(dmp, primitive, x0, g, seed, time_scale or 1.0, payload,
                                       around)
         return self._plan_within_limits(dmp, primitive, x0, g, seed,
                                         time_scale or 1.0, payload, around)
+
+    # --- the dig's depth --------------------------------------------------------------------
+    def _fit_dig(self, dmp: DMP, primitive: str, x0: np.ndarray, g: np.ndarray,
+                 fill_kg: float, pile: Optional[PileMapState], now: float):
+        """(the DMP with its z forcing scaled to cut fill_kg, the DigFit, '') or (None, None,
+        why it cannot be fitted); see dig.py."""
+        cfg = self.config
+        if not primitive.startswith('dig'):
+            return None, None, (f'fill_kg is for a dig primitive (named dig...), not '
+                                f'{primitive!r}; give 0 for a load or a return.')
+        if not (math.isfinite(fill_kg) and 0.0 < fill_kg <= cfg.bucket_capacity_kg):
+            return None, None, (f'fill_kg must be in (0, {cfg.bucket_capacity_kg:g}] kg (the '
+                                f"bucket's heaped capacity), got {fill_kg:g}.")
+        if pile is None:
+            return None, None, ('no pile map has been perceived yet (perception/pile_map): is '
+                                'the terrain node running? Or give fill_kg 0 for the '
+                                "demonstration's depth.")
+        if now - pile.stamp > cfg.pile_max_age or now - pile.stamp < -0.1:
+            return None, None, (f'the perceived pile map is {now - pile.stamp:.1f} s old (at '
+                                f'most pile_max_age {cfg.pile_max_age:g} s): is the terrain '
+                                'node still seeing the pile?')
+        field0 = field_from_map(pile, cfg.soil_density)
+        tau = dmp.tau * cfg.tau_scale
+        dt = max(cfg.dig_fit_dt, tau / 2000.0)
+
+        def scaled(k: float) -> DMP:
+            out = copy.copy(dmp)
+            out.weights = scaled_weights(dmp.weights, 2, k)
+            return out
+
+        def predict(k: float) -> float:
+            plan = scaled(k).plan(x0, g, tau=tau, dt=dt, pos_tol=self._tolerances(),
+                                  vel_tol=cfg.vel_tol, max_duration=cfg.max_duration_factor * tau)
+            field = copy.deepcopy(field0)
+            return predict_fill(plan.pos, field, cfg.bucket_capacity_kg)
+        try:
+            fit = fit_depth(predict, fill_kg)
+        except ValueError as exc:
+            return None, None, f'fitting the dig failed: {exc}'
+        return scaled(fit.scale), fit, ''
 
     # --- clearance --------------------------------------------------------------------------
     def _obstacles(self, load_goal: Optional[LoadGoalState], obstacles: Sequence[Cylinder]):

@@ -23,7 +23,7 @@ from excavator_common.qos import LATCHED, NEWEST, RELIABLE
 from excavator_common.spin import spin
 from excavator_common.timeutil import now_s, stamp_s
 from excavator_description.collision import Cylinder
-from excavator_interfaces.msg import ControlStatus, LoadGoal, Obstacles, TaskTrajectory
+from excavator_interfaces.msg import ControlStatus, HeightMap, LoadGoal, Obstacles, TaskTrajectory
 from excavator_interfaces.srv import LearnFromBag, ListPrimitives, PlanLoad
 import numpy as np
 import rclpy
@@ -33,6 +33,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from .demo_bag import JOINT_NAMES
+from .dig import map_from_msg
 from .planner import LoadGoalState, Planner, PlannerConfig, position_rms, TIMINGS
 
 # [m] a truck nearer the swing axis than this would stand on the machine: a hand-made goal.
@@ -116,6 +117,8 @@ class PlannerNode(Node):
         self.create_subscription(JointState, 'joint_states', self._on_joints, RELIABLE)
         self.create_subscription(LoadGoal, 'truck/load_goal', self._on_goal, LATCHED)
         self.create_subscription(Obstacles, 'perception/obstacles', self._on_obstacles, NEWEST)
+        self._pile = None   # dig.PileMapState: perception's pile map, for fitting digs
+        self.create_subscription(HeightMap, 'perception/pile_map', self._on_pile, LATCHED)
         # control/status arrives while plan_load's callback waits for it: it needs an executor
         # of its own (the node's executor is single-threaded, for speed).
         self._status_node = rclpy.create_node('dmp_planner_status', context=self.context,
@@ -198,6 +201,14 @@ class PlannerNode(Node):
         with self._lock:
             self._obstacles = found
 
+    def _on_pile(self, msg: HeightMap) -> None:
+        pile = map_from_msg(msg)
+        if pile is None:
+            self.ignored.add('perception/pile_map whose heights do not fill width x height')
+            return
+        with self._lock:
+            self._pile = pile
+
     def _on_status(self, msg: ControlStatus) -> None:
         with self._status_cv:
             self._status = msg
@@ -217,6 +228,7 @@ class PlannerNode(Node):
     def _plan(self, request, response) -> None:
         with self._lock:
             joints, goal, obstacles = self._joints, self._goal, list(self._obstacles)
+            pile = self._pile
         now = now_s(self.get_clock())
         began = time.monotonic()
         if request.timing >= len(TIMINGS):
@@ -232,7 +244,7 @@ class PlannerNode(Node):
             goal=list(request.goal) if request.use_goal else None,
             joints=joints, load_goal=goal, now=now, time_scale=float(request.time_scale),
             payload_kg=0.0 if request.bucket_empty else None, timing=TIMINGS[request.timing],
-            obstacles=obstacles)
+            obstacles=obstacles, fill_kg=float(request.fill_kg), pile=pile)
         response.success, response.message = result.success, result.message
         response.primitive = result.primitive
         response.goal = np.asarray(result.goal, dtype=float)
@@ -247,6 +259,10 @@ class PlannerNode(Node):
         response.duration = float(result.duration)
         response.duration_bound = float(result.duration_bound)
         response.time_over_bound = float(result.time_over_bound)
+        response.predicted_fill_kg = float(result.predicted_fill_kg) \
+            if math.isfinite(result.predicted_fill_kg) else 0.0
+        response.depth_scale = float(result.depth_scale) \
+            if math.isfinite(result.depth_scale) else 1.0
         self.plan_latency.add(time.monotonic() - began)
         if request.execute:
             accepted, why = self._execute(traj)

@@ -16,16 +16,17 @@ refusal carries none: passes and target_mass_kg both 0, too many passes, an unkn
 or another goal running. Canceling stops the arm through control/stop (brought to rest, then the
 brakes hold until the next plan); the goal ends canceled once control has answered.
 """
+import math
 from typing import Any, List, Optional
 
 from action_msgs.msg import GoalStatus
 from excavator_common.diagnostics import Diagnostics
-from excavator_common.params import declare, Param
+from excavator_common.params import declare, length_check, Param
 from excavator_common.qos import LATCHED, latched
 from excavator_common.spin import spin
 from excavator_common.timeutil import now_s, stamp_s
 from excavator_interfaces.action import LoadTruck
-from excavator_interfaces.msg import ControlStatus, LoadGoal
+from excavator_interfaces.msg import ControlStatus, HeightMap, LoadGoal
 from excavator_interfaces.srv import ListPrimitives, PlanLoad
 import numpy as np
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -36,6 +37,7 @@ from rclpy.task import Future
 from std_srvs.srv import Trigger
 
 from . import sequence as seq
+from .whole_truck import MapState
 
 # ControlStatus's constants by the supervisor's names of the states (the message's `code` is
 # what is compared; its `state` string is for people).
@@ -87,11 +89,21 @@ class LoadTruckNode(Node):
                   60.0),
             Param('feedback_rate', 5.0, 'feedback between the changes of phase, in sim time',
                   'Hz', 0.1, 100.0, read_only=True),
+            Param('dig_primitive', d.dig_primitive, 'the whole truck: the dig, from the entry '
+                  'to where the load starts'),
+            Param('approach_primitive', d.approach_primitive, "the whole truck's first pass: "
+                  'to the first entry'),
+            Param('map_max_age', d.map_max_age, 'the whole truck: older pile or bed maps are '
+                  'not used (sim time)', 's', 0.1, 600.0),
+            Param('dig_zone', list(d.dig_zone), 'the whole truck: x, y, radius [m] in base_link '
+                  'of the soil to dig (the next cut is chosen there); radius 0: anywhere',
+                  check=length_check(3)),
         ])
         self.config = seq.TaskConfig(**{k: p[k] for k in (
             'full_bucket_kg', 'max_passes', 'goal_timeout', 'goal_fresh', 'goal_settle',
             'service_timeout', 'motion_timeout', 'dump_dwell', 'timing', 'return_time_scale',
-            'return_pitch', 'control_silence')})
+            'return_pitch', 'control_silence', 'dig_primitive', 'approach_primitive',
+            'map_max_age')}, dig_zone=tuple(p['dig_zone']))
         self.add_post_set_parameters_callback(self._on_params_applied)
         self.run: Optional[seq.LoadSequence] = None   # the goal being executed
         self._handle = None
@@ -105,6 +117,11 @@ class LoadTruckNode(Node):
         self.param_client = self.create_client(SetParameters, 'joint_controller/set_parameters')
         self.stop_client = self.create_client(Trigger, 'control/stop')
         self.create_subscription(LoadGoal, 'truck/load_goal', self._on_load_goal, LATCHED)
+        self._maps = {}   # the newest pile and bed maps (whole_truck.MapState)
+        self.create_subscription(HeightMap, 'perception/pile_map',
+                                 lambda m: self._on_map('pile', m), LATCHED)
+        self.create_subscription(HeightMap, 'perception/bed_map',
+                                 lambda m: self._on_map('bed', m), LATCHED)
         self.create_subscription(ControlStatus, 'control/status', self._on_status, latched(10))
         self.diag = Diagnostics(self)
         self.status_rate = self.diag.rate('control/status rate', expected_hz=10.0)
@@ -133,7 +150,8 @@ class LoadTruckNode(Node):
     # --- the action ---------------------------------------------------------------------------
     async def _execute(self, handle) -> LoadTruck.Result:
         goal = handle.request
-        passes, why = seq.passes_for(int(goal.passes), float(goal.target_mass_kg), self.config)
+        passes, why = seq.passes_for(int(goal.passes), float(goal.target_mass_kg), self.config,
+                                     dig=bool(goal.dig))
         code = seq.ERROR_INVALID_GOAL
         if why is None and self.run is not None:
             why, code = ('another load_truck goal is running (pass '
@@ -143,7 +161,10 @@ class LoadTruckNode(Node):
             why = await self._primitive_problem(goal.primitive)
         if why is not None or self.run is not None:
             return self._refuse(handle, passes, code, why or 'another goal started meanwhile')
-        self.run = seq.LoadSequence(passes, goal.primitive, self.config)
+        self.run = seq.LoadSequence(passes, goal.primitive, self.config,
+                                    target_kg=float(goal.target_mass_kg) if goal.dig else None)
+        for kind, state in self._maps.items():
+            self._feed(self.run.pile_map(state) if kind == 'pile' else self.run.bed_map(state))
         self._handle = handle
         self._done = Future()
         self.get_logger().info(f'goal accepted: {seq.plural(passes)}, primitive '
@@ -152,7 +173,8 @@ class LoadTruckNode(Node):
         if self._goal_msg is not None:
             g = self._goal_msg
             self._feed(self.run.load_goal(stamp_s(g.header.stamp), g.side, g.goal, self.now(),
-                                          (g.truck_pose.position.x, g.truck_pose.position.y)))
+                                          (g.truck_pose.position.x, g.truck_pose.position.y),
+                                          _yaw(g.truck_pose.orientation)))
         if self._status is not None:
             self._on_status(self._status, rate=False)
         await self._done
@@ -206,7 +228,22 @@ class LoadTruckNode(Node):
         if self.run is not None:
             self._feed(self.run.load_goal(stamp_s(msg.header.stamp), msg.side, msg.goal,
                                           self.now(), (msg.truck_pose.position.x,
-                                                       msg.truck_pose.position.y)))
+                                                       msg.truck_pose.position.y),
+                                          _yaw(msg.truck_pose.orientation)))
+
+    def _on_map(self, kind: str, msg: HeightMap) -> None:
+        n = int(msg.width) * int(msg.height)
+        if n == 0 or len(msg.heights) != n:
+            self.get_logger().warning(f'perception/{kind}_map whose heights do not fill width x '
+                                      'height; ignored', throttle_duration_sec=10.0)
+            return
+        state = MapState(stamp_s(msg.header.stamp), msg.header.frame_id, msg.origin_x,
+                         msg.origin_y, msg.resolution,
+                         np.asarray(msg.heights, dtype=float).reshape(msg.height, msg.width),
+                         msg.mass_kg, msg.centre_offset_m, msg.seen_share)
+        self._maps[kind] = state
+        if self.run is not None:
+            self._feed(self.run.pile_map(state) if kind == 'pile' else self.run.bed_map(state))
 
     def _on_status(self, msg: ControlStatus, rate: bool = True) -> None:
         self._status = msg
@@ -274,7 +311,7 @@ class LoadTruckNode(Node):
                                        if plan.timing == 'optimal'
                                        else PlanLoad.Request.TIMING_DEMONSTRATION),
                                time_scale=float(plan.time_scale),
-                               bucket_empty=plan.bucket_empty)
+                               bucket_empty=plan.bucket_empty, fill_kg=float(plan.fill_kg))
 
         def answer(res, why: str) -> None:
             if res is None:
@@ -287,7 +324,7 @@ class LoadTruckNode(Node):
             duration = float(traj.time_from_start[-1]) if n else 0.0
             self._feed(run.planned(res.success, res.message, res.primitive, res.goal,
                                    stamp_s(traj.header.stamp), start, duration, self.now(),
-                                   float(res.duration_bound)))
+                                   float(res.duration_bound), float(res.predicted_fill_kg)))
         self._call(self.plan_client, req, 'dmp_planner/plan_load', run, answer)
 
     def _stop(self, run) -> None:
@@ -317,7 +354,15 @@ class LoadTruckNode(Node):
             bed_mass_kg=float(r.bed_mass_kg), cycle_times=[float(v) for v in r.cycle_times],
             cycle_bounds=[float(v) for v in r.cycle_bounds],
             load_times=[float(v) for v in r.load_times], tracking_rms=num(r.tracking_rms),
-            tracking_max=num(r.tracking_max), final_error=num(r.final_error))
+            tracking_max=num(r.tracking_max), final_error=num(r.final_error),
+            dig_times=[float(v) for v in r.dig_times],
+            dig_fills_kg=[float(v) for v in r.dig_fills],
+            dig_predicted_kg=[num(v) for v in r.dig_predicted],
+            bed_masses_kg=[float(v) for v in r.bed_masses])
+
+
+def _yaw(o) -> float:
+    return math.atan2(2.0 * (o.w * o.z + o.x * o.y), 1.0 - 2.0 * (o.y * o.y + o.z * o.z))
 
 
 def main(args=None) -> None:

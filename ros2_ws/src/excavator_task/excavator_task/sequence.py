@@ -56,13 +56,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 import math
-from typing import Any, List, Optional, Sequence
+from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .whole_truck import (choose_dump_spot, choose_entry, dump_goal, fill_for_pass, MapState,
+                          truck_full)
+
 # The phases, in the order of LoadTruck.Feedback's PHASE_ constants.
-PHASES = ('perceive', 'load', 'dump', 'return', 'pass_done', 'stopping')
-PERCEIVE, LOAD, DUMP, RETURN, PASS_DONE, STOPPING = range(len(PHASES))
+PHASES = ('perceive', 'load', 'dump', 'return', 'pass_done', 'stopping', 'dig', 'approach')
+PERCEIVE, LOAD, DUMP, RETURN, PASS_DONE, STOPPING, DIG, APPROACH = range(len(PHASES))
+LABELS = {LOAD: 'load', RETURN: 'return', DIG: 'dig', APPROACH: 'approach'}
 # LoadTruck.Result's ERROR_ constants.
 ERROR_NONE, ERROR_INVALID_GOAL, ERROR_BUSY, ERROR_PERCEPTION, ERROR_PLANNING, ERROR_CONTROL, \
     ERROR_CANCELED = range(7)
@@ -112,6 +116,16 @@ class TaskConfig:
     # comes to rest within about 0.85 s of a stop from full swing speed)
     control_silence: float = 1.0     # [s] no control/status (a 10 Hz heartbeat) this long
     # during a motion: control is down, the goal fails (ERROR_CONTROL)
+    # The whole truck (a goal with dig): each pass digs its bucket from the pile.
+    dig_primitive: str = 'dig'       # the dig, from the entry to where the load starts
+    approach_primitive: str = 'approach'  # the first pass's move to the first entry
+    dig_end: Tuple[float, float, float, float] = (7.0, 0.0, 2.95, 3.1)  # [m, rad] the dig's
+    # goal: where the demonstrated dig ended and the load's demonstration starts
+    map_max_age: float = 30.0        # [s] a pile or bed map older than this is not used
+    dig_zone: Tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y, radius [m]: the soil to dig
+    # (choose_entry looks only there); radius 0: anywhere
+    avoid_cuts: int = 2              # the last this many cuts' corridors are not dug again
+    fill_tolerance: float = 0.03     # [-] the truck is full at (1 - this) x the target
 
 
 @dataclass
@@ -132,6 +146,7 @@ class Plan:
     time_scale: float = 0.0
     bucket_empty: bool = False
     timing: str = 'optimal'         # 'optimal' or 'demonstration'
+    fill_kg: float = 0.0            # a dig: the mass [kg] its cut is fitted to take
 
 
 @dataclass
@@ -172,16 +187,34 @@ class Result:
     tracking_rms: float = math.nan  # [m]
     tracking_max: float = math.nan  # [m]
     final_error: float = math.nan   # [m]
+    # The whole truck, per pass: the dig's motion time [s], the fill it was fitted to and the
+    # planner's prediction [kg], the perceived bed mass after the pass [kg].
+    dig_times: List[float] = field(default_factory=list)
+    dig_fills: List[float] = field(default_factory=list)
+    dig_predicted: List[float] = field(default_factory=list)
+    bed_masses: List[float] = field(default_factory=list)
 
 
 def plural(n: int, word: str = 'pass') -> str:
     return f'{n} {word}' + ('' if n == 1 else 'es' if word.endswith('s') else 's')
 
 
-def passes_for(passes: int, target_mass_kg: float, config: TaskConfig):
-    """(passes, None) for a goal, or (0, why it is refused). passes > 0 wins over the mass."""
+def passes_for(passes: int, target_mass_kg: float, config: TaskConfig, dig: bool = False):
+    """(passes, None) for a goal, or (0, why it is refused). passes > 0 wins over the mass.
+    With dig (the whole truck), target_mass_kg is needed and the passes are at most
+    ceil(target / full bucket) + 1 (the last may take less than a full bucket)."""
     if passes < 0:
         return 0, f'passes must be >= 0, got {passes}'
+    if dig:
+        if not math.isfinite(target_mass_kg) or target_mass_kg <= 0.0:
+            return 0, ('the whole truck (dig) needs target_mass_kg > 0 [kg] (the rated '
+                       f'payload of the truck); got {target_mass_kg:g}')
+        most = math.ceil(target_mass_kg / config.full_bucket_kg - 1e-9) + 1
+        passes = min(passes, most) if passes > 0 else most
+        if passes > config.max_passes:
+            return 0, (f'{target_mass_kg:g} kg needs up to {most} passes; at most max_passes '
+                       f'{config.max_passes} are allowed')
+        return passes, None
     if passes == 0:
         if not math.isfinite(target_mass_kg) or target_mass_kg <= 0.0:
             return 0, ('give passes > 0, or target_mass_kg > 0 [kg] with passes 0 (passes wins '
@@ -219,9 +252,21 @@ def primitive_problem(primitive: str, names: Sequence[str]) -> Optional[str]:
 class LoadSequence:
     """One LoadTruck goal: passes of perceive, load, dump, return."""
 
-    def __init__(self, passes: int, primitive: str = '', config: Optional[TaskConfig] = None):
+    def __init__(self, passes: int, primitive: str = '', config: Optional[TaskConfig] = None,
+                 target_kg: Optional[float] = None):
         self.config = config or TaskConfig()
         self.primitive = primitive
+        # The whole truck: dig each bucket, until target_kg [kg] is in the bed (perceived).
+        self.target_kg = target_kg
+        self._pile: Optional[MapState] = None   # perception's newest pile map
+        self._bed: Optional[MapState] = None    # and bed map
+        self._at_entry = False        # the arm stands at the next cut's entry
+        self._entry = None            # the entry chosen (whole_truck.DigChoice)
+        self._fill = 0.0              # [kg] the pass's cut is fitted to this
+        self._t_dig = 0.0             # [s] when the dig was asked for
+        self._truck_yaw = 0.0         # [rad] the perceived truck's
+        self._cut_angles: List[float] = []  # [rad] of the cuts made, in order
+        self._predicted = math.nan    # [kg] the dig plan's predicted fill
         self.feedback = Feedback(passes_goal=passes)
         self.result = Result(passes_goal=passes, primitive=primitive)
         self.finished = False
@@ -260,6 +305,9 @@ class LoadSequence:
         self._out: List[Any] = []
 
     # --- helpers ------------------------------------------------------------------------------
+    def _label(self) -> str:
+        return LABELS.get(self.feedback.phase, 'return')
+
     def _enter(self, phase: int, text: str) -> None:
         self.feedback.phase = phase
         self._say(text)
@@ -321,9 +369,9 @@ class LoadSequence:
             self._dumped(now)
         elif self._step == 'protected' and now >= self._retry_at:
             self._retry_at = math.inf
-            self._ask_plan(' again')
+            self._ask_plan(' again', now)
         elif self._step == 'motion' and now - self._heard > self.config.control_silence:
-            label = 'load' if self.feedback.phase == LOAD else 'return'
+            label = self._label()
             self._fail(ERROR_CONTROL, f'control failed: no control/status for '
                        f'{now - self._heard:.1f} s of sim time during the {label} (limit '
                        f'{self.config.control_silence:g} s): the control process is down or '
@@ -354,28 +402,31 @@ class LoadSequence:
         elif self._step == 'plan' and not math.isfinite(self._protected_until):
             # plan_load never answered (a planner that died after it was discovered). A late
             # answer may still start its plan: stop the arm as for a motion, then fail.
-            label = 'load' if self.feedback.phase == LOAD else 'return'
+            label = self._label()
             self._why = (f'planner failed: plan_load ({label}) did not answer within '
                          f'{cfg.motion_timeout:g} s of sim time: is the planner running? the '
                          'arm was stopped')
             self._stop(now, after=ERROR_PLANNING)
         elif self._step == 'protected' or math.isfinite(self._protected_until):
             # Stopped already (the protective stop), or never started: nothing to stop.
-            label = 'load' if self.feedback.phase == LOAD else 'return'
+            label = self._label()
             last = self._refusal or (self._status['message'] if self._status else '')
             self._fail(ERROR_CONTROL if 'protective' in self._waiting else ERROR_PLANNING,
                        f'the {label}: {self._waiting}: {last}')
         else:  # a motion: stop the arm, then fail
-            label = 'load' if self.feedback.phase == LOAD else 'return'
+            label = self._label()
             self._why = (f'the {label} motion was not done within {cfg.motion_timeout:g} s of '
                          'sim time; the arm was stopped')
             self._stop(now, after=ERROR_CONTROL)
 
     def load_goal(self, stamp: float, side: str, goal: Sequence[float], now: float,
-                  truck_xy: Optional[Sequence[float]] = None) -> List[Any]:
+                  truck_xy: Optional[Sequence[float]] = None,
+                  truck_yaw: float = 0.0) -> List[Any]:
         """truck/load_goal: perception's dump goal, stamped stamp [s], the truck's side, and the
-        perceived truck's x, y [m] (None: not given; then the goal's move is watched)."""
+        perceived truck's x, y [m] (None: not given; then the goal's move is watched) and yaw
+        [rad] (the dump spots are offsets in its frame)."""
         self._begin()
+        self._truck_yaw = float(truck_yaw) if math.isfinite(truck_yaw) else 0.0
         self._previous_goal = self._goal
         where = [float(v) for v in (truck_xy if truck_xy is not None else goal[:2])]
         self._goal = (stamp, side, [float(v) for v in goal], where)
@@ -414,11 +465,65 @@ class LoadSequence:
         self._control_wait = ''
         self._used = (side, goal, where)
         self.result.goal = list(goal)
+        if self.target_kg is not None:
+            self._begin_dig(now)
+            return
         self._step = 'payload'
         self._deadline = now + cfg.service_timeout
         self._enter(LOAD, f'truck on the {side}; dump goal {np.round(goal, 3).tolist()}; '
                     f'payload_kg {cfg.full_bucket_kg:g} kg (a full bucket)')
         self._out.append(SetPayload(cfg.full_bucket_kg))
+
+    # --- the whole truck ----------------------------------------------------------------------
+    def pile_map(self, state: MapState) -> List[Any]:
+        """perception/pile_map: the work area's surface (base_link)."""
+        self._begin()
+        self._pile = state
+        return self._out
+
+    def bed_map(self, state: MapState) -> List[Any]:
+        """perception/bed_map: the load in the bed (the truck frame), its mass [kg]."""
+        self._begin()
+        self._bed = state
+        if self.target_kg is not None:
+            self.feedback.bed_mass_kg = float(state.mass_kg)
+        return self._out
+
+    def _fresh(self, m: Optional[MapState], now: float) -> bool:
+        return m is not None and -0.5 <= now - m.stamp <= self.config.map_max_age
+
+    def _next_entry(self, now: float):
+        """The next cut's entry from the pile map (whole_truck.choose_entry), or None."""
+        if not self._fresh(self._pile, now):
+            return None
+        avoid = self._cut_angles[-self.config.avoid_cuts:] if self.config.avoid_cuts else []
+        return choose_entry(self._pile, zone=self.config.dig_zone, avoid=avoid)
+
+    def _begin_dig(self, now: float) -> None:
+        """The pass's dig: from the entry where the arm stands, or first the approach to it."""
+        cfg = self.config
+        if not self._fresh(self._pile, now):
+            age = 'none' if self._pile is None else f'{now - self._pile.stamp:.1f} s old'
+            self._fail(ERROR_PERCEPTION, f'no fresh pile map on perception/pile_map ({age}; '
+                       f'at most map_max_age {cfg.map_max_age:g} s): is the terrain node '
+                       'running and the boom pair on?')
+            return
+        self._step = 'payload'
+        self._deadline = now + cfg.service_timeout
+        if not self._at_entry:
+            self._entry = self._next_entry(now)
+            if self._entry is None:
+                self._fail(ERROR_PERCEPTION, 'the pile map shows no face within reach to dig '
+                           '(no cell at least 0.6 m high on a ray 5 to 9 m from the swing '
+                           'axis): is the pile empty or out of reach?')
+                return
+            e = self._entry
+            self._enter(APPROACH, f'approach to the cut at {np.round(e.face_xy, 2).tolist()} m '
+                        f'(the face {e.face_height:.2f} m high there, {e.corridor_kg:.0f} kg '
+                        'in its corridor); payload_kg 0')
+        else:
+            self._enter(DIG, 'dig; payload_kg 0 (the bucket empty)')
+        self._out.append(SetPayload(0.0))
 
     def payload_set(self, ok: bool, why: str, now: float) -> List[Any]:
         """control's answer to SetPayload (why: its reason when it refused)."""
@@ -429,27 +534,56 @@ class LoadSequence:
             return self._fail(ERROR_PLANNING, f'control refused payload_kg: {why}')
         self._t_motion = now
         self._deadline = now + self.config.motion_timeout
-        if self.feedback.phase == LOAD and not self._following:
+        if (self.feedback.phase == LOAD and not self._following and self.target_kg is None) \
+                or self.feedback.phase == DIG:
             self._t_pass = now
-        self._ask_plan(' again, to where the truck is now' if self._following else '')
+        if self.feedback.phase == DIG:
+            self._t_dig = now
+        self._ask_plan(' again, to where the truck is now' if self._following else '', now)
         return self._out
 
-    def _ask_plan(self, again: str) -> None:
+    def _ask_plan(self, again: str, now: float) -> None:
         """Ask plan_load for the phase's motion from where the arm stands (again: why, when it
         is asked again after a protective stop)."""
         self._step = 'plan'
         self._plan_pending = True
-        if self.feedback.phase == LOAD:
+        cfg = self.config
+        phase = self.feedback.phase
+        if phase == APPROACH:
+            goal = [float(v) for v in self._entry.entry]
+            self._say(f'planning the approach ({cfg.approach_primitive}) to '
+                      f'{np.round(goal, 3).tolist()}{again}')
+            self._out.append(Plan('approach', primitive=cfg.approach_primitive, use_goal=True,
+                                  goal=goal, bucket_empty=True, timing=cfg.timing))
+        elif phase == DIG:
+            bed = self.feedback.bed_mass_kg
+            self._fill = fill_for_pass(bed, self.target_kg, cfg.full_bucket_kg)
+            self._say(f'planning the dig ({cfg.dig_primitive}) to take {self._fill:.0f} kg '
+                      f'(about {bed:.0f} of {self.target_kg:.0f} kg in the bed){again}')
+            self._out.append(Plan('dig', primitive=cfg.dig_primitive, use_goal=True,
+                                  goal=[float(v) for v in cfg.dig_end], bucket_empty=True,
+                                  timing=cfg.timing, fill_kg=self._fill))
+        elif phase == LOAD:
             # The goal and side this pass saw go to the planner explicitly, so that the plan
             # does not depend on whether the planner's own subscription has the goal yet.
             side, goal, _ = self._used
             primitive = self.primitive or f'load_{side}'
-            self._say(f'planning the load ({primitive}){again}')
+            where = ''
+            if self.target_kg is not None:
+                bed = self._bed if self._fresh(self._bed, now) else None
+                dx, dy, why = choose_dump_spot(bed)
+                goal = dump_goal(goal, self._truck_yaw, dx, dy).tolist()
+                where = f'; dump at {why}'
+            self._say(f'planning the load ({primitive}){where}{again}')
             self._out.append(Plan('load', primitive=primitive, use_goal=True, goal=list(goal),
-                                  timing=self.config.timing))
+                                  timing=cfg.timing))
         else:
             side = return_side(self.result.primitive, self._used[0])
             goal = [float(v) for v in self._home[:3]] + [self.config.return_pitch]
+            if self.target_kg is not None:
+                # Back to the next cut's entry, chosen on the newest pile map.
+                self._entry = self._next_entry(now) or self._entry
+                goal = [float(v) for v in self._entry.entry]
             self._say(f'planning the return (return_{side}){again}')
             scale = self.config.return_time_scale if self.config.timing == 'demonstration' \
                 else 0.0
@@ -459,7 +593,7 @@ class LoadSequence:
 
     def planned(self, ok: bool, message: str, primitive: str, goal: Sequence[float],
                 stamp: Any, start: Sequence[float], duration: float, now: float,
-                bound: float = math.nan) -> List[Any]:
+                bound: float = math.nan, predicted_fill: float = math.nan) -> List[Any]:
         """plan_load's answer: the entry and goal used, the trajectory's stamp, its first point
         (x, y, z [m], q [rad]), duration [s] and duration_bound [s] (the limits' least time)."""
         self._begin()
@@ -475,7 +609,7 @@ class LoadSequence:
             return self._out
         if self._step != 'plan':
             return self._out
-        label = 'load' if self.feedback.phase == LOAD else 'return'
+        label = self._label()
         if not ok and any(w in message for w in WAIT_REFUSALS) \
                 and not math.isfinite(self._protected_until) and self.config.obstacle_wait > 0.0:
             # Refused for what stands in the way (a person may walk on), or by a planner that
@@ -504,6 +638,8 @@ class LoadSequence:
             self.result.primitive = primitive
             self.result.goal = [float(v) for v in goal]
             self._home = [float(v) for v in start]
+        if label == 'dig':
+            self._predicted = float(predicted_fill)
         self._plan_stamp = stamp
         self._plan_at = now
         self._duration = float(duration)
@@ -542,12 +678,12 @@ class LoadSequence:
             self._check_goal(now)
         elif not self.finished and self._step == 'protected' and state == STOPPED_STATE \
                 and not math.isfinite(self._retry_at):
-            self._ask_plan(' again, from where the protective stop left the arm')
+            self._ask_plan(' again, from where the protective stop left the arm', now)
         return self._out
 
     def _check_motion(self, now: float) -> None:
         st = self._status
-        label = 'load' if self.feedback.phase == LOAD else 'return'
+        label = self._label()
         at = st.get('at')
         if at is not None and not (self._plan_at - 1e-6 <= at <= now + 0.5):
             return    # from before the plan was answered (or another time base): not about it
@@ -578,6 +714,27 @@ class LoadSequence:
         self._motions.append((self._duration, st['rms'], st['max']))
         self.feedback.progress = 1.0
         r = self.result
+        if label == 'approach':
+            self._at_entry = True
+            self._t_motion = now
+            self._deadline = now + self.config.motion_timeout
+            self._enter(DIG, f'at the entry (control: {st["message"]}); dig')
+            self._t_pass = self._t_dig = now
+            self._ask_plan('', now)
+            return
+        if label == 'dig':
+            self._at_entry = False
+            if self._entry is not None:
+                self._cut_angles.append(self._entry.angle)
+            r.dig_times.append(now - self._t_dig)
+            r.dig_fills.append(self._fill)
+            r.dig_predicted.append(self._predicted)
+            self._step = 'payload'
+            self._deadline = now + self.config.service_timeout
+            self._enter(LOAD, f'dig done in {now - self._t_dig:.2f} s of sim time (control: '
+                        f'{st["message"]}); payload_kg {self.config.full_bucket_kg:g} kg')
+            self._out.append(SetPayload(self.config.full_bucket_kg))
+            return
         if label == 'load':
             r.load_times.append(now - self._t_pass)
             r.final_error = float(np.linalg.norm(st['error'][:3]))
@@ -591,6 +748,11 @@ class LoadSequence:
                               + self._bounds.get('return', math.nan))
         r.passes += 1
         fb = self.feedback
+        if self.target_kg is not None:
+            self._at_entry = True   # the return went to the next cut's entry
+            r.bed_masses.append(fb.bed_mass_kg)
+            self._pass_done_whole(now, st['message'])
+            return
         self._enter(PASS_DONE, f'pass {fb.pass_number} of {fb.passes_goal} done in '
                     f'{now - self._t_pass:.2f} s of sim time (return, control: {st["message"]}); '
                     f'about {fb.bed_mass_kg:g} kg in the bed (estimate)')
@@ -601,11 +763,31 @@ class LoadSequence:
         else:
             self._next_pass(now)
 
+    def _pass_done_whole(self, now: float, control: str) -> None:
+        """The whole truck after a pass: full (the perceived load), out of passes, or on."""
+        cfg, fb, r = self.config, self.feedback, self.result
+        bed = fb.bed_mass_kg
+        self._enter(PASS_DONE, f'pass {fb.pass_number} done in {now - self._t_pass:.2f} s of '
+                    f'sim time (return, control: {control}); {bed:.0f} of {self.target_kg:.0f} '
+                    'kg in the bed (perceived)')
+        cycles = ', '.join(f'{c:.1f}' for c in r.cycle_times)
+        if truck_full(bed, self.target_kg, cfg.full_bucket_kg, cfg.fill_tolerance):
+            self._finish(True, ERROR_NONE, f'the truck is full: {bed:.0f} kg in the bed '
+                         f'(perceived; target {self.target_kg:.0f} kg) after '
+                         f'{plural(r.passes)}; cycles {cycles} s of sim time')
+        elif r.passes >= fb.passes_goal:
+            self._finish(False, ERROR_PLANNING, f'{plural(r.passes)} done (the most for '
+                         f'{self.target_kg:.0f} kg), but only {bed:.0f} kg in the bed '
+                         '(perceived)')
+        else:
+            self._next_pass(now)
+
     def _dumped(self, now: float) -> None:
-        self.feedback.bed_mass_kg += self.config.full_bucket_kg
+        if self.target_kg is None:
+            self.feedback.bed_mass_kg += self.config.full_bucket_kg
         self._step = 'payload'
         self._deadline = now + self.config.service_timeout
-        self._enter(RETURN, f'dumped (about {self.feedback.bed_mass_kg:g} kg in the bed); '
+        self._enter(RETURN, f'dumped (about {self.feedback.bed_mass_kg:.0f} kg in the bed); '
                     'payload_kg 0')
         self._out.append(SetPayload(0.0))
 

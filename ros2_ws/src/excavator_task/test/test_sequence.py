@@ -23,6 +23,7 @@ from dataclasses import replace
 import math
 
 from excavator_task import sequence as seq
+import numpy as np
 import pytest
 
 GOAL = [1.0, 5.0, 3.5, 0.6]
@@ -688,3 +689,89 @@ def test_a_plan_load_that_never_answers_fails_naming_the_planner():
     r = w.run.result
     assert r.error_code == seq.ERROR_PLANNING and 'planner failed: plan_load (load) did not ' \
         'answer within 40 s' in r.message
+
+
+# --- the whole truck (a goal with dig) ---------------------------------------------------------
+def _pile_state(t: float):
+    """A perceived pile: a cone of 1.8 m at (9.5, -1.5) m with 30 deg slopes."""
+    from excavator_task.whole_truck import MapState
+    x0, y0, res = 3.1, -7.9, 0.2
+    gx, gy = np.meshgrid(x0 + res * np.arange(60), y0 + res * np.arange(70))
+    h = np.clip(1.8 - math.tan(math.radians(30.0)) * np.hypot(gx - 9.5, gy + 1.5), 0.0, 1.8)
+    return MapState(t, 'base_link', x0, y0, res, h)
+
+
+def _bed_state(t: float, kg: float):
+    from excavator_task.whole_truck import MapState
+    h = np.full((11, 26), kg / 1600.0 / (5.2 * 2.2))
+    return MapState(t, 'truck', -2.5, -1.05, 0.2, h, mass_kg=kg)
+
+
+def test_the_whole_truck_digs_each_bucket_and_stops_when_the_bed_is_full():
+    w = World(seq.LoadSequence(*seq.passes_for(0, 4000.0, CFG, dig=True), config=CFG,
+                               target_kg=4000.0), 10.0)
+    assert w.run.feedback.passes_goal == math.ceil(4000.0 / 1600.0) + 1
+    w.take(w.run.pile_map(_pile_state(w.t)))
+    w.take(w.run.start(w.t))
+    bed = 0.0
+    for n in range(1, 4):
+        w.advance(0.7)
+        w.take(w.run.pile_map(_pile_state(w.t)))
+        w.take(w.run.bed_map(_bed_state(w.t, bed)))
+        w.goal()
+        if n == 1:   # first the approach to the first cut's entry, the bucket empty
+            assert w.phases[-1] == 'approach' and w.last(seq.SetPayload) == seq.SetPayload(0.0)
+            w.payload()
+            plan = w.last(seq.Plan)
+            assert plan.label == 'approach' and plan.primitive == 'approach' and plan.bucket_empty
+            assert plan.goal[3] == pytest.approx(1.2)   # teeth down at the entry
+            w.planned(duration=2.0)
+            w.motion(2.0)
+        else:        # the return left the bucket at the next entry: the dig at once
+            assert w.phases[-1] == 'dig'
+            w.payload()
+        dig = w.last(seq.Plan)
+        assert dig.label == 'dig' and dig.primitive == 'dig' and dig.bucket_empty
+        assert dig.goal == list(CFG.dig_end)
+        # The fill: a full bucket, the last one what is left (at least 35 % of a bucket).
+        assert dig.fill_kg == pytest.approx(min(1600.0, max(4000.0 - bed, 560.0)))
+        w.take(w.run.planned(True, 'planned dig', 'dig', dig.goal, w.t, HOME, 6.0, w.t, 6.0,
+                             dig.fill_kg * 0.98))
+        w.stamp = w.t
+        w.motion(6.0)
+        # dig -> load: a full bucket's feed-forward, to a dump spot on the bed's map
+        assert w.phases[-1] == 'load' and w.last(seq.SetPayload) == seq.SetPayload(1600.0)
+        w.payload()
+        load = w.last(seq.Plan)
+        assert load.label == 'load' and load.fill_kg == 0.0
+        w.planned()
+        w.motion()
+        w.advance(CFG.dump_dwell)
+        bed += dig.fill_kg
+        w.take(w.run.bed_map(_bed_state(w.t, bed)))   # perception sees the bucket in the bed
+        w.payload()
+        ret = w.last(seq.Plan)
+        assert ret.label == 'return' and ret.goal[3] == pytest.approx(1.2)  # to the next entry
+        w.planned()
+        w.motion()
+        if w.run.finished:
+            break
+    r = w.run.result
+    assert w.run.finished and r.success, r.message
+    assert r.passes == 3 and 'the truck is full' in r.message
+    assert r.dig_fills == [1600.0, 1600.0, pytest.approx(800.0)]
+    assert r.dig_predicted == [pytest.approx(f * 0.98) for f in r.dig_fills]
+    assert r.bed_masses == [1600.0, 3200.0, 4000.0]
+    assert len(r.dig_times) == 3 and len(r.cycle_times) == 3
+    assert 'approach' in w.phases and 'dig' in w.phases
+
+
+def test_the_whole_truck_without_a_pile_map_fails_naming_the_terrain_node():
+    w = World(seq.LoadSequence(4, config=CFG, target_kg=4000.0), 10.0)
+    w.take(w.run.start(w.t))
+    w.advance(0.7)
+    w.goal()
+    assert w.run.finished and w.run.result.error_code == seq.ERROR_PERCEPTION
+    assert 'terrain node' in w.run.result.message
+    n, why = seq.passes_for(0, 0.0, CFG, dig=True)
+    assert n == 0 and 'rated' in why
