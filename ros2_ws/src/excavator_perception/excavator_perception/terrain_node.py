@@ -16,8 +16,9 @@ uses:
 
 The work is terrain.py's: SGBM on the pair (stereo.py, as the truck estimator's), the machine
 masked out (its arm in the images, the stick and the bucket for the boom's pair, which rides on
-the boom; then every body in 3D), the cloud put into the maps. A worker thread does it, each
-pair at up to `rate` Hz of sim time; the callbacks only hand over.
+the boom; then every body in 3D), the cloud put into the maps (the bed's without the column
+under the bucket, where its load falls while it dumps). A worker thread does it, each pair at
+up to `rate` Hz of sim time; the callbacks only hand over.
 When sim time jumps back (a reset), both maps are forgotten.
 """
 import math
@@ -250,7 +251,6 @@ class TerrainNode(Node):
                            scan.range_max, pos, rot, t)
         pts = beams.points
         pts = pts[~m.self_mask(pts, margin=self.p['mask_margin'])]
-        pts = pts[~under_bucket(m, pts)]
         self.pile.update(pts, truck, t, min_points=1)
 
     def _use(self, prefix, t, left, right, info_l, info_r, q, truck) -> None:
@@ -280,13 +280,13 @@ class TerrainNode(Node):
                                  m.optical_pose(f'{prefix}_right'), m, bodies=bodies,
                                  mask_margin=0.75 * margin)
         pts = pts[~m.self_mask(pts, margin=margin)]
-        pts = pts[~under_bucket(m, pts)]
         self.pile.update(pts, truck, t)
         pile = self.pile.map
         self.pile_pub.publish(_map_msg(pile, self.p['base_frame'], t, pile.volume(),
                                        pile.volume() * self.p['density']))
         if truck is not None:
-            self.bed.update(pts, truck, t)
+            # Not the column under the bucket: over the bed, its load falls there.
+            self.bed.update(pts[~under_bucket(m, pts)], truck, t)
             self.bed_pub.publish(_map_msg(self.bed.map, self.p['truck_frame'], t,
                                           self.bed.volume(), self.bed.mass(),
                                           self.bed.centre_offset()))
