@@ -13,7 +13,9 @@ compensation:
    the truck fills);
 4. the peer: the scene without soil, its bucket filled with 100 particles at reset, the same
    swing, dump and settling from the same carry pose (the payload of the single-pass job).
-Also the share of a step that the soil's own Python (SoilSim.step) takes in row 2.
+Also the share of a step that the soil's own Python (SoilSim.step) takes in row 2, and the
+cost of one laser scan (1081 beams) over the pile: MuJoCo's ray cast against the height fields
+against the soil marched by SoilSim.ray_hits (what the lasers do), and the scan without soil.
 """
 import argparse
 import math
@@ -131,7 +133,28 @@ def main() -> None:
           f'{100 * statistics.median(share):.1f} % (median); kg into the bed per pass: '
           f'{statistics.median(dumped):.0f} (empty bed), {statistics.median(dumped_full):.0f} '
           f'(18 t in it); peer particles in the bed: {statistics.median(peer_in):.0f} of 100')
+    lasers(soil)
     assert all(math.isfinite(v) for r in rows.values() for v in r)
+
+
+def lasers(scene: Scene, repeats: int = 20) -> None:
+    from excavator_sim.sensors import LaserConfig, PlanarLaser
+    scene.reset()
+    plain = Scene(SceneConfig(n_particles=100))
+    print('\n| one scan, 1081 beams | ray cast (height fields in mj_multiRay) | marched '
+          '(SoilSim.ray_hits) | no soil |\n|---|---:|---:|---:|')
+    for name in ('laser_low', 'laser_lower', 'laser_upper'):
+        times = []
+        for sc, march in ((scene, False), (scene, True), (plain, False)):
+            laser = PlanarLaser(sc.model, name, LaserConfig(noise_std=0.0))
+            if march:
+                laser.surfaces = sc.soil.ray_hits
+            laser.scan(sc.data)
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                laser.scan(sc.data)
+            times.append((time.perf_counter() - t0) / repeats * 1e3)
+        print(f'| {name} | {times[0]:.1f} ms | {times[1]:.1f} ms | {times[2]:.1f} ms |')
 
 
 if __name__ == '__main__':
