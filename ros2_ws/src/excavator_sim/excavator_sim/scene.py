@@ -980,6 +980,9 @@ class Scene:
             self.soil.apply_render_block(block)
             self.soil.show_parked()
         mujoco.mj_kinematics(self.model, d)
+        # The cameras (and lights) too: mj_kinematics leaves cam_xpos and cam_xmat where the
+        # last mj_forward put them, and a renderer would draw the scene from there.
+        mujoco.mj_camlight(self.model, d)
         return float(state[0])
 
     def bucket_pivot(self) -> np.ndarray:

@@ -3,6 +3,7 @@ import math
 
 from excavator_sim.scene import JOINT_NAMES, Scene, SceneConfig
 from excavator_sim.sensors import LaserConfig, PlanarLaser
+import mujoco
 import numpy as np
 import pytest
 
@@ -226,6 +227,23 @@ def test_state_vector_round_trip(scene):
     assert np.allclose(other.data.xpos, scene.data.xpos)
     with pytest.raises(ValueError, match='n_particles'):
         Scene(SceneConfig(n_particles=3, settle_time=0.0)).apply_state_vector(state)
+
+
+def test_a_state_vector_moves_the_cameras_with_the_arm(scene):
+    """The stereo process renders from the cameras' poses: they must follow the joints of the
+    state it applies (a camera left at the start pose renders a stale view of a moving arm)."""
+    scene.reset()
+    d = scene.data
+    d.qpos[scene._joint_qpos] = [1.4, -1.0, 1.9, 0.0]
+    mujoco.mj_forward(scene.model, d)
+    state = scene.state_vector()
+    other = Scene(SceneConfig(n_particles=scene.config.n_particles, settle_time=0.0))
+    other.apply_state_vector(state)
+    for name in ('stereo_left', 'boom_stereo_left'):
+        cid = scene.model.camera(name).id
+        assert np.allclose(other.data.cam_xpos[cid], d.cam_xpos[cid], atol=1e-9), name
+        assert np.allclose(other.data.cam_xmat[cid], d.cam_xmat[cid], atol=1e-9), name
+    scene.reset()
 
 
 def test_joint_names_match_the_model(scene):
