@@ -11,8 +11,15 @@ hides part of the bed while it dumps, and the surface does not change where nobo
 cell never seen is NaN.
 
 The bed's mass is its volume above the floor times the bulk density of the loose soil (the
-autonomy's parameter, not the simulator's truth); cells of the bed never seen count as empty
-once most of the bed has been seen.
+autonomy's parameter, not the simulator's truth). Cells of the bed never seen are filled in
+from their seen neighbours once `min_seen_share` of the bed has been seen; before that they
+count as empty, a lower bound (a few cells on a heap's top say nothing of the rest: filled in
+from them, they once made a 15 t load of a 6 t one).
+
+StampWatch tells a reset (sim time going back) from sources that lag one another: each
+source's stamps are compared with its own newest only (a 1 Hz camera's newest image is up to
+1 s older than a 10 Hz one's, more on a busy machine; compared with the newest of all, it
+once looked like a reset and made the maps forget the bed in the middle of a job).
 """
 from dataclasses import dataclass
 import math
@@ -144,6 +151,27 @@ class TerrainMap:
         return inpaint(self.heights, max_iterations)
 
 
+class StampWatch:
+    """Tells when sim time went back (a reset, a bag played again) on any of several sources,
+    each compared with its own newest stamp [s]."""
+
+    def __init__(self, jump: float = 1.0):
+        if not jump > 0.0:
+            raise ValueError(f'jump must be > 0 [s], got {jump}')
+        self.jump = float(jump)
+        self.newest: dict = {}
+
+    def went_back(self, source: str, t: float) -> bool:
+        """Take a stamp of a source; True if it is more than `jump` before that source's newest
+        (then every source starts again from this stamp)."""
+        prev = self.newest.get(source)
+        if prev is not None and t < prev - self.jump:
+            self.newest = {source: t}
+            return True
+        self.newest[source] = t if prev is None else max(prev, t)
+        return False
+
+
 def to_frame(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
     """Points (N, 3) of base_link in a frame at (x, y) [m] turned by yaw [rad] (z unchanged)."""
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
@@ -166,6 +194,8 @@ class BedConfig:
     density: float = 1600.0      # [kg/m^3] the loose soil's bulk density
     max_height: float = 1.4      # [m] above the floor: points higher are not the load (the
     #                              walls' top is 1.05 m up; a heap stands less above it)
+    min_seen_share: float = 0.3  # of the bed's cells seen before the unseen ones are filled
+    #                              in from their neighbours (before: they count as empty)
 
 
 class BedMap:
@@ -192,7 +222,10 @@ class BedMap:
 
     def heights(self) -> np.ndarray:
         """The load's height above the floor [m] in every cell: what was seen, and the cells
-        never seen (behind the bucket, at the walls) filled in from their seen neighbours."""
+        never seen (behind the bucket, at the walls) filled in from their seen neighbours, or
+        0 while less than min_seen_share of the bed has been seen."""
+        if self.map.seen_share() < self.cfg.min_seen_share:
+            return np.maximum(self.map.filled(0.0), 0.0)
         return np.maximum(self.map.inpainted(), 0.0)
 
     def volume(self) -> float:

@@ -39,7 +39,7 @@ from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan
 from .laser import scan_beams
 from .machine import JointHistory, joints_from_state, MachineModel
 from .stereo import camera_from_info, image_to_gray, MatcherConfig, stereo_cloud, StereoMatcher
-from .terrain import BedConfig, BedMap, PileMap, TerrainMap, WorkAreaConfig
+from .terrain import BedConfig, BedMap, PileMap, StampWatch, TerrainMap, WorkAreaConfig
 
 
 def under_bucket(machine: MachineModel, pts: np.ndarray, radius: float = 1.3) -> np.ndarray:
@@ -110,7 +110,7 @@ class TerrainNode(Node):
         self._stop = False
         self.prefixes = list(p['image_prefixes'])
         self._last = {prefix: -math.inf for prefix in self.prefixes}  # sim time last used
-        self._newest = -math.inf     # sim time of the newest image (a reset goes back)
+        self._stamps = StampWatch(jump=1.0)  # each pair's newest stamp (a reset goes back)
         self._warned: Dict[str, float] = {}
         self.pairs_used = {prefix: 0 for prefix in self.prefixes}
         for prefix in self.prefixes:
@@ -203,13 +203,13 @@ class TerrainNode(Node):
                             (prefix, 'right') not in self.infos:
                         continue
                     t = stamp_s(left.header.stamp)
-                    if t < self._newest - 1.0:  # sim time jumped back: a reset
+                    if self._stamps.went_back(prefix, t):  # sim time jumped back: a reset
                         self.bed.map.reset()
                         self.pile.map.reset()
                         self._last = {k: -math.inf for k in self.prefixes}
-                        self.get_logger().info(f'sim time jumped back to {t:.2f} s; the maps '
-                                               'are forgotten')
-                    self._newest = t if t < self._newest - 1.0 else max(self._newest, t)
+                        self._scan_last = {k: -math.inf for k in self._scan_last}
+                        self.get_logger().info(f'sim time jumped back to {t:.2f} s ({prefix}); '
+                                               'the maps are forgotten')
                     if t - self._last[prefix] >= 1.0 / self.p['rate'] - 1e-6:
                         due.append((self._last[prefix], prefix, t, left, right))
                 for topic, scan in list(self._scans.items()):

@@ -1,8 +1,8 @@
 """The soil's height maps from clouds (no ROS): cells, quantiles, history, the bed's mass."""
 import math
 
-from excavator_perception.terrain import BedConfig, BedMap, GridSpec, PileMap, TerrainMap, \
-    to_frame
+from excavator_perception.terrain import BedConfig, BedMap, GridSpec, PileMap, StampWatch, \
+    TerrainMap, to_frame
 import numpy as np
 import pytest
 
@@ -83,6 +83,34 @@ def test_unseen_cells_of_the_bed_are_filled_in_from_their_neighbours():
     assert bed.map.seen_share() < 0.7
     # Filled in, the whole bed holds about 0.3 m (its cells at the walls too).
     assert bed.mass() == pytest.approx(0.3 * 5.2 * 2.2 * cfg.density, rel=0.1)
+
+
+def test_a_bed_barely_seen_is_not_filled_in_from_a_few_cells():
+    """A few cells on a heap's top, filled in over the whole bed, would make a full truck of a
+    heap: below min_seen_share only what was seen counts (a lower bound)."""
+    bed = BedMap()
+    cfg = bed.cfg
+    top = _cloud((-0.3, 0.3), (-0.3, 0.3), cfg.floor + 1.0)   # 9 cells of a heap's top
+    bed.update(top, (0.0, 0.0, 0.0), 1.0)
+    assert 0.0 < bed.map.seen_share() < cfg.min_seen_share
+    assert bed.mass() == pytest.approx(1.0 * 0.6 * 0.6 * cfg.density, rel=0.35)
+    # Once enough of the bed is seen, the rest is filled in from it.
+    bed.update(_cloud((-2.4, 0.4), (-0.9, 0.9), cfg.floor + 0.2), (0.0, 0.0, 0.0), 2.0)
+    assert bed.map.seen_share() >= cfg.min_seen_share
+    assert bed.mass() > 0.2 * 5.2 * 2.2 * cfg.density * 0.8
+
+
+def test_a_reset_is_time_going_back_on_one_source_not_a_lagging_one():
+    watch = StampWatch(jump=1.0)
+    assert not watch.went_back('stereo', 10.0)
+    assert not watch.went_back('boom_stereo', 8.5)     # a 1 Hz pair lags the 10 Hz one
+    assert not watch.went_back('stereo', 10.1)
+    assert not watch.went_back('boom_stereo', 9.5)
+    assert watch.went_back('stereo', 0.2)              # the sim was reset
+    assert not watch.went_back('boom_stereo', 0.1)     # everyone starts again from there
+    assert not watch.went_back('stereo', 0.3)
+    with pytest.raises(ValueError, match='jump'):
+        StampWatch(jump=0.0)
 
 
 def test_the_pile_map_leaves_the_truck_out():
