@@ -204,11 +204,12 @@ class BedMap:
     def __init__(self, cfg: Optional[BedConfig] = None, min_points: int = 3):
         self.cfg = cfg or BedConfig()
         c = self.cfg
-        # The least of a cell's last two observations: soil falling from the bucket passes
-        # above the load, never below it.
+        # A cell is its newest observation: the boom's pair sees a part of the bed once or
+        # twice a pass, and the least of two (against soil falling through the view) kept
+        # every heap out of the map for a pass, a third of the load (measured on a run's bag).
+        # The falling stream is kept out by the caller instead (the column under the bucket).
         self.map = TerrainMap(GridSpec.covering(c.x_range, c.y_range, c.resolution),
-                              floor=c.floor, min_points=min_points, quantile=0.3, history=2,
-                              combine='min')
+                              floor=c.floor, min_points=min_points, quantile=0.5, history=1)
 
     def update(self, points: np.ndarray, truck: Tuple[float, float, float],
                stamp: float) -> int:

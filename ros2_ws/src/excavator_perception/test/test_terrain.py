@@ -85,6 +85,18 @@ def test_unseen_cells_of_the_bed_are_filled_in_from_their_neighbours():
     assert bed.mass() == pytest.approx(0.3 * 5.2 * 2.2 * cfg.density, rel=0.1)
 
 
+def test_a_heap_dumped_on_the_load_counts_as_soon_as_it_is_seen():
+    """The boom's pair sees a part of the bed once or twice a pass: a heap dumped where the
+    load was 0.3 m high counts at its first sight, not a pass later."""
+    bed = BedMap()
+    cfg = bed.cfg
+    bed.update(_cloud((-2.4, 2.4), (-0.9, 0.9), cfg.floor + 0.3), (0.0, 0.0, 0.0), 1.0)
+    before = bed.mass()
+    bed.update(_cloud((-0.6, 0.6), (-0.6, 0.6), cfg.floor + 0.8), (0.0, 0.0, 0.0), 2.0)
+    heap = 0.5 * 1.4 * 1.4 * cfg.density   # 7 x 7 cells of 0.2 m, 0.5 m higher
+    assert bed.mass() - before == pytest.approx(heap, rel=0.25)
+
+
 def test_a_bed_barely_seen_is_not_filled_in_from_a_few_cells():
     """A few cells on a heap's top, filled in over the whole bed, would make a full truck of a
     heap: below min_seen_share only what was seen counts (a lower bound)."""
