@@ -816,20 +816,22 @@ class ExcavatorKinematics:
     # ------------------------------------------------------------------------------------------
     # Dynamics (pinocchio RNEA on the same model)
     # ------------------------------------------------------------------------------------------
-    def _model_with_payload(self, payload_kg: float):
+    def _model_with_payload(self, payload_kg: float, point=None):
         """Return (model, data) with the payload point mass added to the bucket body.
 
-        The payload is a point mass at PAYLOAD_POINT of the bucket frame; it is added to the
-        bucket joint's spatial inertia of a private copy of the model, so self.model stays the
-        bare machine.
+        The payload is a point mass at PAYLOAD_POINT of the bucket frame (or at `point`, the
+        bucket frame [m]); it is added to the bucket joint's spatial inertia of a private copy
+        of the model, so self.model stays the bare machine.
         """
         payload_kg = float(payload_kg)
         if not math.isfinite(payload_kg) or payload_kg < 0.0:
             raise ValueError(f'payload_kg must be finite and >= 0 [kg], got {payload_kg}')
         if payload_kg == 0.0:
             return self.model, self.data
+        where = self._payload_point if point is None else np.asarray(
+            self.model.frames[self._bucket_fid].placement.act(np.asarray(point, dtype=float)))
         self._payload_model.inertias[self._jids[3]] = self._bucket_inertia + pin.Inertia(
-            payload_kg, self._payload_point, np.zeros((3, 3)))
+            payload_kg, where, np.zeros((3, 3)))
         return self._payload_model, self._payload_data
 
     def gravity_torques(self, qj: ArrayLike, payload_kg: float = 0.0) -> np.ndarray:
@@ -885,9 +887,12 @@ class ExcavatorKinematics:
 
     def inverse_dynamics_batch(self, Q: np.ndarray, Qd: np.ndarray, Qdd: np.ndarray,
                                payload_kg: float = 0.0,
-                               include_damping: bool = False) -> np.ndarray:
-        """inverse_dynamics of N points at once, (N, 4) [N*m]; the inputs are not checked."""
-        model, data = self._model_with_payload(payload_kg)
+                               include_damping: bool = False,
+                               payload_point: Optional[Sequence[float]] = None) -> np.ndarray:
+        """inverse_dynamics of N points at once, (N, 4) [N*m]; the inputs are not checked.
+        payload_point: where the payload's point mass is, the bucket frame [m] (default
+        PAYLOAD_POINT, the cavity's centre)."""
+        model, data = self._model_with_payload(payload_kg, payload_point)
         rnea = pin.rnea
         tau = np.empty((len(Q), 4))
         for i in range(len(Q)):
