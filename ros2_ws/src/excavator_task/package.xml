@@ -13,6 +13,8 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>excavator_common</exec_depend>
   <exec_depend>excavator_interfaces</exec_depend>
+  <exec_depend>excavator_control</exec_depend>
+  <exec_depend>excavator_description</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
 

@@ -60,6 +60,7 @@ class TruckMetrics:
     fill_targets_kg: List[float] = field(default_factory=list)
     fill_predicted_kg: List[float] = field(default_factory=list)
     bed_perceived_kg: List[float] = field(default_factory=list)
+    weighed_kg: List[float] = field(default_factory=list)   # the task's, per load
     dig_times: List[float] = field(default_factory=list)
     message: str = ''
     reasons: List[str] = field(default_factory=list)
@@ -171,6 +172,7 @@ class TruckRunner(LoadRunner):
         m.fill_targets_kg = [float(v) for v in res.dig_fills_kg]
         m.fill_predicted_kg = [float(v) for v in res.dig_predicted_kg]
         m.bed_perceived_kg = [float(v) for v in res.bed_masses_kg]
+        m.weighed_kg = [float(v) for v in res.weighed_kg]
         if m.cycle_times:
             m.cycle_time_median_s = statistics.median(m.cycle_times)
             loads = [c - d for c, d in zip(m.cycle_times, m.dig_times)]
@@ -282,7 +284,8 @@ def summary_dict(m: TruckMetrics, wall: float) -> dict:
         'fills_kg': m.fills_kg, 'fill_factors': ff,
         'fill_factor_median': statistics.median(ff) if ff else None,
         'fill_targets_kg': m.fill_targets_kg, 'fill_predicted_kg': m.fill_predicted_kg,
-        'bed_perceived_kg': m.bed_perceived_kg,
+        'bed_perceived_kg': [num(v) for v in m.bed_perceived_kg],
+        'weighed_kg': m.weighed_kg, 'weighed_total_kg': sum(m.weighed_kg),
         'message': m.message, 'reasons': m.reasons}
     return out
 
@@ -310,6 +313,10 @@ def summary_lines(m: TruckMetrics, wall: float) -> str:
             f'{len(ff)} digs' if ff else 'n/a'),
         f'contacts          {m.contacts} (machine-truck); least bucket-truck clearance '
         f'{f(m.least_clearance, 2, " m")}',
+        f"the task's view   {sum(m.weighed_kg):.0f} kg weighed over {len(m.weighed_kg)} loads; "
+        "the bed map's last "
+        + (f'{m.bed_perceived_kg[-1]:.0f} kg' if m.bed_perceived_kg and
+           math.isfinite(m.bed_perceived_kg[-1]) else 'n/a'),
     ]
     lines += [f'why               {r}' for r in m.reasons]
     return '\n'.join(lines)

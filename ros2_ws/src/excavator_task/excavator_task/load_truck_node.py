@@ -4,7 +4,8 @@
         --params-file .../share/excavator_task/config/load_truck.yaml
 
 Only wiring: the phases and every decision are sequence.py's. This node gives a LoadSequence
-what it hears (truck/load_goal from perception, control/status, sim time) and the answers of
+what it hears (truck/load_goal and the maps from perception, control/status, joint_states for
+the whole truck's weighing, sim time) and the answers of
 the services it calls for it (dmp_planner/plan_load with execute, the joint_controller's
 payload_kg through its set_parameters service, control/stop), and publishes its feedback, on
 every change of phase and at feedback_rate [Hz of sim time]. It reads nothing of the simulator's
@@ -22,7 +23,7 @@ from typing import Any, List, Optional
 from action_msgs.msg import GoalStatus
 from excavator_common.diagnostics import Diagnostics
 from excavator_common.params import declare, length_check, Param
-from excavator_common.qos import LATCHED, latched
+from excavator_common.qos import LATCHED, latched, reliable
 from excavator_common.spin import spin
 from excavator_common.timeutil import now_s, stamp_s
 from excavator_interfaces.action import LoadTruck
@@ -34,9 +35,11 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from rclpy.task import Future
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from . import sequence as seq
+from .sequence import JOINT_NAMES
 from .whole_truck import MapState
 
 # ControlStatus's constants by the supervisor's names of the states (the message's `code` is
@@ -98,6 +101,9 @@ class LoadTruckNode(Node):
             Param('dig_zone', list(d.dig_zone), 'the whole truck: x, y, radius [m] in base_link '
                   'of the soil to dig (the next cut is chosen there); radius 0: anywhere',
                   check=length_check(3)),
+            Param('weigh', True, "the whole truck: the bed's load is the sum of the loads "
+                  "weighed from the joints' efforts in each load motion (on-board weighing); "
+                  "false: perception/bed_map's mass", read_only=True),
         ])
         self.config = seq.TaskConfig(**{k: p[k] for k in (
             'full_bucket_kg', 'max_passes', 'goal_timeout', 'goal_fresh', 'goal_settle',
@@ -123,6 +129,12 @@ class LoadTruckNode(Node):
         self.create_subscription(HeightMap, 'perception/bed_map',
                                  lambda m: self._on_map('bed', m), LATCHED)
         self.create_subscription(ControlStatus, 'control/status', self._on_status, latched(10))
+        self.weigher = None
+        if p['weigh']:
+            from excavator_control.weighing import PayloadWeigher
+            from excavator_description.kinematics import ExcavatorKinematics
+            self.weigher = PayloadWeigher(ExcavatorKinematics())
+            self.create_subscription(JointState, 'joint_states', self._on_joints, reliable(100))
         self.diag = Diagnostics(self)
         self.status_rate = self.diag.rate('control/status rate', expected_hz=10.0)
         self.refused = self.diag.drops('goals refused', warn=1000000, word='refused')
@@ -162,7 +174,10 @@ class LoadTruckNode(Node):
         if why is not None or self.run is not None:
             return self._refuse(handle, passes, code, why or 'another goal started meanwhile')
         self.run = seq.LoadSequence(passes, goal.primitive, self.config,
-                                    target_kg=float(goal.target_mass_kg) if goal.dig else None)
+                                    target_kg=float(goal.target_mass_kg) if goal.dig else None,
+                                    weigher=self.weigher)
+        if self.weigher is not None:
+            self.weigher.reset()
         for kind, state in self._maps.items():
             self._feed(self.run.pile_map(state) if kind == 'pile' else self.run.bed_map(state))
         self._handle = handle
@@ -244,6 +259,20 @@ class LoadTruckNode(Node):
         self._maps[kind] = state
         if self.run is not None:
             self._feed(self.run.pile_map(state) if kind == 'pile' else self.run.bed_map(state))
+
+    def _on_joints(self, msg: JointState) -> None:
+        if self.run is None:
+            return
+        names = list(msg.name)
+        if not all(n in names for n in JOINT_NAMES) or \
+                not len(msg.position) == len(msg.velocity) == len(msg.effort) == len(names):
+            self.get_logger().warning('joint_states without the position, velocity and effort '
+                                      f'of each of {", ".join(JOINT_NAMES)}: not weighed',
+                                      throttle_duration_sec=10.0)
+            return
+        i = [names.index(n) for n in JOINT_NAMES]
+        self.run.joint_state(stamp_s(msg.header.stamp), [msg.position[k] for k in i],
+                             [msg.velocity[k] for k in i], [msg.effort[k] for k in i])
 
     def _on_status(self, msg: ControlStatus, rate: bool = True) -> None:
         self._status = msg
@@ -358,7 +387,8 @@ class LoadTruckNode(Node):
             dig_times=[float(v) for v in r.dig_times],
             dig_fills_kg=[float(v) for v in r.dig_fills],
             dig_predicted_kg=[num(v) for v in r.dig_predicted],
-            bed_masses_kg=[float(v) for v in r.bed_masses])
+            bed_masses_kg=[num(v) for v in r.bed_masses],
+            weighed_kg=[float(v) for v in r.weighed])
 
 
 def _yaw(o) -> float:

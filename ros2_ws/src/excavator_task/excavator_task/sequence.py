@@ -39,8 +39,11 @@ control/stop answer). Each returns the Requests for the node to carry out, in or
 is what the action's feedback says now, and `emitted` the feedback to publish (each change of
 phase or text, in order; the node empties it); `result`, once `finished`, its result.
 
-It knows only what the autonomy knows: perception's goal, the plans, control/status and sim
-time. The mass in the bed is an estimate (full_bucket_kg per pass dumped), not a measurement.
+It knows only what the autonomy knows: perception's goal and maps, the plans, control/status,
+joint_states and sim time. The mass in the bed is an estimate: full_bucket_kg per pass dumped;
+the whole truck (a target_kg and a weigher) sums the loads weighed from the joints' efforts
+during each load motion (excavator_control/weighing.py), as an excavator's on-board weighing
+does; without a weigher it takes perception/bed_map's mass.
 Cancel: control/stop (the arm brought to rest, then the brakes hold), asked again if a plan
 that was being planned starts meanwhile; the goal ends once control has answered.
 
@@ -60,8 +63,8 @@ from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .whole_truck import (choose_dump_spot, choose_entry, dump_goal, fill_for_pass, MapState,
-                          truck_full)
+from .whole_truck import (choose_dump_spot, choose_entry, dump_goal, fill_for_pass,
+                          fill_request, MapState, truck_full)
 
 # The phases, in the order of LoadTruck.Feedback's PHASE_ constants.
 PHASES = ('perceive', 'load', 'dump', 'return', 'pass_done', 'stopping', 'dig', 'approach')
@@ -84,6 +87,7 @@ OBSTACLE_REFUSAL = ' m from '
 # Refusals that may pass by themselves, asked again for obstacle_wait: something in the way, and
 # a planner that has not heard a joint state yet (it has just started, or restarted).
 WAIT_REFUSALS = (OBSTACLE_REFUSAL, 'no joint state received yet')
+JOINT_NAMES = ('swing_joint', 'boom_joint', 'stick_joint', 'bucket_joint')   # joint_states'
 
 
 @dataclass
@@ -126,6 +130,10 @@ class TaskConfig:
     # (choose_entry looks only there); radius 0: anywhere
     avoid_cuts: int = 2              # the last this many cuts' corridors are not dug again
     fill_tolerance: float = 0.03     # [-] the truck is full at (1 - this) x the target
+    take_memory: int = 3             # the cut is asked for the fill wanted over the median of
+    # what the last this many cuts took (weighed) of their predicted fills (0: not corrected)
+    fill_request_max: float = 1.15   # [-] of full_bucket_kg: the most a cut is fitted to (the
+    # bucket's heaped capacity: the planner refuses more)
 
 
 @dataclass
@@ -193,6 +201,7 @@ class Result:
     dig_fills: List[float] = field(default_factory=list)
     dig_predicted: List[float] = field(default_factory=list)
     bed_masses: List[float] = field(default_factory=list)
+    weighed: List[float] = field(default_factory=list)   # [kg] each load, weighed in its swing
 
 
 def plural(n: int, word: str = 'pass') -> str:
@@ -253,16 +262,23 @@ class LoadSequence:
     """One LoadTruck goal: passes of perceive, load, dump, return."""
 
     def __init__(self, passes: int, primitive: str = '', config: Optional[TaskConfig] = None,
-                 target_kg: Optional[float] = None):
+                 target_kg: Optional[float] = None, weigher: Any = None):
         self.config = config or TaskConfig()
         self.primitive = primitive
-        # The whole truck: dig each bucket, until target_kg [kg] is in the bed (perceived).
+        # The whole truck: dig each bucket, until target_kg [kg] is in the bed: the sum of the
+        # loads weighed in their swings (weigher: excavator_control.weighing.PayloadWeigher)
+        # or, without a weigher, perception/bed_map's mass.
         self.target_kg = target_kg
+        self.weigher = weigher
+        self._weighed_kg = 0.0        # [kg] the loads dumped, as weighed
+        self.perceived_kg = math.nan  # [kg] perception/bed_map's newest mass
         self._pile: Optional[MapState] = None   # perception's newest pile map
         self._bed: Optional[MapState] = None    # and bed map
         self._at_entry = False        # the arm stands at the next cut's entry
         self._entry = None            # the entry chosen (whole_truck.DigChoice)
         self._fill = 0.0              # [kg] the pass's cut is fitted to this
+        self._want = 0.0              # [kg] and the bucket should hold this
+        self._takes: List[float] = []  # each weighed load over its cut's predicted fill
         self._t_dig = 0.0             # [s] when the dig was asked for
         self._truck_yaw = 0.0         # [rad] the perceived truck's
         self._cut_angles: List[float] = []  # [rad] of the cuts made, in order
@@ -485,9 +501,36 @@ class LoadSequence:
         """perception/bed_map: the load in the bed (the truck frame), its mass [kg]."""
         self._begin()
         self._bed = state
-        if self.target_kg is not None:
-            self.feedback.bed_mass_kg = float(state.mass_kg)
+        self.perceived_kg = float(state.mass_kg)
+        if self.target_kg is not None and self.weigher is None:
+            self.feedback.bed_mass_kg = self.perceived_kg
         return self._out
+
+    def joint_state(self, t: float, q: Sequence[float], qd: Sequence[float],
+                    tau: Sequence[float]) -> None:
+        """joint_states (sim time [s], positions, velocities, efforts): the whole truck's
+        loads are weighed while the load motion carries them."""
+        if self.weigher is not None and self.target_kg is not None and not self.finished \
+                and self.feedback.phase == LOAD and self._step == 'motion':
+            self.weigher.add(t, q, qd, tau)
+
+    def _weigh(self) -> str:
+        """After the load motion: the load weighed (or, with too little motion, the mass the
+        cut was fitted to) goes into the bed's estimate; a sentence for the log."""
+        if self.weigher is None:
+            return ''
+        w = self.weigher.estimate()
+        self.weigher.reset()
+        if w is None:
+            kg, text = self._want, (f'not weighed (too little motion in the load), '
+                                    f'{self._want:.0f} kg counted (the fill wanted)')
+        else:
+            kg, text = w.mass_kg, f'weighed {w.text()}'
+            if math.isfinite(self._predicted) and self._predicted > 0.0:
+                self._takes.append(kg / self._predicted)
+        self.result.weighed.append(kg)
+        self._weighed_kg += kg
+        return f'; the load {text}'
 
     def _fresh(self, m: Optional[MapState], now: float) -> bool:
         return m is not None and -0.5 <= now - m.stamp <= self.config.map_max_age
@@ -557,8 +600,11 @@ class LoadSequence:
                                   goal=goal, bucket_empty=True, timing=cfg.timing))
         elif phase == DIG:
             bed = self.feedback.bed_mass_kg
-            self._fill = fill_for_pass(bed, self.target_kg, cfg.full_bucket_kg)
-            self._say(f'planning the dig ({cfg.dig_primitive}) to take {self._fill:.0f} kg '
+            self._want = fill_for_pass(bed, self.target_kg, cfg.full_bucket_kg)
+            takes = self._takes[-cfg.take_memory:] if cfg.take_memory > 0 else []
+            self._fill, why = fill_request(self._want, takes,
+                                           cfg.fill_request_max * cfg.full_bucket_kg)
+            self._say(f'planning the dig ({cfg.dig_primitive}) to take {self._want:.0f} kg{why} '
                       f'(about {bed:.0f} of {self.target_kg:.0f} kg in the bed){again}')
             self._out.append(Plan('dig', primitive=cfg.dig_primitive, use_goal=True,
                                   goal=[float(v) for v in cfg.dig_end], bucket_empty=True,
@@ -740,8 +786,9 @@ class LoadSequence:
             r.final_error = float(np.linalg.norm(st['error'][:3]))
             self._step = 'dwell'
             self._deadline = now + self.config.dump_dwell
+            weighed = self._weigh() if self.target_kg is not None else ''
             self._enter(DUMP, f'load done in {now - self._t_pass:.2f} s of sim time (control: '
-                        f'{st["message"]}); dumping for {self.config.dump_dwell:g} s')
+                        f'{st["message"]}){weighed}; dumping for {self.config.dump_dwell:g} s')
             return
         r.cycle_times.append(now - self._t_pass)
         r.cycle_bounds.append(self._bounds.get('load', math.nan) + self.config.dump_dwell
@@ -750,7 +797,7 @@ class LoadSequence:
         fb = self.feedback
         if self.target_kg is not None:
             self._at_entry = True   # the return went to the next cut's entry
-            r.bed_masses.append(fb.bed_mass_kg)
+            r.bed_masses.append(self.perceived_kg)
             self._pass_done_whole(now, st['message'])
             return
         self._enter(PASS_DONE, f'pass {fb.pass_number} of {fb.passes_goal} done in '
@@ -764,27 +811,33 @@ class LoadSequence:
             self._next_pass(now)
 
     def _pass_done_whole(self, now: float, control: str) -> None:
-        """The whole truck after a pass: full (the perceived load), out of passes, or on."""
+        """The whole truck after a pass: full (the weighed or perceived load), out of passes,
+        or on."""
         cfg, fb, r = self.config, self.feedback, self.result
         bed = fb.bed_mass_kg
+        how = 'weighed' if self.weigher is not None else 'perceived'
+        seen = f'; perception/bed_map: {self.perceived_kg:.0f} kg' \
+            if self.weigher is not None and math.isfinite(self.perceived_kg) else ''
         self._enter(PASS_DONE, f'pass {fb.pass_number} done in {now - self._t_pass:.2f} s of '
                     f'sim time (return, control: {control}); {bed:.0f} of {self.target_kg:.0f} '
-                    'kg in the bed (perceived)')
+                    f'kg in the bed ({how}{seen})')
         cycles = ', '.join(f'{c:.1f}' for c in r.cycle_times)
         if truck_full(bed, self.target_kg, cfg.full_bucket_kg, cfg.fill_tolerance):
             self._finish(True, ERROR_NONE, f'the truck is full: {bed:.0f} kg in the bed '
-                         f'(perceived; target {self.target_kg:.0f} kg) after '
+                         f'({how}; target {self.target_kg:.0f} kg) after '
                          f'{plural(r.passes)}; cycles {cycles} s of sim time')
         elif r.passes >= fb.passes_goal:
             self._finish(False, ERROR_PLANNING, f'{plural(r.passes)} done (the most for '
                          f'{self.target_kg:.0f} kg), but only {bed:.0f} kg in the bed '
-                         '(perceived)')
+                         f'({how})')
         else:
             self._next_pass(now)
 
     def _dumped(self, now: float) -> None:
         if self.target_kg is None:
             self.feedback.bed_mass_kg += self.config.full_bucket_kg
+        elif self.weigher is not None:
+            self.feedback.bed_mass_kg = self._weighed_kg
         self._step = 'payload'
         self._deadline = now + self.config.service_timeout
         self._enter(RETURN, f'dumped (about {self.feedback.bed_mass_kg:.0f} kg in the bed); '

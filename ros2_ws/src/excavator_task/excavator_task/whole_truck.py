@@ -13,6 +13,8 @@ in the bed to dump, how much each cut should take, and when the truck is full.
   A spot where the load already stands within heap_height of the walls' top is not used.
 - fill_for_pass: the cut's mass: a full bucket, or what is left to the target, within
   [min_fill, full].
+- fill_request: what the cut is fitted to for that mass: corrected by what the last cuts
+  took (weighed) of their predictions.
 - truck_full: the perceived load reached the target (less tolerance), or what is left is less
   than a useful bucket.
 """
@@ -198,6 +200,21 @@ def fill_for_pass(bed_kg: float, target_kg: float, full_kg: float,
     a full one."""
     left = target_kg - bed_kg
     return float(min(full_kg, max(left, min_share * full_kg)))
+
+
+def fill_request(want_kg: float, takes: Sequence[float], most_kg: float
+                 ) -> Tuple[float, str]:
+    """(the fill [kg] to fit the next cut to, why): the fill wanted, over the median of what
+    the last cuts took of their predicted fills (weighed / predicted: the prediction on the
+    perceived pile reads the cut some 20 % rich, the soil that falls off the bucket's sides
+    not counted), at most most_kg; no takes: the fill wanted."""
+    takes = [t for t in takes if math.isfinite(t) and t > 0.0]
+    if not takes:
+        return float(want_kg), ''
+    take = float(np.median(takes))
+    ask = float(min(most_kg, want_kg / take))
+    return ask, (f' (the cut fitted to {ask:.0f} kg: the last {len(takes)} took {take:.2f} of '
+                 'their predictions, weighed)')
 
 
 def truck_full(bed_kg: float, target_kg: float, full_kg: float, tolerance: float = 0.03,

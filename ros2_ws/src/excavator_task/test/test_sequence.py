@@ -766,6 +766,79 @@ def test_the_whole_truck_digs_each_bucket_and_stops_when_the_bed_is_full():
     assert 'approach' in w.phases and 'dig' in w.phases
 
 
+class _Scale:
+    """A weigher that reads what it is told (excavator_control.weighing's PayloadWeigher is
+    tested against the dynamics themselves, test_weighing.py); it records what it was fed."""
+
+    def __init__(self, readings):
+        from excavator_control.weighing import Weighing
+        self.readings = [None if kg is None else Weighing(kg, (0.0, 0.0), 'mass and centre',
+                                                          100, 3.0, 0.0) for kg in readings]
+        self.fed = []
+        self.batch = []
+
+    def add(self, t, q, qd, tau):
+        self.batch.append(t)
+
+    def estimate(self):
+        self.fed.append(list(self.batch))
+        return self.readings.pop(0)
+
+    def reset(self):
+        self.batch = []
+
+
+def test_the_whole_truck_counts_the_loads_weighed_in_their_swings():
+    """With a weigher, the bed's estimate is the sum of the loads weighed during the load
+    motions (joint samples elsewhere are not fed); perception's bed mass is reported but does
+    not decide. A load too short to weigh counts as the cut's fitted fill."""
+    scale = _Scale([1500.0, None, 1300.0])
+    w = World(seq.LoadSequence(*seq.passes_for(0, 4000.0, CFG, dig=True), config=CFG,
+                               target_kg=4000.0, weigher=scale), 10.0)
+    w.take(w.run.pile_map(_pile_state(w.t)))
+    w.take(w.run.start(w.t))
+    js = ([0.0] * 4, [0.0] * 4, [0.0] * 4)
+    for n in range(1, 4):
+        w.advance(0.7)
+        w.take(w.run.pile_map(_pile_state(w.t)))
+        w.take(w.run.bed_map(_bed_state(w.t, 100.0 * n)))   # perception: far too little
+        w.goal()
+        if n == 1:
+            w.payload()
+            w.planned(duration=2.0)
+            w.motion(2.0)
+        else:
+            w.payload()
+        dig = w.last(seq.Plan)
+        if n == 2:   # the first cut took 1500 of the 1600 kg predicted: the next asks more
+            assert dig.fill_kg == pytest.approx(min(1600.0 / (1500.0 / 1600.0),
+                                                    CFG.fill_request_max * 1600.0))
+        w.take(w.run.planned(True, 'planned dig', 'dig', dig.goal, w.t, HOME, 6.0, w.t, 6.0,
+                             dig.fill_kg))
+        w.stamp = w.t
+        w.run.joint_state(w.t + 0.1, *js)         # digging: not weighed
+        w.motion(6.0)
+        w.payload()
+        w.planned()
+        w.run.joint_state(w.t + 0.1, *js)         # the load motion: weighed
+        w.run.joint_state(w.t + 0.2, *js)
+        w.motion()
+        w.advance(CFG.dump_dwell)
+        w.payload()
+        w.planned()
+        w.run.joint_state(w.t + 0.1, *js)         # the return: not weighed
+        w.motion()
+        if w.run.finished:
+            break
+    r = w.run.result
+    assert w.run.finished and r.success, r.message
+    assert r.passes == 3 and 'the truck is full: 4400 kg in the bed (weighed' in r.message
+    assert [len(b) for b in scale.fed] == [2, 2, 2]
+    assert r.weighed == [1500.0, 1600.0, 1300.0]   # the second: its fitted fill
+    assert r.bed_masses == [100.0, 200.0, 300.0]   # perception's, reported
+    assert r.bed_mass_kg == pytest.approx(4400.0)
+
+
 def test_the_whole_truck_without_a_pile_map_fails_naming_the_terrain_node():
     w = World(seq.LoadSequence(4, config=CFG, target_kg=4000.0), 10.0)
     w.take(w.run.start(w.t))

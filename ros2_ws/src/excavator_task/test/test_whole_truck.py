@@ -2,8 +2,8 @@
 import math
 
 from excavator_task.whole_truck import (choose_dump_spot, choose_entry, dump_goal, DumpConfig,
-                                        EntryConfig, fill_for_pass, MapState, tip_to_pivot,
-                                        truck_full)
+                                        EntryConfig, fill_for_pass, fill_request, MapState,
+                                        tip_to_pivot, truck_full)
 import numpy as np
 import pytest
 
@@ -107,6 +107,14 @@ def test_the_fill_is_a_full_bucket_or_what_is_left():
     assert fill_for_pass(0.0, 15000.0, 1600.0) == 1600.0
     assert fill_for_pass(14000.0, 15000.0, 1600.0) == pytest.approx(1000.0)
     assert fill_for_pass(14900.0, 15000.0, 1600.0) == pytest.approx(0.35 * 1600.0)
+
+
+def test_the_cut_asks_for_more_when_the_last_cuts_took_less_than_predicted():
+    assert fill_request(1600.0, [], 2240.0) == (1600.0, '')      # nothing learnt yet
+    ask, why = fill_request(1600.0, [0.8, 0.75, math.nan, 0.85], 2240.0)
+    assert ask == pytest.approx(1600.0 / 0.8) and '0.80 of their predictions' in why
+    assert fill_request(1600.0, [0.5], 2240.0)[0] == 2240.0       # at most
+    assert fill_request(800.0, [1.25], 2240.0)[0] == pytest.approx(640.0)   # rich: less
 
 
 def test_the_truck_is_full_near_its_target():
