@@ -13,7 +13,8 @@
 #                       [--demo-right BAG] [--return-left BAG] [--return-right BAG]
 #                       [--no-record] [--no-video]
 #     --whole-truck    dig, load, dump and return until the truck holds its rated payload
-#     --pile X Y       with --whole-truck: the pile's centre in base_link [m] (default 9.5 -1.5)
+#     --pile X Y       with --whole-truck: the pile's centre in base_link [m] (default 8.5 -1.5:
+#                      17 t of its 30 t within the dig's 9 m reach)
 #     --out DIR        outputs (default runs/demo_<date>): summary.txt/json, paths.png, run.gif,
 #                      bag/ (MCAP of every topic), logs/ (each process's log)
 #     --truck X Y YAW  the truck's pose in base_link [m, m, rad] (default 1.0 6.0 0.0)
@@ -28,7 +29,7 @@ set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 ROOT="$(cd "$HERE/.." && pwd)"
 out="$ROOT/runs/demo_$(date +%Y%m%d_%H%M%S)"; truck=(1.0 6.0 0.0); library="$ROOT/library"
-record=1; demo_args=(); pile=(9.5 -1.5); single=1
+record=1; demo_args=(); pile=(8.5 -1.5); single=1
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) out="$(realpath -m "$2")"; shift ;;

@@ -22,3 +22,7 @@ load_truck:
     control_silence: 1.0        # [s] no control/status (10 Hz heartbeat) this long during a
                                 # motion: control is down, the goal fails (ERROR_CONTROL)
     feedback_rate: 5.0          # [Hz] feedback between the changes of phase (read-only)
+    weigh: true                 # the whole truck: the bed's load is the sum of the loads
+                                # weighed from the joints' efforts in each load motion
+                                # (on-board weighing); false: perception/bed_map's mass
+                                # (read-only)
