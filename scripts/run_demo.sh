@@ -9,12 +9,15 @@
 # it does not yet meet its criteria; see README).
 #
 #   scripts/run_demo.sh [--out DIR] [--truck X Y YAW] [--single-pass | --whole-truck]
-#                       [--pile X Y] [--primitive NAME] [--library DIR] [--demo-left BAG]
+#                       [--pile X Y] [--target KG] [--primitive NAME] [--library DIR]
+#                       [--demo-left BAG]
 #                       [--demo-right BAG] [--return-left BAG] [--return-right BAG]
 #                       [--no-record] [--no-video]
 #     --whole-truck    dig, load, dump and return until the truck holds its rated payload
 #     --pile X Y       with --whole-truck: the pile's centre in base_link [m] (default 8.5 -1.5:
 #                      17 t of its 30 t within the dig's 9 m reach)
+#     --target KG      with --whole-truck: the mass to load [kg] (default the truck's rated
+#                      payload, 15000); the summary judges the load against it
 #     --out DIR        outputs (default runs/demo_<date>): summary.txt/json, paths.png, run.gif,
 #                      bag/ (MCAP of every topic), logs/ (each process's log)
 #     --truck X Y YAW  the truck's pose in base_link [m, m, rad] (default 1.0 6.0 0.0)
@@ -37,6 +40,7 @@ while [ $# -gt 0 ]; do
     --pile) pile=("${2:?--pile needs X Y}" "${3:?--pile needs X Y}"); shift 2 ;;
     --single-pass) single=1 ;;
     --whole-truck) single=0 ;;
+    --target) demo_args+=(--target "${2:?--target needs KG}"); shift ;;
     --primitive) demo_args+=(--primitive "$2"); shift ;;
     --library) library="$(realpath -m "$2")"; shift ;;
     --demo-left) demo_args+=(--demo-left "$(realpath -m "$2")"); shift ;;
@@ -45,7 +49,7 @@ while [ $# -gt 0 ]; do
     --return-right) demo_args+=(--return-right "$(realpath -m "$2")"); shift ;;
     --no-record) record=0 ;;
     --no-video) demo_args+=(--no-video) ;;
-    -h|--help) sed -n '2,26p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
     *) echo "run_demo.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift

@@ -1,0 +1,74 @@
+"""The whole truck as a user runs it, cut short: scripts/run_demo.sh --whole-truck --target 2500
+(two or three passes of dig, load, dump and return over DDS, every process its own, the
+primitives learned from the shipped bags into a fresh library).
+
+It checks the summary's fields (issue 12) from the figures themselves: the soil's ground truth
+adds up, the machine never touched the truck, the passes stay within ceil(target / nominal
+bucket) + 1, the task's own weighing agrees with what reached the truck, and the exit status
+agrees with the verdict. It does not ask for SUCCESS: the job does not yet meet the spill
+criterion (2 % of what was dug; the runs in README's "The whole truck" spilled 2.6 to 6.7 %),
+and the full truck is not yet filled within 11 passes: both are named there as not done.
+"""
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+
+from graph import fresh_domain, processes_of, ROOT, ros_env
+
+TARGET = 2500.0     # [kg]
+NOMINAL = 1600.0    # [kg] a full bucket (truck_run.NOMINAL_BUCKET_KG)
+FIELDS = ('result', 'passes', 'truck_payload_kg', 'rated_payload_kg', 'spilled_kg',
+          'load_centre_offset_m', 'cycle_time_median_s', 'productivity_t_per_h', 'contacts',
+          'cycle_time_s', 'cycle_bound_s')
+
+
+def test_run_demo_whole_truck_digs_loads_and_weighs_pass_after_pass(tmp_path):
+    env = ros_env(fresh_domain())
+    out = tmp_path / 'truck'
+    try:
+        # The timeout only ends a hung job (sim time runs as fast as the machine allows).
+        proc = subprocess.run([str(ROOT / 'scripts' / 'run_demo.sh'), '--whole-truck',
+                               '--target', str(TARGET), '--out', str(out), '--no-record',
+                               '--no-video', '--library', str(tmp_path / 'library')],
+                              env=env, capture_output=True, text=True, timeout=2400)
+    finally:
+        left = [pid for pid in processes_of(env)]
+        for pid in left:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    log = proc.stdout + proc.stderr
+    for phase in ('[demo] graph ready', '[library] learned dig', '[approach] pass 1',
+                  '[dig] pass 1', '[dump] pass 1', '[return] pass 1', '[pass] pass 2',
+                  '[demo] stopping the graph'):
+        assert phase in log, f'{phase!r} missing:\n{log[-4000:]}'
+    s = json.loads((out / 'summary.json').read_text())
+    print('\n' + (out / 'summary.txt').read_text())
+    for name in FIELDS:
+        assert name in s, f'{name} missing from summary.json'
+    assert s['result'] in ('SUCCESS', 'FAILED')
+    assert (proc.returncode == 0) == (s['result'] == 'SUCCESS'), log[-3000:]
+    assert s['rated_payload_kg'] == TARGET
+    # Each pass was dug, weighed and dumped: no more than the target's passes allow.
+    assert 2 <= s['passes'] <= math.ceil(TARGET / NOMINAL) + 1
+    assert len(s['fills_kg']) == len(s['weighed_kg']) == s['passes']
+    assert all(0.0 < f <= 1840.0 for f in s['fills_kg'])   # the bucket's heaped capacity
+    # The task stopped on its own estimate: the loads it weighed reached the target less 3 %.
+    assert sum(s['weighed_kg']) >= 0.97 * TARGET or 'the most for' in s['message']
+    # What the truck holds (/sim/soil) is what the task weighed, within 8 %: what spills
+    # off the bucket between the weighing and the bed, and the weighing's own error.
+    assert s['truck_payload_kg'] > 0.0
+    assert abs(sum(s['weighed_kg']) / s['truck_payload_kg'] - 1.0) < 0.08
+    # The soil adds up: the truck's and the spilled are part of what was dug.
+    assert s['truck_payload_kg'] + s['spilled_kg'] <= s['dug_kg'] + 1.0
+    assert s['contacts'] == 0
+    assert s['load_centre_offset_m'] < 1.0
+    assert 0.0 < s['cycle_bound_s'] <= s['cycle_time_s'] < s['cycle_time_median_s']
+    assert s['productivity_t_per_h'] > 0.0
+    assert not left, f'processes left over: {left}'
+    assert (tmp_path / 'library' / 'dig.json').is_file()
+    assert Path(out / 'summary.txt').read_text().startswith('result')
