@@ -67,7 +67,7 @@ mkdir -p "$out"
 export PROCS_LOG_DIR="$out/logs"
 BIN="$ROOT/ros2_ws/install"
 sim_args=(-p "truck_pose:=[${truck[0]}, ${truck[1]}, ${truck[2]}]")
-[ "$single" = 1 ] && demo_args+=(--single-pass)
+if [ "$single" = 1 ]; then demo_args+=(--single-pass); else demo_args+=(--whole-truck); fi
 ready=(--topic /scan/upper --topic /scan/lower --topic /stereo/left/image_raw)
 if [ "$single" = 0 ]; then
   sim_args+=(--pile "${pile[0]}" "${pile[1]}")

@@ -1,14 +1,14 @@
-"""The main job's client: the whole truck (or one load), with a summary, a plot and a video.
+"""The main job's client: one load (or the whole truck), with a summary, a plot and a video.
 
-    demo --out DIR [--single-pass] [--primitive NAME] [--demo-left BAG] [--demo-right BAG]
-         [--dig BAG] [--approach BAG] [--no-video]
+    demo --out DIR [--single-pass | --whole-truck [--target KG]] [--primitive NAME]
+         [--demo-left BAG] [--demo-right BAG] [--dig BAG] [--approach BAG] [--no-video]
 
 It expects the graph to be running (scripts/run_demo.sh starts it): the simulator (with the pile
-unless --single-pass), perception and the terrain maps, the planner, control and the task node.
-By default it sends one LoadTruck goal with dig for the truck's rated payload
-(truck_run.RATED_PAYLOAD_KG) and measures the whole job (truck_run.py); with --single-pass one
-goal of one pass, as the first round's main job. It exits 0 only if the job succeeded by the
-thresholds in --help.
+for --whole-truck), perception (and the terrain maps), the planner, control and the task node.
+By default (--single-pass, as run_demo.sh and netns_demo.sh) one goal of one pass from a bucket
+the simulator filled, as the first round's main job. With --whole-truck one LoadTruck goal with
+dig for the truck's rated payload (truck_run.RATED_PAYLOAD_KG, or --target) and the whole job
+measured (truck_run.py). It exits 0 only if the job succeeded by the thresholds in --help.
 """
 import argparse
 import json
@@ -113,8 +113,12 @@ def main(argv=None) -> int:
                     help='return demonstration (missing: the load one played backwards)')
     ap.add_argument('--return-right', type=Path, default=default_bag('right', 'return'))
     ap.add_argument('--no-video', action='store_true', help='skip the GIF')
-    ap.add_argument('--single-pass', action='store_true',
-                    help='one load from a bucket the simulator filled (the first round job)')
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument('--single-pass', action='store_true',
+                      help='one load from a bucket the simulator filled (the first round job; '
+                      'the default)')
+    mode.add_argument('--whole-truck', action='store_true',
+                      help='dig, load, dump and return until the truck holds --target')
     ap.add_argument('--dig', type=Path, default=_root() / 'bags' / 'demo_dig',
                     help='the dig demonstration (learned as dig when the library lacks it)')
     ap.add_argument('--approach', type=Path, default=_root() / 'bags' / 'demo_approach',
@@ -124,7 +128,7 @@ def main(argv=None) -> int:
     ns = ap.parse_args(argv)
     out = Path(ns.out)
     out.mkdir(parents=True, exist_ok=True)
-    if not ns.single_pass:
+    if ns.whole_truck:
         return whole_truck(ns, out)
     wall0 = time.monotonic()
     # A client of the simulated graph only (it reads the sim's ground truth): sim time.
