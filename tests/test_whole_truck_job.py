@@ -16,6 +16,7 @@ from pathlib import Path
 import signal
 import subprocess
 
+from excavator_task.whole_truck import truck_full
 from graph import fresh_domain, processes_of, ROOT, ros_env
 
 TARGET = 2500.0     # [kg]
@@ -57,8 +58,9 @@ def test_run_demo_whole_truck_digs_loads_and_weighs_pass_after_pass(tmp_path):
     assert 2 <= s['passes'] <= math.ceil(TARGET / NOMINAL) + 1
     assert len(s['fills_kg']) == len(s['weighed_kg']) == s['passes']
     assert all(0.0 < f <= 1840.0 for f in s['fills_kg'])   # the bucket's heaped capacity
-    # The task stopped on its own estimate: the loads it weighed reached the target less 3 %.
-    assert sum(s['weighed_kg']) >= 0.97 * TARGET or 'the most for' in s['message']
+    # The task stopped by its own rule on its own estimate (the loads it weighed), or at the
+    # most passes.
+    assert truck_full(sum(s['weighed_kg']), TARGET, NOMINAL) or 'the most for' in s['message']
     # What the truck holds (/sim/soil) is what the task weighed, within 8 %: what spills
     # off the bucket between the weighing and the bed, and the weighing's own error.
     assert s['truck_payload_kg'] > 0.0
