@@ -135,8 +135,16 @@ class SpinThread:
                 self.executor.spin_once(timeout_sec=0.1)
         except ExternalShutdownException:
             pass
-        if not self._closing.is_set() and self._on_shutdown is not None:
-            self._on_shutdown()
+        except Exception:  # noqa: BLE001
+            # A signal can shut the context down between the check above and the wait inside
+            # spin_once, which then raises rclpy's RCLError ('context is not valid', seen in a
+            # CI run: the thread died and the main thread waited on). That is the shutdown, not
+            # a failure; anything raised while the context is still valid is one.
+            if self.executor.context.ok() and not self._closing.is_set():
+                raise
+        finally:
+            if not self._closing.is_set() and self._on_shutdown is not None:
+                self._on_shutdown()
 
     def stop(self, timeout: float = 5.0) -> None:
         """End the spin and wait for the thread (at most timeout [s] of wall time)."""

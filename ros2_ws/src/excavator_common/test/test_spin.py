@@ -80,6 +80,30 @@ def test_a_node_in_no_executor_is_refused():
         rclpy.try_shutdown(context=context)
 
 
+def test_a_shutdown_that_races_the_wait_still_ends_the_spin():
+    """A signal can shut the context down between SpinThread's check and the wait in spin_once,
+    which then raises RCLError ('context is not valid'; a CI run's thread died of it and its
+    client waited on): on_shutdown is still called."""
+    from rclpy._rclpy_pybind11 import RCLError
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+
+    def racing_spin_once(timeout_sec=None):
+        context.shutdown()                      # the signal handler, between check and wait
+        raise RCLError('context is not valid, either rcl_init() was not called or '
+                       'rcl_shutdown() was called.')
+    executor.spin_once = racing_spin_once
+    ended = threading.Event()
+    spinner = SpinThread(executor, 'race_test_spin', on_shutdown=ended.set)
+    try:
+        assert ended.wait(WALL), 'on_shutdown was not called'
+    finally:
+        spinner.stop()
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+
+
 CLIENT = '''
 import sys, time
 from excavator_common.spin import background_node
