@@ -15,6 +15,11 @@ destroys it:
   exceeds the angle of repose, as soil_dynamics_cpp (KennyVilella) does for its terrain.
 - deposit(): mass spread over the columns within a radius.
 
+The soil's resistance on the cutting edge, after the fundamental earthmoving equation (Reece
+1964): earthmoving_force of the cut's depth (cut_depth: the bucket's lowest corner below the
+surface just ahead of its tip). The simulator applies it; the planner predicts with it whether a
+planned dig stalls against the machine's effort limits.
+
 The simulator's soil (excavator_sim/soil.py) is made of these, and the planner predicts a dig's
 fill with the same cut on the height map that perception gives it (a model of the bucket, on
 what the robot sees; not the simulator's state). Here, so that a robot without the simulator
@@ -28,6 +33,33 @@ import numpy as np
 # The bucket's volume in the bucket frame [m] (excavator_description's excavator.xml: the rear
 # plate, the shell, the lip and the side plates): the box that cuts.
 BUCKET_CUT_BOX = ((0.02, 1.57), (-0.60, 0.60), (0.0, 0.88))
+BUCKET_TIP = (1.5, 0.0, 0.0)   # [m] the cutting edge's middle in the bucket frame
+BUCKET_EDGE_WIDTH = 1.2        # [m] the cutting edge
+# The corners of the box's section in the bucket's plane (y = 0) [m]: the lowest sets the cut.
+CUT_SECTION = np.array([[x, 0.0, z] for x in BUCKET_CUT_BOX[0] for z in BUCKET_CUT_BOX[2]])
+CUT_LOOKAHEAD = 0.2            # [m] ahead of the tip, along its motion, where the surface is read
+
+
+def earthmoving_force(depth: float, width: float, density: float, n_gamma: float,
+                      cohesion: float = 0.0, n_c: float = 0.0, g: float = 9.81) -> float:
+    """The fundamental earthmoving equation's resistance [N] of a cut `depth` [m] deep and
+    `width` [m] wide (no surcharge): w (gamma g d^2 N_gamma + c d N_c); density [kg/m^3],
+    cohesion [Pa]; N_gamma and N_c dimensionless."""
+    if depth <= 0.0:
+        return 0.0
+    return width * (density * g * depth * depth * n_gamma + cohesion * depth * n_c)
+
+
+def cut_depth(field: 'HeightField', pivot: np.ndarray, rot: np.ndarray, tip: np.ndarray,
+              direction: np.ndarray) -> float:
+    """How deep [m] the bucket (pivot, rot: the bucket frame) cuts while its tip moves along the
+    unit `direction`: the surface CUT_LOOKAHEAD ahead of the tip less the section's lowest
+    corner (the shell behind the lip cuts too); 0 if not below it or the tip is off the field."""
+    if not field.contains(tip[0], tip[1]):
+        return 0.0
+    ahead = tip + CUT_LOOKAHEAD * direction
+    lowest = float((CUT_SECTION @ rot[2]).min()) + float(pivot[2])
+    return max(0.0, field.surface(ahead[0], ahead[1]) - lowest)
 
 
 class HeightField:

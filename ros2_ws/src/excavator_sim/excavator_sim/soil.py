@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import math
 from typing import Tuple
 
+from excavator_common import heightfield
 from excavator_common.heightfield import HeightField
 import numpy as np
 
@@ -112,7 +113,6 @@ def make_pile(cfg: SoilConfig) -> HeightField:
 
 def earthmoving_force(depth: float, width: float, cfg: SoilConfig, g: float = 9.81) -> float:
     """The fundamental earthmoving equation's resistance [N] of a cut `depth` [m] deep and
-    `width` [m] wide (no surcharge): w (gamma g d^2 N_gamma + c d N_c)."""
-    if depth <= 0.0:
-        return 0.0
-    return width * (cfg.density * g * depth * depth * cfg.n_gamma + cfg.cohesion * depth * cfg.n_c)
+    `width` [m] wide with this soil (excavator_common.heightfield.earthmoving_force)."""
+    return heightfield.earthmoving_force(depth, width, cfg.density, cfg.n_gamma, cfg.cohesion,
+                                         cfg.n_c, g)

@@ -23,7 +23,8 @@ Their sum is the total in every step.
 import math
 from typing import Dict, Tuple
 
-from excavator_common.heightfield import BUCKET_CUT_BOX
+from excavator_common.heightfield import (BUCKET_CUT_BOX, BUCKET_EDGE_WIDTH, BUCKET_TIP,
+                                          cut_depth)
 import mujoco
 import numpy as np
 
@@ -33,8 +34,8 @@ from .soil import earthmoving_force, HeightField, make_pile, SoilConfig
 # The bucket's volume in the bucket frame [m]: the box that cuts (excavator_common's, the one
 # the planner predicts a dig's fill with).
 BUCKET_BOX = BUCKET_CUT_BOX
-BUCKET_WIDTH = 1.2       # [m] the cutting edge
-TIP = np.array([1.5, 0.0, 0.0])  # [m] the cutting edge's middle in the bucket frame (bucket_tip)
+BUCKET_WIDTH = BUCKET_EDGE_WIDTH  # [m] the cutting edge
+TIP = np.array(BUCKET_TIP)  # [m] the cutting edge's middle in the bucket frame (bucket_tip)
 # The bed's field in the truck frame: inside the walls (BED_INSIDE) less half a cell, on the floor.
 BED_HALF = (2.55, 1.10)  # [m]
 BED_FLOOR = 1.45         # [m]
@@ -44,8 +45,6 @@ _PARKED_Z = -60.0        # [m] where parked particles wait (below the obstacles'
 _MERGE_EVERY = 50        # steps between merge passes (0.1 s at 2 ms)
 _RELAX_EVERY = 10        # steps between relaxations of the pile around the bucket
 _SOIL_BITS = 2           # contype/conaffinity bit that the fields and the particles share
-# The corners of the box's section in the bucket's plane (y = 0) [m]: the lowest sets the cut.
-_SECTION = np.array([[x, 0.0, z] for x in BUCKET_BOX[0] for z in BUCKET_BOX[2]])
 # [m] the bucket box's farthest corner from the pivot: beyond it the bucket cannot touch the pile.
 REACH = float(np.linalg.norm([BUCKET_BOX[0][1], BUCKET_BOX[1][1], BUCKET_BOX[2][1]]))
 
@@ -356,17 +355,11 @@ class SoilSim:
         self.force[:] = 0.0
         self.depth = 0.0
         tip = pivot + rot @ TIP
-        if not self.pile.contains(tip[0], tip[1]):
-            return
         v = self._tip_vel
         speed = float(np.linalg.norm(v))
         if speed < 1e-6:
             return
-        # The depth of the bucket's lowest corner below the surface just ahead of the tip (the
-        # shell behind the lip cuts too: a box's lowest corner, not the tip, sets the cut).
-        ahead = tip + 0.2 * v / speed
-        lowest = float((_SECTION @ rot[2]).min()) + pivot[2]
-        depth = self.pile.surface(ahead[0], ahead[1]) - lowest
+        depth = cut_depth(self.pile, pivot, rot, tip, v / speed)
         if depth <= 0.0:
             return
         f = earthmoving_force(depth, BUCKET_WIDTH, self.cfg, -float(m.opt.gravity[2]))
