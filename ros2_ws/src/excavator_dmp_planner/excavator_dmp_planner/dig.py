@@ -14,15 +14,33 @@ machine's description have it) along the planned pivot path over a copy of the p
 (excavator_common.heightfield: the same cut, on what the robot sees), taking what enters
 through the mouth up to the heaped capacity. Cells never seen are filled in from their seen
 neighbours.
+
+A dig is planned in the frame turned about the swing axis by its start's bearing less its
+demonstration's (TurnedDMP): its shape is the demonstration's relative to where it starts (the
+drag runs along the ray from the swing axis, as demonstrated), and with no goal given its goal is
+where the demonstration's move from its start takes it, turned the same way (turned_goal): the
+demonstrated dig moved rigidly to the entry, wherever the face is. In base_link instead, a start on
+another bearing makes the DMP's learned y forcing swing the bucket sideways through the soil
+(Pastor 2009's forcing is not scaled by the goal's change): 1.2 m of it for an entry 12 deg off
+the demonstration's.
+
+A cut too deep stalls: the soil's resistance on the cutting edge (the fundamental earthmoving
+equation, excavator_common.heightfield: the same model as the simulator's, with the site's soil
+figures) needs more than the joints can give. The same sweep gives the cut's depth at each pose
+(cut_efforts): the joints' efforts to hold the arm against gravity with the bucket's load and
+to push the edge through the soil, tau = g(q) - J_tip(q)^T F, quasi-static. The fit keeps
+them within a share of the effort limits (the planner's _fit_dig): the deepest cut that does
+not stall, if the fill asked for needs a deeper one.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from typing import Callable, Optional, Sequence, Tuple
 
-from excavator_common.heightfield import BUCKET_CUT_BOX, HeightField, inpaint
+from excavator_common.heightfield import (BUCKET_CUT_BOX, BUCKET_EDGE_WIDTH, BUCKET_TIP,
+                                          cut_depth, earthmoving_force, HeightField, inpaint)
 import numpy as np
 
-TIP = np.array([1.5, 0.0, 0.0])  # [m] the cutting edge's middle in the bucket frame
+TIP = np.array(BUCKET_TIP)  # [m] the cutting edge's middle in the bucket frame
 
 
 @dataclass
@@ -41,6 +59,7 @@ class DigFit:
     scale: float            # k: the z forcing's factor
     predicted_kg: float     # the fill the plan is predicted to take
     tries: int
+    note: str = ''          # why the scale is not the fill's (the planner: a deeper cut stalls)
 
 
 def bucket_rotation(x: float, y: float, q: float) -> np.ndarray:
@@ -64,27 +83,99 @@ def field_from_map(pile: PileMapState, density: float) -> HeightField:
     return field
 
 
-def predict_fill(pos: np.ndarray, field: HeightField, capacity: float,
-                 box: Sequence[Sequence[float]] = BUCKET_CUT_BOX) -> float:
-    """The mass [kg] a bucket moving along pivot poses pos (N, 4: x, y, z [m], q [rad]) takes
-    from `field` (which it cuts), up to `capacity` [kg]."""
+@dataclass
+class Sweep:
+    """A bucket's pass along pivot poses over a field (sweep_cut)."""
+
+    taken: float            # [kg] into the bucket, up to the capacity
+    depth: np.ndarray       # (N,) [m] the cut's depth at each pose (0: not cutting)
+    tip: np.ndarray         # (N, 3) [m] the cutting edge's middle
+    direction: np.ndarray   # (N, 3) the tip's unit direction of motion (0 where it stands)
+    load: np.ndarray        # (N,) [kg] in the bucket at each pose
+
+
+def sweep_cut(pos: np.ndarray, field: HeightField, capacity: float,
+              box: Sequence[Sequence[float]] = BUCKET_CUT_BOX) -> Sweep:
+    """The bucket moving along pivot poses pos (N, 4: x, y, z [m], q [rad]) cuts `field`: what
+    it takes (up to `capacity` [kg]) and, at each pose, how deep it cuts (on the field as the
+    poses before it left it, as the simulator's resistance reads it)."""
+    n = len(pos)
+    depth, load = np.zeros(n), np.zeros(n)
+    tips, dirs = np.zeros((n, 3)), np.zeros((n, 3))
     taken = 0.0
     prev_tip = None
-    for x, y, z, q in pos:
+    for k, (x, y, z, q) in enumerate(pos):
         rot = bucket_rotation(x, y, q)
         pivot = np.array([x, y, z])
         tip = pivot + rot @ TIP
+        tips[k] = tip
         scoop = 0.0
         if prev_tip is not None:
             v = tip - prev_tip
-            n = float(np.linalg.norm(v))
-            if n > 1e-9:
-                scoop = float(-rot[:, 2] @ v) / n
+            d = float(np.linalg.norm(v))
+            if d > 1e-9:
+                dirs[k] = v / d
+                scoop = float(-rot[:, 2] @ dirs[k])
+                depth[k] = cut_depth(field, pivot, rot, tip, dirs[k])
         prev_tip = tip
         got, _, _ = field.cut(pivot, rot, box, capacity - taken, margin=0.5 * field.cell,
                               scoop=scoop)
         taken += got
-    return taken
+        load[k] = taken
+    return Sweep(taken, depth, tips, dirs, load)
+
+
+def predict_fill(pos: np.ndarray, field: HeightField, capacity: float,
+                 box: Sequence[Sequence[float]] = BUCKET_CUT_BOX) -> float:
+    """The mass [kg] a bucket moving along pivot poses pos (N, 4: x, y, z [m], q [rad]) takes
+    from `field` (which it cuts), up to `capacity` [kg]."""
+    return sweep_cut(pos, field, capacity, box).taken
+
+
+@dataclass
+class SoilFigures:
+    """The site's soil for the earthmoving equation (a survey's figures)."""
+
+    density: float = 1600.0     # [kg/m^3] bulk
+    n_gamma: float = 8.0        # the equation's weight factor
+    cohesion: float = 0.0       # [Pa]
+    n_c: float = 0.0            # the cohesion's factor
+
+
+def tip_jacobians(fk_batch: Callable[[np.ndarray], np.ndarray], Q: np.ndarray,
+                  h: float = 1e-6) -> np.ndarray:
+    """(N, 3, 4) d tip / d joints [m/rad] at joint positions Q (N, 4), by central differences of
+    the tip's position from fk_batch (joints -> pivot poses x, y, z, q)."""
+    def tips(Qa: np.ndarray) -> np.ndarray:
+        P = fk_batch(Qa)
+        phi = np.arctan2(P[:, 1], P[:, 0])
+        c = np.cos(P[:, 3])
+        return P[:, :3] + TIP[0] * np.stack([c * np.cos(phi), c * np.sin(phi),
+                                             -np.sin(P[:, 3])], axis=1)
+    out = np.empty((len(Q), 3, 4))
+    for j in range(4):
+        dq = np.zeros(4)
+        dq[j] = h
+        out[:, :, j] = (tips(Q + dq) - tips(Q - dq)) / (2.0 * h)
+    return out
+
+
+def cut_efforts(sweep: Sweep, Q: np.ndarray, soil: SoilFigures,
+                fk_batch: Callable[[np.ndarray], np.ndarray],
+                gravity: Callable[[np.ndarray, float], np.ndarray],
+                g: float = 9.81) -> np.ndarray:
+    """(N, 4) [N m] the joints' efforts along the sweep at joint positions Q (N, 4), quasi-
+    static: gravity(Q, payload_kg) with the bucket's final load (the most it holds) less
+    J_tip^T F, F the earthmoving equation's force against the tip's motion."""
+    f = np.array([earthmoving_force(d, BUCKET_EDGE_WIDTH, soil.density, soil.n_gamma,
+                                    soil.cohesion, soil.n_c, g) for d in sweep.depth])
+    tau = np.array(gravity(Q, float(sweep.taken)), dtype=float)
+    cutting = f > 0.0
+    if cutting.any():
+        force = -f[cutting, None] * sweep.direction[cutting]
+        jac = tip_jacobians(fk_batch, Q[cutting])
+        tau[cutting] -= np.einsum('nij,ni->nj', jac, force)
+    return tau
 
 
 def fit_depth(predict: Callable[[float], float], fill_kg: float, low: float = 0.2,
@@ -111,6 +202,52 @@ def fit_depth(predict: Callable[[float], float], fill_kg: float, low: float = 0.
         else:
             high = mid
     return DigFit(best[1], best[2], tries)
+
+
+def bearing(pose: Sequence[float]) -> float:
+    """The bearing [rad] of a pose's x, y from the swing axis."""
+    return math.atan2(pose[1], pose[0])
+
+
+def turn_xy(rows: np.ndarray, angle: float) -> np.ndarray:
+    """A copy of rows (..., 4+) with x, y turned by angle [rad] about the z axis."""
+    out = np.array(rows, dtype=float, copy=True)
+    c, s = math.cos(angle), math.sin(angle)
+    x, y = out[..., 0].copy(), out[..., 1].copy()
+    out[..., 0], out[..., 1] = c * x - s * y, s * x + c * y
+    return out
+
+
+def turned_goal(dmp, start: Sequence[float]) -> np.ndarray:
+    """The dig's goal for a start: the demonstration's move from its start to its goal (x, y, z),
+    turned about the swing axis by the start's bearing less the demonstration's start's, added
+    to the start; the goal's pitch is the demonstration's. A DMP's path is then the
+    demonstration's moved rigidly (Pastor 2009's system is invariant to a translation of start
+    and goal together, and to a turn of x and y together)."""
+    start = np.asarray(start, dtype=float)
+    move = turn_xy(np.asarray(dmp.g, dtype=float) - np.asarray(dmp.x0, dtype=float),
+                   bearing(start) - bearing(dmp.x0))
+    goal = start + move
+    goal[3] = float(dmp.g[3])
+    return goal
+
+
+class TurnedDMP:
+    """A DMP planned in a frame turned by `angle` [rad] about the swing axis from base_link: the
+    start and the goal are turned into it (by -angle), the plan's x, y back. Everything else is
+    the DMP's."""
+
+    def __init__(self, dmp, angle: float):
+        self.dmp, self.angle = dmp, float(angle)
+
+    def __getattr__(self, name):
+        return getattr(self.dmp, name)
+
+    def plan(self, x0, g, **kwargs):
+        a = self.angle
+        p = self.dmp.plan(turn_xy(x0, -a), turn_xy(g, -a), **kwargs)
+        return replace(p, pos=turn_xy(p.pos, a), vel=turn_xy(p.vel, a), acc=turn_xy(p.acc, a),
+                       x0=np.asarray(x0, dtype=float), g=np.asarray(g, dtype=float))
 
 
 def scaled_weights(weights: np.ndarray, dim: int, k: float) -> np.ndarray:

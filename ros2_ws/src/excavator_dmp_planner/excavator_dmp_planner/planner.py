@@ -31,7 +31,8 @@ import numpy as np
 
 from .avoid import AvoidConfig, into_reach, keep_clear, Verdict
 from .demo_bag import DemoBagError, read_demo
-from .dig import field_from_map, fit_depth, PileMapState, predict_fill, scaled_weights
+from .dig import (bearing, cut_efforts, DigFit, field_from_map, fit_depth, PileMapState,
+                  scaled_weights, SoilFigures, sweep_cut, turned_goal, TurnedDMP)
 from .dmp import DMP, DMPConfig, finish, Plan
 from .library import load_library, save_primitive, validate_name
 from .timing import Constraints, joint_constraints, Limits, parameterize_each, smooth
@@ -91,6 +92,11 @@ class PlannerConfig:
     soil_density: float = 1600.0     # [kg/m^3]
     pile_max_age: float = 30.0       # [s] of sim time (the pair sees the pile while it digs)
     dig_fit_dt: float = 0.04         # [s] between the predicted cut's samples
+    # The site's soil for the earthmoving equation, and the share of each joint's effort limit
+    # a dig may need (quasi-static, gravity with its load plus the cut's resistance): a deeper
+    # cut would stall (dig.py).
+    soil_n_gamma: float = 8.0
+    dig_effort_share: float = 0.9
 
 
 @dataclass
@@ -261,13 +267,16 @@ class Planner:
         if not library:
             return PlanResult(False, f'the DMP library in {self.library_dir} is empty: learn a '
                               'primitive first (learn_from_bag, or scripts/learn.sh BAG NAME).')
-        # The goal: the request's, or the perceived one if it is fresh.
+        # The goal: the request's, or the perceived one if it is fresh; a dig's, with none given:
+        # its demonstration's end turned with its start (dig.turned_goal, below).
+        dig = primitive.startswith('dig')
+        g = None
         if goal is not None:
             why = _finite4('goal', goal)
             if why:
                 return PlanResult(False, why + '.')
             g = np.asarray(goal, dtype=float)
-        else:
+        elif not dig:
             if load_goal is None:
                 return PlanResult(False, 'no load goal has been perceived yet (/truck/load_goal)'
                                   '; give a goal with use_goal, or start perception.')
@@ -310,6 +319,11 @@ class Planner:
                 return PlanResult(False, f'the current joint state is not usable: {seed}.',
                                   primitive, g)
             x0 = self.kin.fk(seed)
+        turn = 0.0
+        if dig:   # planned in the frame turned with its start (dig.TurnedDMP)
+            turn = bearing(x0) - bearing(dmp.x0)
+            if g is None:
+                g = turned_goal(dmp, x0)
         reach = self.kin.ik(g, seed if seed is not None else self.kin.nominal)
         if not reach.success:
             return PlanResult(False, f'the goal {np.round(g, 3).tolist()} cannot be reached: '
@@ -318,14 +332,17 @@ class Planner:
         around = self._obstacles(load_goal, obstacles)
         fit = None
         if fill_kg:
-            dmp, fit, why = self._fit_dig(dmp, primitive, x0, g, fill_kg, pile, now)
+            dmp, fit, why = self._fit_dig(dmp, primitive, x0, g, fill_kg, pile, now, turn)
             if why:
                 return PlanResult(False, why, primitive, g)
+        if turn:
+            dmp = TurnedDMP(dmp, turn)
         result = self._timed(dmp, primitive, x0, g, seed, time_scale, payload, around, timing)
         if fit is not None:
             result.predicted_fill_kg, result.depth_scale = fit.predicted_kg, fit.scale
-            result.message += (f'; the cut fitted to {fill_kg:.0f} kg: depth x{fit.scale:.2f}, '
-                               f'{fit.predicted_kg:.0f} kg predicted on the perceived pile')
+            result.message += (f'; the cut fitted to {fill_kg:.0f} kg: depth x{fit.scale:.2f}'
+                               f'{fit.note}, {fit.predicted_kg:.0f} kg predicted on the perceived '
+                               'pile')
         return result
 
     def _timed(self, dmp, primitive, x0, g, seed, time_scale, payload, around, timing):
@@ -337,7 +354,7 @@ class Planner:
 
     # --- the dig's depth --------------------------------------------------------------------
     def _fit_dig(self, dmp: DMP, primitive: str, x0: np.ndarray, g: np.ndarray,
-                 fill_kg: float, pile: Optional[PileMapState], now: float):
+                 fill_kg: float, pile: Optional[PileMapState], now: float, turn: float = 0.0):
         """(the DMP with its z forcing scaled to cut fill_kg, the DigFit, '') or (None, None,
         why it cannot be fitted); see dig.py."""
         cfg = self.config
@@ -364,16 +381,56 @@ class Planner:
             out.weights = scaled_weights(dmp.weights, 2, k)
             return out
 
-        def predict(k: float) -> float:
-            plan = scaled(k).plan(x0, g, tau=tau, dt=dt, pos_tol=self._tolerances(),
-                                  vel_tol=cfg.vel_tol, max_duration=cfg.max_duration_factor * tau)
-            field = copy.deepcopy(field0)
-            return predict_fill(plan.pos, field, cfg.bucket_capacity_kg)
+        soil = SoilFigures(density=cfg.soil_density, n_gamma=cfg.soil_n_gamma)
+        limits = cfg.dig_effort_share * self.kin.effort_limit
+        tried = {}
+
+        def rollout(k: float):
+            """(predicted fill [kg], the most effort over its limit's share, which joint)."""
+            if k not in tried:
+                plan = TurnedDMP(scaled(k), turn).plan(
+                    x0, g, tau=tau, dt=dt, pos_tol=self._tolerances(), vel_tol=cfg.vel_tol,
+                    max_duration=cfg.max_duration_factor * tau)
+                sweep = sweep_cut(plan.pos, copy.deepcopy(field0), cfg.bucket_capacity_kg)
+                ik = self.kin.ik_trajectory(plan.pos, None, self.kin.nominal)
+                if ik.success:
+                    tau_j = cut_efforts(sweep, ik.q, soil, self.kin.fk_batch, self._gravity)
+                    share = np.abs(tau_j).max(axis=0) / limits
+                    worst = int(np.argmax(share))
+                    tried[k] = (sweep.taken, float(share[worst]), worst)
+                else:   # out of reach: the plan's own checks say where; no stall figure
+                    tried[k] = (sweep.taken, 0.0, -1)
+            return tried[k]
         try:
-            fit = fit_depth(predict, fill_kg)
+            fit = fit_depth(lambda k: rollout(k)[0], fill_kg)
+            why = ''
+            fill, share, joint = rollout(fit.scale)
+            if share > 1.0:   # it would stall: the deepest cut within the efforts, by bisection
+                low, high = 0.2, fit.scale
+                stall = (f'the {self.kin.joint_names[joint]} at {share:.2f} of '
+                         f'{cfg.dig_effort_share:g} of its effort limit')
+                if low >= high or rollout(low)[1] > 1.0:
+                    # Planned anyway, as shallow as it goes; control holds the arm if it stalls.
+                    low = min(low, high)
+                    why = f' (even the shallowest cut would stall: {stall})'
+                else:
+                    for _ in range(8):
+                        mid = 0.5 * (low + high)
+                        if rollout(mid)[1] > 1.0:
+                            high = mid
+                        else:
+                            low = mid
+                    why = (f' (x{fit.scale:.2f} for {fit.predicted_kg:.0f} kg would stall: '
+                           f'{stall})')
+                fit = DigFit(low, rollout(low)[0], fit.tries + len(tried))
         except ValueError as exc:
             return None, None, f'fitting the dig failed: {exc}'
+        fit.note = why
         return scaled(fit.scale), fit, ''
+
+    def _gravity(self, Q: np.ndarray, payload_kg: float) -> np.ndarray:
+        zero = np.zeros_like(Q)
+        return self.kin.inverse_dynamics_batch(Q, zero, zero, payload_kg)
 
     # --- clearance --------------------------------------------------------------------------
     def _obstacles(self, load_goal: Optional[LoadGoalState], obstacles: Sequence[Cylinder]):

@@ -1,8 +1,13 @@
-"""Fitting a dig's depth to a fill (no ROS): the predicted cut, the bisection, the scaling."""
+"""Fitting a dig's depth to a fill (no ROS): the predicted cut, the bisection, the scaling, the
+cut's depth and efforts (a cut too deep stalls), the dig planned turned with its entry."""
 import math
+from pathlib import Path
 
-from excavator_dmp_planner.dig import (bucket_rotation, field_from_map, fit_depth, PileMapState,
-                                       predict_fill, scaled_weights, surface_at)
+from excavator_description.kinematics import ExcavatorKinematics
+from excavator_dmp_planner.dig import (bucket_rotation, cut_efforts, field_from_map, fit_depth,
+                                       PileMapState, predict_fill, scaled_weights, SoilFigures,
+                                       surface_at, sweep_cut, turn_xy, turned_goal, TurnedDMP)
+from excavator_dmp_planner.dmp import DMP
 import numpy as np
 import pytest
 
@@ -13,10 +18,10 @@ def _layer(height: float = 1.0) -> PileMapState:
     return PileMapState(0.0, xs[0], ys[0], 0.2, np.full((len(ys), len(xs)), height))
 
 
-def _drag(depth: float, n: int = 60) -> np.ndarray:
+def _drag(depth: float, n: int = 60, x_from: float = 9.5, x_to: float = 7.0) -> np.ndarray:
     """Pivot poses of a drag towards the machine along x at y 0, the bucket's mouth facing the
     machine (q = 1.6 rad: the chord pointing down), its lowest point `depth` m into the layer."""
-    x = np.linspace(9.5, 7.0, n)
+    x = np.linspace(x_from, x_to, n)
     q = np.full(n, 1.6)
     # The box's lowest corner is the tip (1.5 m along the chord, pointing down).
     z = 1.0 - depth + 1.57 * np.sin(q)
@@ -63,3 +68,118 @@ def test_scaling_one_dimension_of_the_weights_leaves_the_others():
     np.testing.assert_allclose(out[2], w[2] * 0.5)
     np.testing.assert_allclose(np.delete(out, 2, axis=0), np.delete(w, 2, axis=0))
     assert out is not w and w[2, 0] == 6.0
+
+
+# --- the cut's depth and efforts, the turned frame, the planner's fit (stall) -------------------
+ROOT = Path(__file__).resolve().parents[4]
+
+
+@pytest.fixture(scope='module')
+def kin():
+    return ExcavatorKinematics()
+
+
+def test_the_sweep_reads_the_drags_depth():
+    for depth in (0.2, 0.5):
+        sweep = sweep_cut(_drag(depth), field_from_map(_layer(), 1600.0), 1840.0)
+        cutting = sweep.depth[5:-5]
+        assert np.median(cutting) == pytest.approx(depth, abs=0.05), np.median(cutting)
+        assert np.all(np.diff(sweep.load) >= 0.0) and sweep.load[-1] == sweep.taken
+
+
+def _drag_efforts(kin, depth):
+    """(joints, efforts, the gravity's share of them) along a drag from 8 to 6.5 m."""
+    pos = _drag(depth, x_from=8.0, x_to=6.5)
+    ik = kin.ik_trajectory(pos, None, kin.nominal)
+    assert ik.success, ik.reason
+    sweep = sweep_cut(pos, field_from_map(_layer(), 1600.0), 1840.0)
+
+    def gravity(Q, payload):
+        zero = np.zeros_like(Q)
+        return kin.inverse_dynamics_batch(Q, zero, zero, payload)
+    tau = cut_efforts(sweep, ik.q, SoilFigures(), kin.fk_batch, gravity)
+    return ik.q, tau, gravity(ik.q, sweep.taken)
+
+
+def test_the_efforts_push_the_edge_through_the_soil_and_a_deep_cut_needs_more_than_the_machine(
+        kin):
+    q, tau, held = _drag_efforts(kin, 0.2)
+    # The actuators do positive work against the soil along the drag's motion.
+    qd = np.gradient(q, axis=0)
+    assert float(np.sum((tau - held) * qd)) > 0.0
+    # From the 5th pose on (the drag starts buried in the layer's side: deeper there).
+    shallow = (np.abs(tau[5:]) / kin.effort_limit).max()
+    _, deep_tau, _ = _drag_efforts(kin, 1.0)
+    deep = (np.abs(deep_tau[5:]) / kin.effort_limit).max()
+    # 0.2 m: 5.6 kN at the edge; 1.0 m: 141 kN (the earthmoving equation, N_gamma 8), more than
+    # the stick's 250 kN m or the bucket's 90 kN m can push at the edge.
+    assert shallow < 0.9 < deep, (shallow, deep)
+
+
+def _line_dmp():
+    """A DMP of a bent line in x, y, z, q (no bag)."""
+    t = np.linspace(0.0, 2.0, 201)
+    s = t / 2.0
+    pos = np.column_stack([8.0 - 1.0 * s, -1.0 + 0.3 * np.sin(np.pi * s), 2.5 - 0.5 * s,
+                           1.2 + 1.0 * s])
+    return DMP.fit([(t, pos)])
+
+
+def test_a_turned_dmp_plans_the_same_shape_turned_about_the_swing_axis():
+    dmp = _line_dmp()
+    a = math.radians(25.0)
+    base = dmp.plan(dmp.x0, dmp.g, tau=dmp.tau, dt=0.01)
+    turned = TurnedDMP(dmp, a).plan(turn_xy(dmp.x0, a), turn_xy(dmp.g, a), tau=dmp.tau, dt=0.01)
+    np.testing.assert_allclose(turned.pos, turn_xy(base.pos, a), atol=1e-9)
+    np.testing.assert_allclose(turned.vel, turn_xy(base.vel, a), atol=1e-9)
+    np.testing.assert_allclose(turned_goal(dmp, turn_xy(dmp.x0, a)), turn_xy(dmp.g, a),
+                               atol=1e-12)
+    # A start elsewhere on the turned ray (1.5 m in, 0.4 m up): the same path, moved rigidly.
+    r0 = math.hypot(dmp.x0[0], dmp.x0[1])
+    shift = turn_xy(np.array([dmp.x0[0] * (r0 - 1.5) / r0 - dmp.x0[0],
+                              dmp.x0[1] * (r0 - 1.5) / r0 - dmp.x0[1], 0.4, 0.0]), a)
+    start = turn_xy(dmp.x0, a) + shift
+    moved = TurnedDMP(dmp, a).plan(start, turned_goal(dmp, start), tau=dmp.tau, dt=0.01)
+    np.testing.assert_allclose(moved.pos, turn_xy(base.pos, a) + shift, atol=1e-9)
+
+
+@pytest.fixture(scope='module')
+def planner(tmp_path_factory):
+    from excavator_dmp_planner.planner import Planner
+    p = Planner(str(tmp_path_factory.mktemp('library')))
+    assert p.learn(str(ROOT / 'bags' / 'demo_dig'), 'dig').success
+    return p
+
+
+def _pile_map(height=1.0):
+    xs, ys = 5.0 + 0.2 * np.arange(31), -4.0 + 0.2 * np.arange(41)
+    return PileMapState(0.0, xs[0], ys[0], 0.2, np.full((len(ys), len(xs)), height))
+
+
+def test_a_dig_off_the_demonstrations_bearing_cuts_along_its_ray_and_ends_turned(planner):
+    dmp = dict(zip(planner.names(), planner.entries()))['dig']
+    entry = np.array([7.3, 0.8, 2.3, 1.2])           # 6 deg left; the demonstration's: -9 deg
+    res = planner.plan('dig', start=entry, timing='optimal', fill_kg=1000.0, pile=_pile_map(),
+                       payload_kg=0.0)
+    assert res.success, res.message
+    np.testing.assert_allclose(res.goal, turned_goal(dmp, entry), atol=1e-9)
+    pos = res.plan.pos
+    # While the edge is in the layer (1 m high), the pivot stays on the entry's ray.
+    low = pos[:, 2] - 1.5 * np.sin(pos[:, 3]) < 1.0
+    phi = math.atan2(entry[1], entry[0])
+    off_ray = np.abs(-math.sin(phi) * pos[low, 0] + math.cos(phi) * pos[low, 1])
+    assert low.any() and off_ray.max() < 0.15, off_ray.max()
+
+
+def test_a_fill_that_needs_a_cut_too_deep_is_cut_to_what_the_efforts_allow(planner):
+    """On a 1 m layer a heaped bucket needs a cut so deep that lifting out of it swings the
+    bucket through the soil: the fit stops at the deepest cut within the efforts."""
+    entry = np.array([7.3, 0.8, 1.5 + 1.5 * math.sin(1.2), 1.2])   # the tip 0.5 m above
+    res = planner.plan('dig', start=entry, timing='optimal', fill_kg=1840.0, pile=_pile_map(),
+                       payload_kg=0.0)
+    assert res.success and 'would stall' in res.message, res.message
+    shallow = planner.plan('dig', start=entry, timing='optimal', fill_kg=600.0,
+                           pile=_pile_map(), payload_kg=0.0)
+    assert shallow.success and 'stall' not in shallow.message, shallow.message
+    assert shallow.depth_scale < res.depth_scale < 2.5
+    assert 600.0 < res.predicted_fill_kg <= 1840.0

@@ -123,8 +123,6 @@ class TaskConfig:
     # The whole truck (a goal with dig): each pass digs its bucket from the pile.
     dig_primitive: str = 'dig'       # the dig, from the entry to where the load starts
     approach_primitive: str = 'approach'  # the first pass's move to the first entry
-    dig_end: Tuple[float, float, float, float] = (7.0, 0.0, 2.95, 3.1)  # [m, rad] the dig's
-    # goal: where the demonstrated dig ended and the load's demonstration starts
     map_max_age: float = 30.0        # [s] a pile or bed map older than this is not used
     dig_zone: Tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y, radius [m]: the soil to dig
     # (choose_entry looks only there); radius 0: anywhere
@@ -606,8 +604,9 @@ class LoadSequence:
                                            cfg.fill_request_max * cfg.full_bucket_kg)
             self._say(f'planning the dig ({cfg.dig_primitive}) to take {self._want:.0f} kg{why} '
                       f'(about {bed:.0f} of {self.target_kg:.0f} kg in the bed){again}')
-            self._out.append(Plan('dig', primitive=cfg.dig_primitive, use_goal=True,
-                                  goal=[float(v) for v in cfg.dig_end], bucket_empty=True,
+            # No goal: the planner ends the dig where its demonstration ended, turned with the
+            # entry about the swing axis (dig.py's TurnedDMP), and the load starts there.
+            self._out.append(Plan('dig', primitive=cfg.dig_primitive, bucket_empty=True,
                                   timing=cfg.timing, fill_kg=self._fill))
         elif phase == LOAD:
             # The goal and side this pass saw go to the planner explicitly, so that the plan

@@ -732,7 +732,7 @@ def test_the_whole_truck_digs_each_bucket_and_stops_when_the_bed_is_full():
             w.payload()
         dig = w.last(seq.Plan)
         assert dig.label == 'dig' and dig.primitive == 'dig' and dig.bucket_empty
-        assert dig.goal == list(CFG.dig_end)
+        assert not dig.use_goal   # the planner's: the demonstration's end, turned with the entry
         # The fill: a full bucket, the last one what is left (at least 35 % of a bucket).
         assert dig.fill_kg == pytest.approx(min(1600.0, max(4000.0 - bed, 560.0)))
         w.take(w.run.planned(True, 'planned dig', 'dig', dig.goal, w.t, HOME, 6.0, w.t, 6.0,
