@@ -273,6 +273,8 @@ class LoadSequence:
         self._pile: Optional[MapState] = None   # perception's newest pile map
         self._bed: Optional[MapState] = None    # and bed map
         self._at_entry = False        # the arm stands at the next cut's entry
+        self._return_to_entry = True  # this pass's return goes to the next cut's entry (False:
+        # that could not be planned; back to where the load started, then the approach)
         self._entry = None            # the entry chosen (whole_truck.DigChoice)
         self._fill = 0.0              # [kg] the pass's cut is fitted to this
         self._want = 0.0              # [kg] and the bucket should hold this
@@ -361,6 +363,7 @@ class LoadSequence:
         return self._out
 
     def _next_pass(self, now: float) -> None:
+        self._return_to_entry = True
         fb = self.feedback
         fb.pass_number += 1
         self._home = None
@@ -625,7 +628,7 @@ class LoadSequence:
         else:
             side = return_side(self.result.primitive, self._used[0])
             goal = [float(v) for v in self._home[:3]] + [self.config.return_pitch]
-            if self.target_kg is not None:
+            if self.target_kg is not None and self._return_to_entry:
                 # Back to the next cut's entry, chosen on the newest pile map.
                 self._entry = self._next_entry(now) or self._entry
                 goal = [float(v) for v in self._entry.entry]
@@ -671,6 +674,15 @@ class LoadSequence:
             self._retry_at = now + self.config.replan_interval
             self._say(f'the {label} after the protective stop cannot be planned yet: {message};'
                       f' asking again in {self.config.replan_interval:g} s')
+            return self._out
+        if not ok and label == 'return' and self.target_kg is not None \
+                and self._return_to_entry:
+            # A return straight to an entry near the machine can leave the reach: back to where
+            # the load started (reached before), and the approach to the entry next pass.
+            self._return_to_entry = False
+            self._say(f"the return to the next cut's entry cannot be planned ({message}); "
+                      'back to where the load started, then the approach')
+            self._ask_plan(' to where the load started', now)
             return self._out
         if not ok:
             return self._fail(ERROR_PLANNING, f'plan_load ({label}): {message}')
@@ -795,7 +807,7 @@ class LoadSequence:
         r.passes += 1
         fb = self.feedback
         if self.target_kg is not None:
-            self._at_entry = True   # the return went to the next cut's entry
+            self._at_entry = self._return_to_entry   # the return went to the next entry
             r.bed_masses.append(self.perceived_kg)
             self._pass_done_whole(now, st['message'])
             return

@@ -766,6 +766,50 @@ def test_the_whole_truck_digs_each_bucket_and_stops_when_the_bed_is_full():
     assert 'approach' in w.phases and 'dig' in w.phases
 
 
+def test_a_return_to_an_entry_out_of_reach_goes_back_to_where_the_load_started():
+    """A pile near the machine: the return straight to the next entry can leave the reach
+    (boom_joint past its limit, seen in a run); the return goes to where the load started,
+    and the next pass first approaches its entry."""
+    w = World(seq.LoadSequence(*seq.passes_for(0, 4000.0, CFG, dig=True), config=CFG,
+                               target_kg=4000.0), 10.0)
+    w.take(w.run.pile_map(_pile_state(w.t)))
+    w.take(w.run.start(w.t))
+    w.advance(0.7)
+    w.take(w.run.pile_map(_pile_state(w.t)))
+    w.take(w.run.bed_map(_bed_state(w.t, 0.0)))
+    w.goal()
+    w.payload()
+    w.planned(duration=2.0)                                   # the approach
+    w.motion(2.0)
+    w.payload()
+    dig = w.last(seq.Plan)
+    w.take(w.run.planned(True, 'planned dig', 'dig', dig.goal, w.t, HOME, 6.0, w.t, 6.0, 1500.0))
+    w.stamp = w.t
+    w.motion(6.0)
+    w.payload()
+    w.planned()                                               # the load, from HOME
+    w.motion()
+    w.advance(CFG.dump_dwell)
+    w.payload()
+    to_entry = w.last(seq.Plan)
+    assert to_entry.label == 'return' and to_entry.goal[3] == pytest.approx(1.2)
+    n = len(w.requests)
+    w.planned(ok=False)                                       # refused: out of reach
+    assert not w.run.finished, w.run.result.message
+    home = w.last(seq.Plan)
+    assert len(w.requests) == n + 1 and home.label == 'return'
+    assert list(home.goal[:3]) == pytest.approx(list(HOME[:3])), home.goal
+    w.planned()
+    w.motion()
+    assert w.run.result.passes == 1 and not w.run.finished
+    w.advance(0.7)
+    w.take(w.run.pile_map(_pile_state(w.t)))
+    w.goal()
+    assert w.phases[-1] == 'approach', w.phases              # not at the entry: approach first
+    w.payload()
+    assert w.last(seq.Plan).label == 'approach'
+
+
 class _Scale:
     """A weigher that reads what it is told (excavator_control.weighing's PayloadWeigher is
     tested against the dynamics themselves, test_weighing.py); it records what it was fed."""
