@@ -12,7 +12,12 @@ compensation:
 3. the same pass with the bed already holding 18 t (the height field: the cost must not grow as
    the truck fills);
 4. the peer: the scene without soil, its bucket filled with 100 particles at reset, the same
-   swing, dump and settling from the same carry pose (the payload of the single-pass job).
+   swing, dump and settling from the same carry pose (the payload of the single-pass job);
+5. the pass of row 2 with every sensor, in this one thread: the three lasers at 40 Hz of sim
+   time (marched over the soil, as sim_node does), the cab's stereo pair at 2 Hz and the boom's
+   at 1 Hz (start_sim.sh --pile's rates; 640x480, the soil's height fields uploaded before each
+   render, as stereo_node does). The simulator runs the pairs in a process of their own (
+   stereo_node) beside the physics: one thread is the upper bound of its cost.
 Also the share of a step that the soil's own Python (SoilSim.step) takes in row 2, and the
 cost of one laser scan (1081 beams) over the pile: MuJoCo's ray cast against the height fields
 against the soil marched by SoilSim.ray_hits (what the lasers do), and the scan without soil.
@@ -71,6 +76,65 @@ def pass_with_soil(scene: Scene, bed_kg: float = 0.0):
     return scene.time - t0, wall, spent[0], st['truck'] - bed_kg
 
 
+class Sensors:
+    """Every sensor of the simulator with the pile at its rate in sim time, run after each
+    soil step (bench only: wrapped round SoilSim.step)."""
+
+    def __init__(self, scene: Scene, laser_hz: float = 40.0, cab_hz: float = 2.0,
+                 boom_hz: float = 1.0):
+        from excavator_sim.sensors import PlanarLaser, StereoRig
+        self.scene = scene
+        self.lasers = [PlanarLaser(scene.model, f'laser_{n}') for n in ('upper', 'lower', 'low')]
+        for laser in self.lasers:
+            laser.surfaces = scene.soil.ray_hits
+        self.cab = StereoRig(scene.model)
+        self.boom = StereoRig(scene.model, left='boom_stereo_left', right='boom_stereo_right',
+                              renderer=self.cab.renderer)
+        self.periods = {'laser': 1.0 / laser_hz, 'cab': 1.0 / cab_hz, 'boom': 1.0 / boom_hz}
+        self.last = {k: -math.inf for k in self.periods}
+        self.counts = {k: 0 for k in self.periods}
+        self.spent = 0.0
+
+    def after_step(self) -> None:
+        t = self.scene.time
+        due = [k for k, p in self.periods.items() if t - self.last[k] >= p - 1e-9]
+        if not due:
+            return
+        w0 = time.perf_counter()
+        for k in due:
+            self.last[k] = t
+            self.counts[k] += 1
+            if k == 'laser':
+                for laser in self.lasers:
+                    laser.scan(self.scene.data)
+            else:
+                (self.cab if k == 'cab' else self.boom).render(self.scene.data,
+                                                               upload_hfields=True)
+        self.spent += time.perf_counter() - w0
+
+
+def pass_with_sensors(scene: Scene, sensors: Sensors):
+    """(sim seconds, wall seconds, sensor seconds) of the pass of pass_with_soil with every
+    sensor at its rate."""
+    scene.reset()
+    step = scene.soil.step
+    sensors.spent = 0.0
+    sensors.last = {k: -math.inf for k in sensors.periods}
+
+    def stepped():
+        step()
+        sensors.after_step()
+    scene.soil.step = stepped
+    try:
+        t0, w0 = scene.time, time.perf_counter()
+        q = digs._dig(scene, KIN, 0.0, reset=False)
+        swing(scene, q)
+        wall = time.perf_counter() - w0
+    finally:
+        del scene.soil.step
+    return scene.time - t0, wall, sensors.spent
+
+
 def swing(scene: Scene, q) -> None:
     carry = KIN.ik(CARRY, q).q
     dump = KIN.ik(DUMP, carry).q
@@ -108,8 +172,9 @@ def main() -> None:
     print(f'machine: {platform.machine()}, {os.cpu_count()} cores, Python '
           f'{platform.python_version()}, MuJoCo {__import__("mujoco").__version__}')
     soil, plain = soil_scene(), Scene(SceneConfig(n_particles=100))
-    rows = {k: [] for k in ('rest', 'pass', 'full', 'peer')}
-    share, dumped, dumped_full, peer_in = [], [], [], []
+    rows = {k: [] for k in ('rest', 'pass', 'full', 'peer', 'sensors')}
+    share, dumped, dumped_full, peer_in, sensor_share = [], [], [], [], []
+    sensors = Sensors(soil)
     for _ in range(max(1, ns.repeat)):
         rows['rest'].append(at_rest(soil))
         sim, wall, spent, kg = pass_with_soil(soil)
@@ -122,6 +187,9 @@ def main() -> None:
         sim, wall, n = pass_without_soil(plain)
         rows['peer'].append(sim / wall)
         peer_in.append(n)
+        sim, wall, spent = pass_with_sensors(soil, sensors)
+        rows['sensors'].append(sim / wall)
+        sensor_share.append(spent / wall)
     print('\n| configuration | real-time factor |\n|---|---:|')
     print(f'| pile at rest, brakes | {figure(rows["rest"])} |')
     print(f'| a pass with the pile: dig, swing, dump, settle (150 particles) | '
@@ -129,6 +197,11 @@ def main() -> None:
     print(f'| the same pass, 18 t already in the bed | {figure(rows["full"])} |')
     print(f'| peer: no soil, 100 particles filled at reset, the same swing, dump, settle | '
           f'{figure(rows["peer"])} |')
+    print(f'| the pass with every sensor in one thread: 3 lasers at 40 Hz, the cab pair at 2 Hz, '
+          f'the boom pair at 1 Hz | {figure(rows["sensors"])} |')
+    print(f"\nsensors' share of that pass's wall time: "
+          f'{100 * statistics.median(sensor_share):.1f} % (median); scans and renders over the '
+          f'runs: {sensors.counts}')
     print(f'\nsoil step (SoilSim.step) share of the pass wall time: '
           f'{100 * statistics.median(share):.1f} % (median); kg into the bed per pass: '
           f'{statistics.median(dumped):.0f} (empty bed), {statistics.median(dumped_full):.0f} '
