@@ -99,6 +99,10 @@ class PlannerConfig:
     dig_effort_share: float = 0.9
 
 
+DIG_GOAL_STEP = 0.1    # [m] a dig's derived goal is brought in by this towards the swing axis
+DIG_GOAL_STEPS = 20    # ... at most this many times
+
+
 @dataclass
 class LoadGoalState:
     """The latest perceived load goal."""
@@ -324,6 +328,14 @@ class Planner:
             turn = bearing(x0) - bearing(dmp.x0)
             if g is None:
                 g = turned_goal(dmp, x0)
+                # From an entry far out, the demonstration's end (the bucket curled at 3.1 rad)
+                # can be past the bucket joint's limit: brought in along the ray until it is not.
+                ref = seed if seed is not None else self.kin.nominal
+                for _ in range(DIG_GOAL_STEPS):
+                    if self.kin.ik(g, ref).success:
+                        break
+                    r = math.hypot(g[0], g[1])
+                    g[:2] *= (r - DIG_GOAL_STEP) / r
         reach = self.kin.ik(g, seed if seed is not None else self.kin.nominal)
         if not reach.success:
             return PlanResult(False, f'the goal {np.round(g, 3).tolist()} cannot be reached: '
@@ -398,8 +410,8 @@ class Planner:
                     share = np.abs(tau_j).max(axis=0) / limits
                     worst = int(np.argmax(share))
                     tried[k] = (sweep.taken, float(share[worst]), worst)
-                else:   # out of reach: the plan's own checks say where; no stall figure
-                    tried[k] = (sweep.taken, 0.0, -1)
+                else:   # out of reach (a cut too deep): as bad as a stall, the fit backs off
+                    tried[k] = (sweep.taken, math.inf, -1)
             return tried[k]
         try:
             fit = fit_depth(lambda k: rollout(k)[0], fill_kg)
@@ -408,7 +420,8 @@ class Planner:
             if share > 1.0:   # it would stall: the deepest cut within the efforts, by bisection
                 low, high = 0.2, fit.scale
                 stall = (f'the {self.kin.joint_names[joint]} at {share:.2f} of '
-                         f'{cfg.dig_effort_share:g} of its effort limit')
+                         f'{cfg.dig_effort_share:g} of its effort limit' if joint >= 0
+                         else 'out of reach')
                 if low >= high or rollout(low)[1] > 1.0:
                     # Planned anyway, as shallow as it goes; control holds the arm if it stalls.
                     low = min(low, high)
@@ -420,8 +433,8 @@ class Planner:
                             high = mid
                         else:
                             low = mid
-                    why = (f' (x{fit.scale:.2f} for {fit.predicted_kg:.0f} kg would stall: '
-                           f'{stall})')
+                    why = (f' (x{fit.scale:.2f} for {fit.predicted_kg:.0f} kg would stall or '
+                           f'leave the reach: {stall})')
                 fit = DigFit(low, rollout(low)[0], fit.tries + len(tried))
         except ValueError as exc:
             return None, None, f'fitting the dig failed: {exc}'

@@ -183,3 +183,19 @@ def test_a_fill_that_needs_a_cut_too_deep_is_cut_to_what_the_efforts_allow(plann
     assert shallow.success and 'stall' not in shallow.message, shallow.message
     assert shallow.depth_scale < res.depth_scale < 2.5
     assert 600.0 < res.predicted_fill_kg <= 1840.0
+
+
+def test_a_dig_from_far_out_ends_brought_in_within_reach(planner):
+    """From an entry 8.4 m out, the demonstration's end moved with it (7.9 m out, the bucket
+    curled at 3.08 rad) is past the bucket joint's limit: the goal comes in along its ray; a
+    deep cut that would leave the reach is not fitted."""
+    dmp = dict(zip(planner.names(), planner.entries()))['dig']
+    entry = np.array([8.4, 0.3, 0.4 + 0.5 + 1.5 * math.sin(1.2), 1.2])
+    rigid = turned_goal(dmp, entry)
+    assert not planner.kin.ik(rigid, planner.kin.nominal).success
+    res = planner.plan('dig', start=entry, timing='optimal', fill_kg=1840.0,
+                       pile=_pile_map(0.4), payload_kg=0.0)
+    assert res.success, res.message
+    assert math.hypot(*res.goal[:2]) < math.hypot(*rigid[:2]) - 0.05
+    assert math.atan2(res.goal[1], res.goal[0]) == pytest.approx(math.atan2(rigid[1], rigid[0]))
+    assert res.depth_scale < 2.5 and 'leave the reach' in res.message
