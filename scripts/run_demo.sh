@@ -14,8 +14,8 @@
 #                       [--demo-right BAG] [--return-left BAG] [--return-right BAG]
 #                       [--no-record] [--no-video]
 #     --whole-truck    dig, load, dump and return until the truck holds its rated payload
-#     --pile X Y       with --whole-truck: the pile's centre in base_link [m] (default 8.5 -1.5:
-#                      17 t of its 30 t within the dig's 9 m reach)
+#     --pile X Y       with --whole-truck: the pile's centre in base_link [m] (default 7.5 -1.5:
+#                      25 t of its 30 t within the dig's 9 m reach, its face 5.5 m out)
 #     --target KG      with --whole-truck: the mass to load [kg] (default the truck's rated
 #                      payload, 15000); the summary judges the load against it
 #     --out DIR        outputs (default runs/demo_<date>): summary.txt/json, paths.png, run.gif,
@@ -32,7 +32,7 @@ set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 ROOT="$(cd "$HERE/.." && pwd)"
 out="$ROOT/runs/demo_$(date +%Y%m%d_%H%M%S)"; truck=(1.0 6.0 0.0); library="$ROOT/library"
-record=1; demo_args=(); pile=(8.5 -1.5); single=1
+record=1; demo_args=(); pile=(7.5 -1.5); single=1
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) out="$(realpath -m "$2")"; shift ;;

@@ -60,6 +60,9 @@ class TruckMetrics:
     fill_targets_kg: List[float] = field(default_factory=list)
     fill_predicted_kg: List[float] = field(default_factory=list)
     bed_perceived_kg: List[float] = field(default_factory=list)
+    # /sim/soil's spill, by the task's phase when it came to rest (a particle counts as spilled
+    # once at rest: about 0.3 s after it lands)
+    spilled_by_phase_kg: Dict[str, float] = field(default_factory=dict)
     weighed_kg: List[float] = field(default_factory=list)   # the task's, per load
     dig_times: List[float] = field(default_factory=list)
     message: str = ''
@@ -144,7 +147,7 @@ class TruckRunner(LoadRunner):
         done = in_executor(self.node, handle.get_result_async)
         most = math.ceil(target_kg / NOMINAL_BUCKET_KG) + 1
         bound = cfg.goal_timeout + most * (4.0 * cfg.motion_timeout + 30.0)
-        seen = {'text': None, 'phase': None}
+        seen = {'text': None, 'phase': None, 'spilled': 0.0}
         try:
             finished = self.wait_sim(lambda: self._show_truck(seen, m) or done.done(), bound,
                                      wall_timeout=3600.0)
@@ -211,6 +214,14 @@ class TruckRunner(LoadRunner):
         with self.obs.lock:
             news, self._feedback = self._feedback, []
         for fb in news:
+            if fb.phase != seen['phase']:
+                soil = self.soil_now()
+                if soil is not None and seen['phase'] is not None:
+                    name = TAGS.get(seen['phase'], str(seen['phase']))
+                    m.spilled_by_phase_kg[name] = m.spilled_by_phase_kg.get(name, 0.0) + \
+                        soil.spilled_kg - seen['spilled']
+                if soil is not None:
+                    seen['spilled'] = soil.spilled_kg
             if seen['phase'] == LoadTruck.Feedback.PHASE_DIG and \
                     fb.phase == LoadTruck.Feedback.PHASE_LOAD:
                 soil = self.soil_now()
@@ -286,8 +297,15 @@ def summary_dict(m: TruckMetrics, wall: float) -> dict:
         'fill_targets_kg': m.fill_targets_kg, 'fill_predicted_kg': m.fill_predicted_kg,
         'bed_perceived_kg': [num(v) for v in m.bed_perceived_kg],
         'weighed_kg': m.weighed_kg, 'weighed_total_kg': sum(m.weighed_kg),
+        'spilled_by_phase_kg': m.spilled_by_phase_kg,
         'message': m.message, 'reasons': m.reasons}
     return out
+
+
+def _by_phase(kg: Dict[str, float]) -> str:
+    """' (by phase, at rest: dig +12, load +3 kg)', or '' if nothing moved."""
+    parts = [f'{k} {v:+.0f}' for k, v in kg.items() if abs(v) > 0.5]
+    return f' (by phase, at rest: {", ".join(parts)} kg)' if parts else ''
 
 
 def summary_lines(m: TruckMetrics, wall: float) -> str:
@@ -301,7 +319,8 @@ def summary_lines(m: TruckMetrics, wall: float) -> str:
         f'truck payload     {f(m.truck_payload_kg, 0, " kg")} of the rated '
         f'{m.rated_payload_kg:.0f} kg ({f(100 * m.truck_payload_kg / m.rated_payload_kg, 1)} '
         '%; /sim/soil)',
-        f'spilled           {f(m.spilled_kg, 0, " kg")} of {f(m.dug_kg, 0, " kg")} dug',
+        f'spilled           {f(m.spilled_kg, 0, " kg")} of {f(m.dug_kg, 0, " kg")} dug'
+        + _by_phase(m.spilled_by_phase_kg),
         f'load centre       {f(m.load_centre_offset_m, 2, " m")} from the bed\'s centre',
         f'cycle             median {f(m.cycle_time_median_s, 1, " s")} a pass (dig to return), '
         f'load and return {f(m.cycle_time_s, 2, " s")} against the limits\' '
