@@ -101,6 +101,7 @@ class PlannerConfig:
 
 DIG_GOAL_STEP = 0.1    # [m] a dig's derived goal is brought in by this towards the swing axis
 DIG_GOAL_STEPS = 20    # ... at most this many times
+DIG_GOAL_MARGIN = 0.05  # [rad] until its joints are this far inside their limits
 
 
 @dataclass
@@ -329,10 +330,14 @@ class Planner:
             if g is None:
                 g = turned_goal(dmp, x0)
                 # From an entry far out, the demonstration's end (the bucket curled at 3.1 rad)
-                # can be past the bucket joint's limit: brought in along the ray until it is not.
+                # can be past the bucket joint's limit: brought in along the ray until it is
+                # DIG_GOAL_MARGIN inside every limit (the load starts where the dig ends: an end
+                # on the limit, overshot by the tracking, left the load's start out of reach).
                 ref = seed if seed is not None else self.kin.nominal
                 for _ in range(DIG_GOAL_STEPS):
-                    if self.kin.ik(g, ref).success:
+                    ik = self.kin.ik(g, ref)
+                    if ik.success and np.all(ik.q >= self.kin.lower + DIG_GOAL_MARGIN) and \
+                            np.all(ik.q <= self.kin.upper - DIG_GOAL_MARGIN):
                         break
                     r = math.hypot(g[0], g[1])
                     g[:2] *= (r - DIG_GOAL_STEP) / r

@@ -199,3 +199,9 @@ def test_a_dig_from_far_out_ends_brought_in_within_reach(planner):
     assert math.hypot(*res.goal[:2]) < math.hypot(*rigid[:2]) - 0.05
     assert math.atan2(res.goal[1], res.goal[0]) == pytest.approx(math.atan2(rigid[1], rigid[0]))
     assert res.depth_scale < 2.5 and 'leave the reach' in res.message
+    # Its end is not on a joint limit (the load starts there; an end on the bucket's limit,
+    # overshot by the tracking, left the load's start out of reach in an evaluation).
+    end = planner.kin.ik(res.goal, planner.kin.nominal)
+    assert end.success
+    inside = planner.kin.upper - end.q, end.q - planner.kin.lower
+    assert np.all(inside[0] >= 0.049) and np.all(inside[1] >= 0.049), inside
