@@ -2,18 +2,25 @@
 # N autonomous loads against random trucks (default 20), from a seed that it prints, with a
 # table (evaluation.md, evaluation.json) and a plot (evaluation.png). Runs without a person.
 #   scripts/evaluate.sh [N] [--seed S] [--out DIR] [--library DIR] [--workers W] [--ray ADDR]
-#                       [--domain D|auto] [--share W:w]
+#                       [--domain D|auto] [--share W:w] [--single-pass | --whole-truck]
+#                       [--target KG]
 #     --workers W   W graphs side by side, each on a ROS domain of its own (worker w runs the
 #                   loads i with i % W == w: the same trucks as with one), merged into one table
 #     --ray ADDR    the workers as Ray tasks (ADDR: a cluster's address, or 'local' for one on
 #                   this machine); every host needs this repository at the same path, set up
 #     --domain D    the ROS domain (default ROS_DOMAIN_ID, 42); auto: a free one, held locked
 #     --share W:w   run only worker w's loads (what each worker runs)
+#     --single-pass one load a truck from a bucket the simulator filled (the default for now, as
+#                   run_demo.sh's: the whole truck does not meet its criteria yet, issue 12)
+#     --whole-truck N whole trucks (default 10), each against a random truck and pile pose:
+#                   run_demo.sh --whole-truck --truck X Y YAW --pile X Y, a graph of its own
+#                   each (evaluate_trucks draws the poses and writes the report); one worker
+#     --target KG   with --whole-truck: the mass to load in each truck (default its rated 15 t)
 set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 ROOT="$(cd "$HERE/.." && pwd)"
 n=20; seed=(); out="$ROOT/runs/eval_$(date +%Y%m%d_%H%M%S)"; library="$ROOT/library"
-workers=1; ray=""; domain=""; share="1:0"
+workers=1; ray=""; domain=""; share="1:0"; whole=0; target=(); n_given=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --seed) seed=(--seed "$2"); shift ;;
@@ -23,8 +30,11 @@ while [ $# -gt 0 ]; do
     --ray) ray="$2"; shift ;;
     --domain) domain="$2"; shift ;;
     --share) share="$2"; shift ;;
-    -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
-    [0-9]*) n="$1" ;;
+    --single-pass) whole=0 ;;
+    --whole-truck) whole=1 ;;
+    --target) target=(--target "${2:?--target needs KG}"); shift ;;
+    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+    [0-9]*) n="$1"; n_given=1 ;;
     *) echo "evaluate.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift
@@ -47,6 +57,41 @@ free_domain() {
   done
   echo "evaluate.sh: no free ROS domain in 1..101" >&2; exit 1
 }
+
+if [ "$whole" = 1 ]; then
+  if [ "$workers" != 1 ] || [ -n "$ray" ] || [ "$share" != 1:0 ]; then
+    echo "evaluate.sh: --workers, --ray and --share run single loads only so far; the whole" \
+      "trucks run one after another (drop them, or add --single-pass)" >&2; exit 2
+  fi
+  [ "$n_given" = 1 ] || n=10
+  [ "${#seed[@]}" -gt 0 ] || seed=(--seed "$(( $(date +%s) % 100000 ))")
+  if [ "$domain" = auto ]; then
+    free_domain
+  elif [ -n "$domain" ]; then
+    export ROS_DOMAIN_ID="$domain"
+  fi
+  BIN="$ROOT/ros2_ws/install/excavator_bringup/lib/excavator_bringup"
+  mkdir -p "$out"
+  "$BIN/evaluate_trucks" poses --n "$n" "${seed[@]}" > "$out/poses.txt"
+  echo "[evaluate] $n whole trucks, ${seed[*]}, ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-0}; outputs in $out"
+  child=""
+  trap '[ -n "$child" ] && kill -TERM "$child" 2>/dev/null; wait; exit 143' INT TERM
+  while read -r i tx ty tyaw px py <&3; do
+    echo "[evaluate] truck $((i + 1)) of $n: the truck at $tx $ty $tyaw, the pile at $px $py"
+    # Its own graph: the pile's place is the simulator's (a reset restores it there). In the
+    # background, so that a SIGTERM here reaches it through the trap.
+    "$HERE/run_demo.sh" --whole-truck --truck "$tx" "$ty" "$tyaw" --pile "$px" "$py" \
+      --out "$out/truck_$i" --library "$library" --no-video --no-record \
+      ${target[@]+"${target[@]}"} < /dev/null > "$out/truck_$i.log" 2>&1 &
+    child=$!
+    if wait "$child"; then r=SUCCESS; else r="not successful (exit $?)"; fi
+    child=""
+    echo "[evaluate] truck $((i + 1)): $r; $(grep -m1 '^truck payload' "$out/truck_$i.log" || \
+      echo "no summary: see $out/truck_$i.log")"
+  done 3< "$out/poses.txt"
+  trap - INT TERM
+  exec "$BIN/evaluate_trucks" report --n "$n" "${seed[@]}" --out "$out"
+fi
 
 if [ "$workers" -gt 1 ] || [ -n "$ray" ]; then
   # The workers need one seed: drawn here when none was given.

@@ -25,6 +25,7 @@ setup(
             'demo = excavator_bringup.demo:main',
             'evaluate = excavator_bringup.evaluate:main',
             'evaluate_obstacles = excavator_bringup.evaluate_obstacles:main',
+            'evaluate_trucks = excavator_bringup.evaluate_trucks:main',
             'evaluate_ray = excavator_bringup.evaluate_ray:main',
             'fault_test = excavator_bringup.fault_test:main',
         ],
