@@ -30,6 +30,7 @@ import platform
 import statistics
 import sys
 import time
+from typing import Tuple
 
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_sim.scene import Scene, SceneConfig
@@ -50,6 +51,28 @@ def soil_scene() -> Scene:
                              soil=SoilConfig(pile_xy=digs.PILE, pile_half_size=4.5)))
 
 
+def dig_and_swing(scene: Scene, after_step) -> Tuple[float, float]:
+    """(sim seconds, wall seconds) of one pass from the scene as it is (dig, swing, dump,
+    settle), with after_step() called after every soil step (SoilSim.step wrapped)."""
+    step = scene.soil.step
+    wrapped = vars(scene.soil).get('step')   # a wrapper already there (pass_with_soil's timer)
+
+    def stepped():
+        step()
+        after_step()
+    scene.soil.step = stepped
+    try:
+        t0, w0 = scene.time, time.perf_counter()
+        q = digs._dig(scene, KIN, 0.0, reset=False)
+        swing(scene, q)
+        return scene.time - t0, time.perf_counter() - w0
+    finally:
+        if wrapped is None:
+            del scene.soil.step
+        else:
+            scene.soil.step = wrapped
+
+
 def pass_with_soil(scene: Scene, bed_kg: float = 0.0):
     """(sim seconds, wall seconds, soil step seconds, kg dumped into the bed) of one pass."""
     scene.reset()
@@ -60,20 +83,17 @@ def pass_with_soil(scene: Scene, bed_kg: float = 0.0):
     spent = [0.0]
     step = scene.soil.step
 
-    def timed():
+    def timed():   # the soil step's own time: the step timed, then nothing after it
         t0 = time.perf_counter()
         step()
         spent[0] += time.perf_counter() - t0
     scene.soil.step = timed
     try:
-        t0, w0 = scene.time, time.perf_counter()
-        q = digs._dig(scene, KIN, 0.0, reset=False)
-        swing(scene, q)
-        wall = time.perf_counter() - w0
+        sim, wall = dig_and_swing(scene, lambda: None)
     finally:
         del scene.soil.step
     st = scene.soil.status()
-    return scene.time - t0, wall, spent[0], st['truck'] - bed_kg
+    return sim, wall, spent[0], st['truck'] - bed_kg
 
 
 class Sensors:
@@ -117,22 +137,10 @@ def pass_with_sensors(scene: Scene, sensors: Sensors):
     """(sim seconds, wall seconds, sensor seconds) of the pass of pass_with_soil with every
     sensor at its rate."""
     scene.reset()
-    step = scene.soil.step
     sensors.spent = 0.0
     sensors.last = {k: -math.inf for k in sensors.periods}
-
-    def stepped():
-        step()
-        sensors.after_step()
-    scene.soil.step = stepped
-    try:
-        t0, w0 = scene.time, time.perf_counter()
-        q = digs._dig(scene, KIN, 0.0, reset=False)
-        swing(scene, q)
-        wall = time.perf_counter() - w0
-    finally:
-        del scene.soil.step
-    return scene.time - t0, wall, sensors.spent
+    sim, wall = dig_and_swing(scene, sensors.after_step)
+    return sim, wall, sensors.spent
 
 
 def swing(scene: Scene, q) -> None:

@@ -214,21 +214,18 @@ class TruckRunner(LoadRunner):
         with self.obs.lock:
             news, self._feedback = self._feedback, []
         for fb in news:
-            if fb.phase != seen['phase']:
-                soil = self.soil_now()
-                if soil is not None and seen['phase'] is not None:
+            soil = self.soil_now() if fb.phase != seen['phase'] else None
+            if soil is not None:
+                if seen['phase'] is not None:
                     name = TAGS.get(seen['phase'], str(seen['phase']))
                     m.spilled_by_phase_kg[name] = m.spilled_by_phase_kg.get(name, 0.0) + \
                         soil.spilled_kg - seen['spilled']
-                if soil is not None:
-                    seen['spilled'] = soil.spilled_kg
+                seen['spilled'] = soil.spilled_kg
             if seen['phase'] == LoadTruck.Feedback.PHASE_DIG and \
-                    fb.phase == LoadTruck.Feedback.PHASE_LOAD:
-                soil = self.soil_now()
-                if soil is not None:
-                    m.fills_kg.append(soil.bucket_kg)
-                    self.log(f'[dig] the bucket holds {soil.bucket_kg:.0f} kg (fill factor '
-                             f'{soil.bucket_kg / NOMINAL_BUCKET_KG:.2f}; /sim/soil)')
+                    fb.phase == LoadTruck.Feedback.PHASE_LOAD and soil is not None:
+                m.fills_kg.append(soil.bucket_kg)
+                self.log(f'[dig] the bucket holds {soil.bucket_kg:.0f} kg (fill factor '
+                         f'{soil.bucket_kg / NOMINAL_BUCKET_KG:.2f}; /sim/soil)')
             seen['phase'] = fb.phase
             if fb.text == seen['text']:
                 continue

@@ -89,7 +89,6 @@ class Sweep:
 
     taken: float            # [kg] into the bucket, up to the capacity
     depth: np.ndarray       # (N,) [m] the cut's depth at each pose (0: not cutting)
-    tip: np.ndarray         # (N, 3) [m] the cutting edge's middle
     direction: np.ndarray   # (N, 3) the tip's unit direction of motion (0 where it stands)
     load: np.ndarray        # (N,) [kg] in the bucket at each pose
 
@@ -101,14 +100,13 @@ def sweep_cut(pos: np.ndarray, field: HeightField, capacity: float,
     poses before it left it, as the simulator's resistance reads it)."""
     n = len(pos)
     depth, load = np.zeros(n), np.zeros(n)
-    tips, dirs = np.zeros((n, 3)), np.zeros((n, 3))
+    dirs = np.zeros((n, 3))
     taken = 0.0
     prev_tip = None
     for k, (x, y, z, q) in enumerate(pos):
         rot = bucket_rotation(x, y, q)
         pivot = np.array([x, y, z])
         tip = pivot + rot @ TIP
-        tips[k] = tip
         scoop = 0.0
         if prev_tip is not None:
             v = tip - prev_tip
@@ -122,7 +120,7 @@ def sweep_cut(pos: np.ndarray, field: HeightField, capacity: float,
                               scoop=scoop)
         taken += got
         load[k] = taken
-    return Sweep(taken, depth, tips, dirs, load)
+    return Sweep(taken, depth, dirs, load)
 
 
 def predict_fill(pos: np.ndarray, field: HeightField, capacity: float,

@@ -421,7 +421,7 @@ class Planner:
         try:
             fit = fit_depth(lambda k: rollout(k)[0], fill_kg)
             why = ''
-            fill, share, joint = rollout(fit.scale)
+            _, share, joint = rollout(fit.scale)
             if share > 1.0:   # it would stall: the deepest cut within the efforts, by bisection
                 low, high = 0.2, fit.scale
                 stall = (f'the {self.kin.joint_names[joint]} at {share:.2f} of '
@@ -440,7 +440,7 @@ class Planner:
                             low = mid
                     why = (f' (x{fit.scale:.2f} for {fit.predicted_kg:.0f} kg would stall or '
                            f'leave the reach: {stall})')
-                fit = DigFit(low, rollout(low)[0], fit.tries + len(tried))
+                fit = DigFit(low, rollout(low)[0], len(tried))
         except ValueError as exc:
             return None, None, f'fitting the dig failed: {exc}'
         fit.note = why
