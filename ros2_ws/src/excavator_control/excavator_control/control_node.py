@@ -561,7 +561,8 @@ class TrajectoryFollowerNode(Node):
             try:
                 ff = FeedForward(self.kin, payload_kg)
                 result = validate(self.kin, msg.dims, msg.time_from_start, msg.positions,
-                                  msg.velocities, msg.accelerations, q_now, config, ff.torque)
+                                  msg.velocities, msg.accelerations, q_now, config, ff.torque,
+                                  msg.efforts)
             except Exception as exc:  # noqa: BLE001 - report it as a refusal
                 result = Validation(False, f'internal error while checking the plan: {exc!r}')
             self.check_latency.add(time.monotonic() - came)

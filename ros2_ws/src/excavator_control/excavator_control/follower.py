@@ -70,6 +70,7 @@ class Reference:
     task: np.ndarray     # x, y, z [m], q [rad]
     progress: float      # [0, 1]
     finished: bool       # t is at or past the plan's last point
+    effort: Optional[np.ndarray] = None  # [N*m] the plan's extra feed-forward (None: none)
 
 
 class JointPlan:
@@ -77,14 +78,17 @@ class JointPlan:
 
     t: (M,) [s] since the plan's start (the TaskTrajectory header stamp), increasing;
     q, qd, qdd: (M, 4) [rad, rad/s, rad/s^2]; task, task_vel: (M, 4) the task reference
-    [m, rad] and its rate [m/s, rad/s]; points: the number of points of the original plan.
+    [m, rad] and its rate [m/s, rad/s]; points: the number of points of the original plan;
+    effort: (M, 4) [N*m] the plan's extra feed-forward (TaskTrajectory.efforts), or None.
     """
 
     def __init__(self, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-                 task: np.ndarray, task_vel: np.ndarray, points: int):
+                 task: np.ndarray, task_vel: np.ndarray, points: int,
+                 effort: Optional[np.ndarray] = None):
         self.t, self.q, self.qd, self.qdd = t, q, qd, qdd
         self.task, self.task_vel = task, task_vel
         self.points = points
+        self.effort = effort
 
     @property
     def start(self) -> float:
@@ -103,7 +107,8 @@ class JointPlan:
 
         Before the first point: point 0 at rest. After the last: the last point at rest
         (finished). In between: cubic Hermite on (q, qd) and (task, task_vel) between grid
-        samples, qdd linear.
+        samples, qdd and the extra effort linear (none outside the plan: the arm at rest meets
+        no resistance that it does not push against).
         """
         zero = np.zeros(4)
         if not t > self.t[0]:  # also catches nan
@@ -121,7 +126,9 @@ class JointPlan:
                          h, s)
         qdd = (1.0 - s) * self.qdd[k] + s * self.qdd[k + 1]
         progress = (t - self.t[0]) / (self.t[-1] - self.t[0])
-        return Reference(q, qd, qdd, x, float(progress), False)
+        effort = None if self.effort is None else \
+            (1.0 - s) * self.effort[k] + s * self.effort[k + 1]
+        return Reference(q, qd, qdd, x, float(progress), False, effort)
 
 
 @dataclass
@@ -173,6 +180,24 @@ def quintic_resample(times: np.ndarray, P: np.ndarray, V: np.ndarray, A: np.ndar
     vel = v0 + tau * (2 * c2 + tau * (3 * c3 + tau * (4 * c4 + tau * 5 * c5)))
     acc = 2 * c2 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
     return grid, pos, vel, acc
+
+
+def parse_efforts(efforts: Sequence[float], n: int):
+    """TaskTrajectory.efforts for n points: None (empty), an (n, 4) array [N*m], or a
+    Validation that says what is wrong."""
+    arr = np.asarray(efforts, dtype=float)
+    if arr.size == 0:
+        return None
+    if arr.size != 4 * n:
+        return Validation(False, f'efforts has {arr.size} values, but {n} points x 4 joints '
+                          f'need {4 * n} (or none)')
+    arr = arr.reshape(n, 4)
+    bad = ~np.isfinite(arr)
+    if np.any(bad):
+        i, j = (int(v) for v in np.argwhere(bad)[0])
+        return Validation(False, f'point {i}: efforts[{j}] is {arr[i, j]}, not a finite number',
+                          i)
+    return arr
 
 
 def parse_layout(dims: Sequence[str], times: Sequence[float], positions: Sequence[float],
@@ -246,19 +271,24 @@ def joint_accelerations(kin, q: np.ndarray, qd: np.ndarray, P: np.ndarray, A: np
 def validate(kin, dims: Sequence[str], times: Sequence[float], positions: Sequence[float],
              velocities: Sequence[float], accelerations: Sequence[float],
              q_now: Optional[Sequence[float]], config: FollowerConfig,
-             effort: Optional[Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]] = None
-             ) -> Validation:
+             effort: Optional[Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]] = None,
+             efforts: Sequence[float] = ()) -> Validation:
     """Check a whole plan before any motion; return a JointPlan or the reason it is rejected.
 
     kin: ExcavatorKinematics; q_now: the measured joints [rad] (None: not known yet);
     effort(q, qd, qdd) -> tau [N*m]: the controller's feed-forward, checked against
-    effort_limit_fraction x effort_limit along the grid (None: not checked).
+    effort_limit_fraction x effort_limit along the grid (None: not checked); efforts: the
+    plan's extra feed-forward (TaskTrajectory.efforts, flat; empty: none), resampled onto the
+    grid and trimmed to what those limits leave beside the model's.
     """
     parsed = parse_layout(dims, times, positions, velocities, accelerations)
     if isinstance(parsed, Validation):
         return parsed
     t, P, V, A = parsed
     n = t.size
+    extra = parse_efforts(efforts, n)
+    if isinstance(extra, Validation):
+        return extra
     if q_now is None:
         return Validation(False, 'no joint state received yet: the plan cannot be checked '
                           "against the arm's pose; is the simulator (or the machine) running?")
@@ -319,7 +349,10 @@ def validate(kin, dims: Sequence[str], times: Sequence[float], positions: Sequen
         i, where = near(k)
         return Validation(False, f'{where}: the joint accelerations are not finite', i)
 
-    # 5. efforts of the feed-forward.
+    # 5. efforts of the feed-forward. The plan's own (a prediction, of the soil say) are trimmed
+    # to what the limits leave beside the model's: the feedback takes up the rest.
+    extra_g = None if extra is None else \
+        np.column_stack([np.interp(tg, t, extra[:, j]) for j in range(4)])
     if effort is not None:
         elim = config.effort_limit_fraction * np.asarray(kin.effort_limit, dtype=float)
         for k in range(tg.size):
@@ -332,7 +365,9 @@ def validate(kin, dims: Sequence[str], times: Sequence[float], positions: Sequen
                                   f'{abs(tau[j]) / 1e3:.1f} kN*m of feed-forward (gravity with '
                                   f'the payload, inertia, damping), over its '
                                   f'{elim[j] / 1e3:.1f} kN*m limit: slow the plan down', i)
+            if extra_g is not None:
+                extra_g[k] = np.clip(tau + extra_g[k], -elim, elim) - tau
 
-    plan = JointPlan(tg, grid.q, grid.qd, qdd, Pg, Vg, n)
+    plan = JointPlan(tg, grid.q, grid.qd, qdd, Pg, Vg, n, extra_g)
     return Validation(True, f'accepted: {n} points over {t[-1] - t[0]:.2f} s, checked on a '
                       f'{config.sample_period * 1e3:g} ms grid of {tg.size} samples', -1, plan)

@@ -204,9 +204,12 @@ class JointController:
 
     def command(self, q_ref: Sequence[float], qd_ref: Sequence[float],
                 qdd_ref: Sequence[float], q: Sequence[float], qd: Sequence[float],
-                dt: float) -> PidTerms:
-        """Efforts [N*m] for a joint reference (q, qd, qdd) and a measurement (q, qd)."""
+                dt: float, extra: Optional[Sequence[float]] = None) -> PidTerms:
+        """Efforts [N*m] for a joint reference (q, qd, qdd) and a measurement (q, qd); extra
+        [N*m]: the plan's own feed-forward on top of the model's (a dig's soil resistance)."""
         q_ref = _as4(q_ref, 'q_ref')
         qd_ref = _as4(qd_ref, 'qd_ref')
         ff = self.feed_forward.torque(q_ref, qd_ref, _as4(qdd_ref, 'qdd_ref'))
+        if extra is not None:
+            ff = ff + _as4(extra, 'extra')
         return self.pid.update(q_ref - _as4(q, 'q'), qd_ref - _as4(qd, 'qd'), ff, dt)

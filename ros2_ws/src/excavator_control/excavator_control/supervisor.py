@@ -409,7 +409,8 @@ class Supervisor:
             self.status.tracking_error = err
             return
         ref = self.plan.sample(t - self.plan_start)
-        self._out.command = self.control.command(ref.q, ref.qd, ref.qdd, q, qd, dt).tau
+        self._out.command = self.control.command(ref.q, ref.qd, ref.qdd, q, qd, dt,
+                                                 ref.effort).tau
         err = ref.task - self.kin.fk(q)
         err[3] = math.remainder(err[3], 2.0 * math.pi)
         self.status.tracking_error = err

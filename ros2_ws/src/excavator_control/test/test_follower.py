@@ -28,9 +28,10 @@ def plan(kin, goal_offset=(-0.5, 0.3, 0.4, -0.1), t_end=4.0, n=41, q_start=Q0):
     return t, p, v, a
 
 
-def check(kin, t, p, v, a, q_now=Q0, config=None, effort=None, dims=DIMS) -> Validation:
+def check(kin, t, p, v, a, q_now=Q0, config=None, effort=None, dims=DIMS,
+          efforts=()) -> Validation:
     return validate(kin, list(dims), t, p.ravel(), v.ravel(), a.ravel(), q_now,
-                    config or FollowerConfig(), effort)
+                    config or FollowerConfig(), effort, np.ravel(efforts))
 
 
 # --- resampling ----------------------------------------------------------------------------------
@@ -221,6 +222,38 @@ def test_feed_forward_over_the_effort_limits_is_refused(kin):
     heavy = check(kin, t, p, v, a, effort=FeedForward(kin, 50000.0).torque)
     assert not heavy.ok
     assert 'boom_joint needs' in heavy.reason and 'kN*m' in heavy.reason
+
+
+def test_a_plans_own_efforts_are_resampled_onto_the_grid_and_fed_forward(kin):
+    """TaskTrajectory.efforts (a dig's soil resistance): linear in time between the points,
+    none before or after the plan, trimmed to what the limits leave beside the model's
+    feed-forward (a prediction: the feedback takes up the rest), named when malformed."""
+    t, p, v, a = plan(kin)
+    extra = np.column_stack([1e3 * t, -2e3 * t, 5e3 * np.ones_like(t), np.zeros_like(t)])
+    out = check(kin, t, p, v, a, effort=FeedForward(kin, 0.0).torque, efforts=extra)
+    assert out.ok, out.reason
+    for tt in (0.05, 1.234, 3.9):
+        ref = out.plan.sample(tt)
+        assert ref.effort == pytest.approx([1e3 * tt, -2e3 * tt, 5e3, 0.0], rel=1e-9, abs=1e-9)
+    assert out.plan.sample(-1.0).effort is None and out.plan.sample(5.0).effort is None
+    assert check(kin, t, p, v, a).plan.sample(1.0).effort is None     # none given: none
+    # Trimmed: the model's feed-forward and the plan's together stay within the limits.
+    over = extra.copy()
+    over[:, 1] = -2.0 * kin.effort_limit[1]
+    trimmed = check(kin, t, p, v, a, effort=FeedForward(kin, 0.0).torque, efforts=over)
+    assert trimmed.ok, trimmed.reason
+    jp = trimmed.plan
+    model = np.array([FeedForward(kin, 0.0).torque(q, qd, qdd)
+                      for q, qd, qdd in zip(jp.q, jp.qd, jp.qdd)])
+    total = model + jp.effort
+    np.testing.assert_allclose(total[:, 1], -kin.effort_limit[1], rtol=1e-9)
+    np.testing.assert_allclose(jp.effort[:, 2], 5e3, rtol=1e-9)   # within: as given
+    short = check(kin, t, p, v, a, efforts=extra[:-1])
+    assert not short.ok and 'efforts has 160 values' in short.reason, short.reason
+    bad = extra.copy()
+    bad[3, 2] = math.nan
+    nan = check(kin, t, p, v, a, efforts=bad)
+    assert not nan.ok and nan.index == 3 and 'efforts[2]' in nan.reason, nan.reason
 
 
 def test_config_problems_are_reported():

@@ -150,6 +150,15 @@ def test_controller_feed_forward_uses_the_reference_and_clips(kin):
     assert np.all(np.abs(huge.tau) <= kin.effort_limit)
 
 
+def test_a_plans_extra_feed_forward_adds_to_the_models(kin):
+    ctl = JointController(kin, gains(kp=(0.0,) * 4, kd=(0.0,) * 4), payload_kg=0.0)
+    zero = np.zeros(4)
+    extra = np.array([1e4, -2e4, 3e4, -4e3])
+    plain = ctl.command(Q0, zero, zero, Q0, zero, 0.01)
+    pushed = ctl.command(Q0, zero, zero, Q0, zero, 0.01, extra)
+    assert pushed.tau == pytest.approx(kin.clip_effort(plain.feed_forward + extra))
+
+
 def _hold(kin, ki_scale: float, seconds: float = 6.0) -> np.ndarray:
     """Hold Q0 on the model's own dynamics with a 1.6 t payload the feed-forward ignores.
 

@@ -24,20 +24,24 @@ another bearing makes the DMP's learned y forcing swing the bucket sideways thro
 (Pastor 2009's forcing is not scaled by the goal's change): 1.2 m of it for an entry 12 deg off
 the demonstration's.
 
-A cut too deep stalls: the soil's resistance on the cutting edge (the fundamental earthmoving
-equation, excavator_common.heightfield: the same model as the simulator's, with the site's soil
-figures) needs more than the joints can give. The same sweep gives the cut's depth at each pose
-(cut_efforts): the joints' efforts to hold the arm against gravity with the bucket's load and
-to push the edge through the soil, tau = g(q) - J_tip(q)^T F, quasi-static. The fit keeps
-them within a share of the effort limits (the planner's _fit_dig): the deepest cut that does
-not stall, if the fill asked for needs a deeper one.
+A cut too deep stalls. Below the soil is the ground, which is rigid: a bucket planned into it
+stops there, against the joints' limits, however hard they push (lowest_points: the fit keeps
+the bucket's lowest point above it). And the soil's resistance on the cutting edge (the
+fundamental earthmoving equation, excavator_common.heightfield: the same model as the
+simulator's, with the site's soil figures) can need more than the joints can give. The same
+sweep gives the cut's depth at each pose (cut_efforts): the joints' efforts to hold the arm
+against gravity with the bucket's load and to push the edge through the soil, tau = g(q) -
+J_tip(q)^T F, quasi-static. The fit keeps them within a share of the effort limits (the
+planner's _fit_dig): the deepest cut that does not stall, if the fill asked for needs a deeper
+one. The same soil efforts along the timed plan (soil_efforts) go to control as feed-forward.
 """
 from dataclasses import dataclass, replace
 import math
 from typing import Callable, Optional, Sequence, Tuple
 
 from excavator_common.heightfield import (BUCKET_CUT_BOX, BUCKET_EDGE_WIDTH, BUCKET_TIP,
-                                          cut_depth, earthmoving_force, HeightField, inpaint)
+                                          cut_depth, CUT_SECTION, earthmoving_force,
+                                          HeightField, inpaint)
 import numpy as np
 
 TIP = np.array(BUCKET_TIP)  # [m] the cutting edge's middle in the bucket frame
@@ -91,16 +95,21 @@ class Sweep:
     depth: np.ndarray       # (N,) [m] the cut's depth at each pose (0: not cutting)
     direction: np.ndarray   # (N, 3) the tip's unit direction of motion (0 where it stands)
     load: np.ndarray        # (N,) [kg] in the bucket at each pose
+    speed: Optional[np.ndarray] = None  # (N,) [m/s] the tip's, given the poses' time step
 
 
 def sweep_cut(pos: np.ndarray, field: HeightField, capacity: float,
-              box: Sequence[Sequence[float]] = BUCKET_CUT_BOX) -> Sweep:
+              box: Sequence[Sequence[float]] = BUCKET_CUT_BOX,
+              dt=None) -> Sweep:
     """The bucket moving along pivot poses pos (N, 4: x, y, z [m], q [rad]) cuts `field`: what
     it takes (up to `capacity` [kg]) and, at each pose, how deep it cuts (on the field as the
-    poses before it left it, as the simulator's resistance reads it)."""
+    poses before it left it, as the simulator's resistance reads it); with the poses' time step
+    dt [s] (one for all, or (N,): dt[k] from pose k - 1 to k), also the tip's speed at each."""
     n = len(pos)
     depth, load = np.zeros(n), np.zeros(n)
     dirs = np.zeros((n, 3))
+    speed = None if dt is None else np.zeros(n)
+    steps = None if dt is None else np.broadcast_to(np.asarray(dt, dtype=float), (n,))
     taken = 0.0
     prev_tip = None
     for k, (x, y, z, q) in enumerate(pos):
@@ -111,6 +120,8 @@ def sweep_cut(pos: np.ndarray, field: HeightField, capacity: float,
         if prev_tip is not None:
             v = tip - prev_tip
             d = float(np.linalg.norm(v))
+            if speed is not None and steps[k] > 0.0:
+                speed[k] = d / steps[k]
             if d > 1e-9:
                 dirs[k] = v / d
                 scoop = float(-rot[:, 2] @ dirs[k])
@@ -120,7 +131,21 @@ def sweep_cut(pos: np.ndarray, field: HeightField, capacity: float,
                               scoop=scoop)
         taken += got
         load[k] = taken
-    return Sweep(taken, depth, dirs, load)
+    return Sweep(taken, depth, dirs, load, speed)
+
+
+def lowest_points(pos: np.ndarray) -> np.ndarray:
+    """(N,) [m] the bucket's lowest point (its box's section, which holds the bucket's
+    plates) at pivot poses pos (N, 4: x, y, z [m], q [rad]); the ground is at 0. The soil is
+    dug down to the ground, not through it: the ground is rigid, and a bucket planned into it
+    stalls there whatever the joints push."""
+    pos = np.asarray(pos, dtype=float)
+    q = pos[:, 3]
+    # The bucket frame's z row (bucket_rotation): a corner (x, 0, z) is at pivot_z
+    # - x sin(q) + z cos(q); the swing does not change heights.
+    x, z = CUT_SECTION[None, :, 0], CUT_SECTION[None, :, 2]
+    z = -np.sin(q)[:, None] * x + np.cos(q)[:, None] * z
+    return pos[:, 2] + z.min(axis=1)
 
 
 def predict_fill(pos: np.ndarray, field: HeightField, capacity: float,
@@ -138,6 +163,10 @@ class SoilFigures:
     n_gamma: float = 8.0        # the equation's weight factor
     cohesion: float = 0.0       # [Pa]
     n_c: float = 0.0            # the cohesion's factor
+    # [m/s] the resistance grows with the edge's speed up to full at this one: the soil at rest
+    # pushes back only as hard as it is pushed, so a tip that barely moves (where the drag turns
+    # into the lift) meets little of it, whichever way it creeps
+    resistance_speed: float = 0.05
 
 
 def tip_jacobians(fk_batch: Callable[[np.ndarray], np.ndarray], Q: np.ndarray,
@@ -164,15 +193,28 @@ def cut_efforts(sweep: Sweep, Q: np.ndarray, soil: SoilFigures,
                 g: float = 9.81) -> np.ndarray:
     """(N, 4) [N m] the joints' efforts along the sweep at joint positions Q (N, 4), quasi-
     static: gravity(Q, payload_kg) with the bucket's final load (the most it holds) less
-    J_tip^T F, F the earthmoving equation's force against the tip's motion."""
+    J_tip^T F, F the earthmoving equation's force against the tip's motion, ramped up with the
+    tip's speed to full at soil.resistance_speed (where the sweep has its speeds)."""
+    return np.array(gravity(Q, float(sweep.taken)), dtype=float) + \
+        soil_efforts(sweep, Q, soil, fk_batch, g)
+
+
+def soil_efforts(sweep: Sweep, Q: np.ndarray, soil: SoilFigures,
+                 fk_batch: Callable[[np.ndarray], np.ndarray], g: float = 9.81) -> np.ndarray:
+    """(N, 4) [N m] the joints' efforts that push the edge through the soil along the sweep
+    at joint positions Q (N, 4): -J_tip^T F, F the earthmoving equation's force against the
+    tip's motion, ramped up with the tip's speed to full at soil.resistance_speed (where the
+    sweep has its speeds). The dig's feed-forward on top of the controller's model."""
     f = np.array([earthmoving_force(d, BUCKET_EDGE_WIDTH, soil.density, soil.n_gamma,
                                     soil.cohesion, soil.n_c, g) for d in sweep.depth])
-    tau = np.array(gravity(Q, float(sweep.taken)), dtype=float)
+    if sweep.speed is not None and soil.resistance_speed > 0.0:
+        f *= np.minimum(1.0, sweep.speed / soil.resistance_speed)
+    tau = np.zeros((len(sweep.depth), 4))
     cutting = f > 0.0
     if cutting.any():
         force = -f[cutting, None] * sweep.direction[cutting]
         jac = tip_jacobians(fk_batch, Q[cutting])
-        tau[cutting] -= np.einsum('nij,ni->nj', jac, force)
+        tau[cutting] = -np.einsum('nij,ni->nj', jac, force)
     return tau
 
 

@@ -31,8 +31,9 @@ import numpy as np
 
 from .avoid import AvoidConfig, into_reach, keep_clear, Verdict
 from .demo_bag import DemoBagError, read_demo
-from .dig import (bearing, cut_efforts, DigFit, field_from_map, fit_depth, PileMapState,
-                  scaled_weights, SoilFigures, sweep_cut, turned_goal, TurnedDMP)
+from .dig import (bearing, cut_efforts, DigFit, field_from_map, fit_depth, lowest_points,
+                  PileMapState, scaled_weights, soil_efforts, SoilFigures, sweep_cut,
+                  turned_goal, TurnedDMP)
 from .dmp import DMP, DMPConfig, finish, Plan
 from .library import load_library, save_primitive, validate_name
 from .timing import Constraints, joint_constraints, Limits, parameterize_each, smooth
@@ -94,11 +95,17 @@ class PlannerConfig:
     dig_fit_dt: float = 0.04         # [s] between the predicted cut's samples
     # The site's soil for the earthmoving equation, and the share of each joint's effort limit
     # a dig may need (quasi-static, gravity with its load plus the cut's resistance): a deeper
-    # cut would stall (dig.py).
+    # cut would stall (dig.py); and how far above the ground (rigid: a bucket planned into it
+    # stops there against the limits) the bucket's lowest point stays.
     soil_n_gamma: float = 8.0
     dig_effort_share: float = 0.9
+    dig_ground_clearance: float = 0.1   # [m]
+    # The share of a fitted dig's predicted soil efforts sent to control as feed-forward
+    # (TaskTrajectory.efforts; 0: none, the feedback alone takes up the resistance).
+    dig_feed_forward: float = 1.0
 
 
+GROUND = -2            # _fit_dig: a cut that takes the bucket into the ground (not a joint)
 DIG_GOAL_STEP = 0.1    # [m] a dig's derived goal is brought in by this towards the swing axis
 DIG_GOAL_STEPS = 20    # ... at most this many times
 DIG_GOAL_MARGIN = 0.05  # [rad] until its joints are this far inside their limits
@@ -131,6 +138,8 @@ class PlanResult:
     bend: str = ''                   # how the path was bent to keep clear ('': not bent)
     predicted_fill_kg: float = math.nan  # a dig fitted to a fill: what it is predicted to take
     depth_scale: float = math.nan    # ... and its z forcing's factor
+    # ... and (points, 4) [N m] its predicted soil efforts, fed forward (TaskTrajectory.efforts)
+    efforts: Optional[np.ndarray] = None
 
     @property
     def time_over_bound(self) -> float:
@@ -357,6 +366,8 @@ class Planner:
         result = self._timed(dmp, primitive, x0, g, seed, time_scale, payload, around, timing)
         if fit is not None:
             result.predicted_fill_kg, result.depth_scale = fit.predicted_kg, fit.scale
+            if result.success and result.plan is not None and cfg.dig_feed_forward > 0.0:
+                result.efforts = cfg.dig_feed_forward * self._soil_efforts(result.plan, pile)
             result.message += (f'; the cut fitted to {fill_kg:.0f} kg: depth x{fit.scale:.2f}'
                                f'{fit.note}, {fit.predicted_kg:.0f} kg predicted on the perceived '
                                'pile')
@@ -408,9 +419,13 @@ class Planner:
                 plan = TurnedDMP(scaled(k), turn).plan(
                     x0, g, tau=tau, dt=dt, pos_tol=self._tolerances(), vel_tol=cfg.vel_tol,
                     max_duration=cfg.max_duration_factor * tau)
-                sweep = sweep_cut(plan.pos, copy.deepcopy(field0), cfg.bucket_capacity_kg)
+                sweep = sweep_cut(plan.pos, copy.deepcopy(field0), cfg.bucket_capacity_kg,
+                                  dt=dt)
+                low = float(lowest_points(plan.pos).min())
                 ik = self.kin.ik_trajectory(plan.pos, None, self.kin.nominal)
-                if ik.success:
+                if low < cfg.dig_ground_clearance:   # into the ground: it would stall there
+                    tried[k] = (sweep.taken, math.inf, GROUND)
+                elif ik.success:
                     tau_j = cut_efforts(sweep, ik.q, soil, self.kin.fk_batch, self._gravity)
                     share = np.abs(tau_j).max(axis=0) / limits
                     worst = int(np.argmax(share))
@@ -426,6 +441,7 @@ class Planner:
                 low, high = 0.2, fit.scale
                 stall = (f'the {self.kin.joint_names[joint]} at {share:.2f} of '
                          f'{cfg.dig_effort_share:g} of its effort limit' if joint >= 0
+                         else 'the bucket into the ground' if joint == GROUND
                          else 'out of reach')
                 if low >= high or rollout(low)[1] > 1.0:
                     # Planned anyway, as shallow as it goes; control holds the arm if it stalls.
@@ -445,6 +461,20 @@ class Planner:
             return None, None, f'fitting the dig failed: {exc}'
         fit.note = why
         return scaled(fit.scale), fit, ''
+
+    def _soil_efforts(self, plan: Plan, pile: PileMapState) -> np.ndarray:
+        """(points, 4) [N m] the soil's predicted efforts along a timed dig (its cut on the
+        perceived pile at the plan's own speeds), zero where the IK fails (control refuses
+        such a plan anyway)."""
+        cfg = self.config
+        ik = self.kin.ik_trajectory(plan.pos, None, self.kin.nominal)
+        if not ik.success:
+            return np.zeros((len(plan.pos), 4))
+        steps = np.diff(np.asarray(plan.t, dtype=float), prepend=plan.t[0])
+        sweep = sweep_cut(plan.pos, field_from_map(pile, cfg.soil_density),
+                          cfg.bucket_capacity_kg, dt=steps)
+        soil = SoilFigures(density=cfg.soil_density, n_gamma=cfg.soil_n_gamma)
+        return soil_efforts(sweep, ik.q, soil, self.kin.fk_batch)
 
     def _gravity(self, Q: np.ndarray, payload_kg: float) -> np.ndarray:
         zero = np.zeros_like(Q)

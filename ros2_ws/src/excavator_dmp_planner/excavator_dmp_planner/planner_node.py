@@ -254,7 +254,7 @@ class PlannerNode(Node):
             self.refused.add(f'plan_load: {result.message}')
             self.get_logger().warning(f'plan_load refused: {result.message}')
             return
-        traj = self._trajectory_msg(result.plan)
+        traj = self._trajectory_msg(result.plan, result.efforts)
         response.trajectory = traj
         response.duration = float(result.duration)
         response.duration_bound = float(result.duration_bound)
@@ -270,7 +270,7 @@ class PlannerNode(Node):
             response.message = f'{result.message}; {why}'
         self.get_logger().info(f'plan_load: {response.message}')
 
-    def _trajectory_msg(self, plan) -> TaskTrajectory:
+    def _trajectory_msg(self, plan, efforts=None) -> TaskTrajectory:
         msg = TaskTrajectory()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = self.frame_id
@@ -280,6 +280,8 @@ class PlannerNode(Node):
         msg.positions = _doubles(plan.pos)
         msg.velocities = _doubles(plan.vel)
         msg.accelerations = _doubles(plan.acc)
+        if efforts is not None:
+            msg.efforts = _doubles(efforts)
         return msg
 
     def _execute(self, traj: TaskTrajectory):

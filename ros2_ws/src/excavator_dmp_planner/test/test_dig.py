@@ -5,6 +5,7 @@ from pathlib import Path
 
 from excavator_description.kinematics import ExcavatorKinematics
 from excavator_dmp_planner.dig import (bucket_rotation, cut_efforts, field_from_map, fit_depth,
+                                       lowest_points,
                                        PileMapState, predict_fill, scaled_weights, SoilFigures,
                                        surface_at, sweep_cut, turn_xy, turned_goal, TurnedDMP)
 from excavator_dmp_planner.dmp import DMP
@@ -116,6 +117,37 @@ def test_the_efforts_push_the_edge_through_the_soil_and_a_deep_cut_needs_more_th
     assert shallow < 0.9 < deep, (shallow, deep)
 
 
+def test_a_tip_that_barely_moves_meets_little_of_the_soil_whichever_way_it_creeps(kin):
+    """The drag pauses buried and creeps on, half sideways, at 5 mm/s (where a dig's drag turns
+    into its lift): by direction alone the edge would meet the whole resistance sideways and
+    the swing could not hold it; with the poses' time step the sweep knows the tip barely
+    moves, and the resistance ramps down with its speed, as in the simulator
+    (soil.resistance_speed)."""
+    drag = _drag(0.5, x_from=8.0, x_to=7.0, n=25)
+    creep = np.repeat(drag[-1:], 20, axis=0)
+    step = 0.0002 / math.sqrt(2.0) * np.arange(1, 21)   # 0.2 mm a step of 40 ms
+    creep[:, 0] -= step
+    creep[:, 1] += step
+    pos = np.concatenate([drag, creep])
+    ik = kin.ik_trajectory(pos, None, kin.nominal)
+    assert ik.success, ik.reason
+
+    def gravity(Q, payload):
+        zero = np.zeros_like(Q)
+        return kin.inverse_dynamics_batch(Q, zero, zero, payload)
+
+    def swing_share(dt):
+        sweep = sweep_cut(pos, field_from_map(_layer(), 1600.0), 1840.0, dt=dt)
+        tau = cut_efforts(sweep, ik.q, SoilFigures(), kin.fk_batch, gravity)
+        return np.abs(tau[25:, 0]).max() / kin.effort_limit[0], sweep
+
+    by_direction, _ = swing_share(None)
+    ramped, sweep = swing_share(0.04)
+    np.testing.assert_allclose(sweep.speed[26:], 0.005, rtol=0.03)   # the tip, not the pivot
+    assert sweep.depth[26:].min() > 0.3      # still buried: the same cut, crept through slowly
+    assert by_direction > 1.0 > 0.5 > ramped, (by_direction, ramped)
+
+
 def _line_dmp():
     """A DMP of a bent line in x, y, z, q (no bag)."""
     t = np.linspace(0.0, 2.0, 201)
@@ -183,6 +215,51 @@ def test_a_fill_that_needs_a_cut_too_deep_is_cut_to_what_the_efforts_allow(plann
     assert shallow.success and 'stall' not in shallow.message, shallow.message
     assert shallow.depth_scale < res.depth_scale < 2.5
     assert 600.0 < res.predicted_fill_kg <= 1840.0
+
+
+def test_a_fitted_dig_carries_its_soil_efforts_for_the_feed_forward(planner):
+    """The plan's predicted soil efforts, one row per point: none at rest (the first and the
+    last point) and, where the bucket cuts, efforts that push it through the soil."""
+    entry = np.array([7.3, 0.8, 2.3, 1.2])
+    res = planner.plan('dig', start=entry, timing='optimal', fill_kg=1000.0, pile=_pile_map(),
+                       payload_kg=0.0)
+    assert res.success, res.message
+    tau = res.efforts
+    assert tau is not None and tau.shape == (len(res.plan.t), 4)
+    pos = res.plan.pos
+    assert np.all(tau[0] == 0.0) and np.all(tau[-1] == 0.0)
+    cutting = np.abs(tau).max(axis=1) > 0.0
+    assert cutting.sum() > 20
+    ik = planner.kin.ik_trajectory(pos, None, planner.kin.nominal)
+    qd = np.gradient(ik.q, res.plan.t, axis=0)
+    # The efforts do positive work along the motion through the soil (they push it through).
+    assert float(np.sum(tau[cutting] * qd[cutting])) > 0.0
+    plain = planner.plan('dig', start=entry, timing='optimal', fill_kg=0.0, pile=_pile_map(),
+                         payload_kg=0.0)
+    assert plain.success and plain.efforts is None   # the demonstration's depth: no prediction
+
+
+def test_the_buckets_lowest_point_is_a_corner_of_its_plates():
+    # Chord pointing down (q = pi/2): the tip, 1.57 m below the pivot; level (q = 0): the pivot's
+    # height (the mouth faces down); curled (q = pi): the shell, 0.88 m below.
+    pos = np.array([[7.0, 0.0, 2.0, math.pi / 2], [7.0, 1.0, 2.0, 0.0], [7.0, 0.0, 2.0, math.pi]])
+    np.testing.assert_allclose(lowest_points(pos), [2.0 - 1.57, 2.0, 2.0 - 0.88], atol=1e-9)
+    # The same as the box's corners turned by bucket_rotation.
+    corners = np.array([[x, y, z] for x in (0.02, 1.57) for y in (-0.6, 0.6) for z in (0.0, 0.88)])
+    for p in np.array([[6.0, 2.0, 1.5, 1.1], [5.0, -3.0, 1.0, 2.4]]):
+        low = (p[:3] + corners @ bucket_rotation(p[0], p[1], p[3]).T)[:, 2].min()
+        assert lowest_points(p[None])[0] == pytest.approx(low, abs=1e-12)
+
+
+def test_a_dig_is_fitted_no_deeper_than_the_ground(planner):
+    """On a thin layer a heaped bucket asks for a cut through the ground, which is rigid (a
+    bucket planned into it stalls there): the fit stops with the bucket above it."""
+    entry = np.array([7.3, 0.8, 1.5 + 1.5 * math.sin(1.2), 1.2])
+    res = planner.plan('dig', start=entry, timing='optimal', fill_kg=1840.0,
+                       pile=_pile_map(0.3), payload_kg=0.0)
+    assert res.success and 'into the ground' in res.message, res.message
+    low = lowest_points(res.plan.pos).min()
+    assert planner.config.dig_ground_clearance - 0.02 <= low, low
 
 
 def test_a_dig_from_far_out_ends_brought_in_within_reach(planner):
