@@ -22,6 +22,10 @@ load_truck:
     control_silence: 1.0        # [s] no control/status (10 Hz heartbeat) this long during a
                                 # motion: control is down, the goal fails (ERROR_CONTROL)
     feedback_rate: 5.0          # [Hz] feedback between the changes of phase (read-only)
+    scout_entries: 3            # the whole truck: the best this many entries to the next cut
+                                # are each planned as a dig (not executed; about 1.5 s each)
+                                # and the one predicted to fill most is dug; 1: the
+                                # corridor's best, not planned first
     weigh: true                 # the whole truck: the bed's load is the sum of the loads
                                 # weighed from the joints' efforts in each load motion
                                 # (on-board weighing); false: perception/bed_map's mass

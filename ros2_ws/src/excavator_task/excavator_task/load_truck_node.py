@@ -101,6 +101,9 @@ class LoadTruckNode(Node):
             Param('dig_zone', list(d.dig_zone), 'the whole truck: x, y, radius [m] in base_link '
                   'of the soil to dig (the next cut is chosen there); radius 0: anywhere',
                   check=length_check(3)),
+            Param('scout_entries', 3, 'the whole truck: the best this many entries to the next '
+                  'cut are each planned as a dig (not executed) and the one predicted to fill '
+                  "most is dug; 1: the corridor's best, not planned first", '', 1, 10),
             Param('weigh', True, "the whole truck: the bed's load is the sum of the loads "
                   "weighed from the joints' efforts in each load motion (on-board weighing); "
                   "false: perception/bed_map's mass", read_only=True),
@@ -109,7 +112,7 @@ class LoadTruckNode(Node):
             'full_bucket_kg', 'max_passes', 'goal_timeout', 'goal_fresh', 'goal_settle',
             'service_timeout', 'motion_timeout', 'dump_dwell', 'timing', 'return_time_scale',
             'return_pitch', 'control_silence', 'dig_primitive', 'approach_primitive',
-            'map_max_age')}, dig_zone=tuple(p['dig_zone']))
+            'map_max_age', 'scout_entries')}, dig_zone=tuple(p['dig_zone']))
         self.add_post_set_parameters_callback(self._on_params_applied)
         self.run: Optional[seq.LoadSequence] = None   # the goal being executed
         self._handle = None
@@ -335,7 +338,9 @@ class LoadTruckNode(Node):
 
     def _plan(self, run, plan: seq.Plan) -> None:
         req = PlanLoad.Request(primitive=plan.primitive, use_goal=plan.use_goal,
-                               goal=[float(v) for v in plan.goal], execute=True,
+                               goal=[float(v) for v in plan.goal], execute=plan.execute,
+                               use_start=plan.use_start,
+                               start=[float(v) for v in plan.start],
                                timing=(PlanLoad.Request.TIMING_OPTIMAL
                                        if plan.timing == 'optimal'
                                        else PlanLoad.Request.TIMING_DEMONSTRATION),

@@ -63,7 +63,7 @@ from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .whole_truck import (choose_dump_spot, choose_entry, dump_goal, fill_for_pass,
+from .whole_truck import (choose_dump_spot, choose_entries, dump_goal, fill_for_pass,
                           fill_request, MapState, truck_full)
 
 # The phases, in the order of LoadTruck.Feedback's PHASE_ constants.
@@ -132,6 +132,9 @@ class TaskConfig:
     # what the last this many cuts took (weighed) of their predicted fills (0: not corrected)
     fill_request_max: float = 1.15   # [-] of full_bucket_kg: the most a cut is fitted to (the
     # bucket's heaped capacity: the planner refuses more)
+    scout_entries: int = 1           # the best this many entries (whole_truck.choose_entries)
+    # are each planned as a dig (not executed) and the one predicted to fill most is dug; 1:
+    # the corridor's best, not planned first
 
 
 @dataclass
@@ -143,7 +146,8 @@ class SetPayload:
 
 @dataclass
 class Plan:
-    """Call plan_load with execute; answer with planned. label: 'load' or 'return'."""
+    """Call plan_load; answer with planned. label: 'approach', 'dig', 'load', 'return', or
+    'scout' (a dig from a candidate entry, planned for its predicted fill, not executed)."""
 
     label: str
     primitive: str = ''
@@ -153,6 +157,9 @@ class Plan:
     bucket_empty: bool = False
     timing: str = 'optimal'         # 'optimal' or 'demonstration'
     fill_kg: float = 0.0            # a dig: the mass [kg] its cut is fitted to take
+    execute: bool = True            # false: planned only (a scout)
+    use_start: bool = False         # true: from `start`, not from where the arm stands
+    start: Sequence[float] = (0.0, 0.0, 0.0, 0.0)  # x, y, z [m], q [rad]
 
 
 @dataclass
@@ -276,6 +283,9 @@ class LoadSequence:
         self._return_to_entry = True  # this pass's return goes to the next cut's entry (False:
         # that could not be planned; back to where the load started, then the approach)
         self._entry = None            # the entry chosen (whole_truck.DigChoice)
+        self._scouts: List[Any] = []  # candidate entries being planned (scout_entries > 1)
+        self._scouted: List[float] = []   # [kg] their predicted fills so far
+        self._scout_for = ''          # what follows the scouting: 'approach' or 'return'
         self._fill = 0.0              # [kg] the pass's cut is fitted to this
         self._want = 0.0              # [kg] and the bucket should hold this
         self._takes: List[float] = []  # each weighed load over its cut's predicted fill
@@ -413,6 +423,10 @@ class LoadSequence:
             self._finish(False, ERROR_CANCELED, 'canceled, but control did not answer the stop '
                          f'within {cfg.service_timeout:g} s of sim time: use the emergency '
                          'stop (control/emergency_stop)')
+        elif self._step == 'scout':
+            # A scout not answered in time: choose among those that were (a late answer is
+            # only a plan, never executed).
+            self._end_scout(now)
         elif self._step == 'payload':
             self._fail(ERROR_PLANNING, 'control did not answer the payload_kg change within '
                        f'{cfg.service_timeout:g} s of sim time')
@@ -538,10 +552,61 @@ class LoadSequence:
 
     def _next_entry(self, now: float):
         """The next cut's entry from the pile map (whole_truck.choose_entry), or None."""
+        found = self._next_entries(now, 1)
+        return found[0] if found else None
+
+    def _next_entries(self, now: float, count: int) -> List[Any]:
+        """Up to count candidate entries for the next cut (whole_truck.choose_entries)."""
         if not self._fresh(self._pile, now):
-            return None
+            return []
         avoid = self._cut_angles[-self.config.avoid_cuts:] if self.config.avoid_cuts else []
-        return choose_entry(self._pile, zone=self.config.dig_zone, avoid=avoid)
+        return choose_entries(self._pile, zone=self.config.dig_zone, avoid=avoid, count=count)
+
+    def _scout(self, then: str, now: float) -> bool:
+        """Plan a dig from each of the best few entries (not executed) before `then` ('approach'
+        or 'return') goes to one; False if there is nothing to choose between (one candidate,
+        or scouting off): the entry stays the corridor's best."""
+        cfg = self.config
+        if cfg.scout_entries <= 1:
+            return False
+        found = self._next_entries(now, cfg.scout_entries)
+        if len(found) < 2:
+            return False
+        self._scouts, self._scouted, self._scout_for = found, [], then
+        self._step = 'scout'
+        self._deadline = now + cfg.motion_timeout
+        self._say(f'choosing the next cut: planning a dig from each of {len(found)} entries')
+        self._ask_scout()
+        return True
+
+    def _ask_scout(self) -> None:
+        cfg = self.config
+        e = self._scouts[len(self._scouted)]
+        self._plan_pending = True
+        self._out.append(Plan('scout', primitive=cfg.dig_primitive, bucket_empty=True,
+                              timing=cfg.timing, fill_kg=cfg.fill_request_max
+                              * cfg.full_bucket_kg, execute=False, use_start=True,
+                              start=[float(v) for v in e.entry]))
+
+    def _scouted_one(self, ok: bool, predicted: float, now: float) -> None:
+        """A scout's answer: the next candidate, or the one predicted to fill most."""
+        self._scouted.append(predicted if ok and math.isfinite(predicted) else 0.0)
+        if len(self._scouted) < len(self._scouts) and now <= self._deadline:
+            self._ask_scout()
+            return
+        self._end_scout(now)
+
+    def _end_scout(self, now: float) -> None:
+        got = self._scouted + [0.0] * (len(self._scouts) - len(self._scouted))
+        best = int(np.argmax(got))
+        self._entry = self._scouts[best]
+        ranked = ', '.join(f'{kg:.0f} kg at {np.round(e.face_xy, 2).tolist()}'
+                           for kg, e in zip(got, self._scouts))
+        self._say(f'the next cut at {np.round(self._entry.face_xy, 2).tolist()} m: predicted '
+                  f'fills {ranked}')
+        self._scouts, self._scouted = [], []
+        self._deadline = now + self.config.motion_timeout
+        self._ask_plan('', now, scouted=True)
 
     def _begin_dig(self, now: float) -> None:
         """The pass's dig: from the entry where the arm stands, or first the approach to it."""
@@ -586,13 +651,20 @@ class LoadSequence:
         self._ask_plan(' again, to where the truck is now' if self._following else '', now)
         return self._out
 
-    def _ask_plan(self, again: str, now: float) -> None:
+    def _ask_plan(self, again: str, now: float, scouted: bool = False) -> None:
         """Ask plan_load for the phase's motion from where the arm stands (again: why, when it
-        is asked again after a protective stop)."""
-        self._step = 'plan'
-        self._plan_pending = True
+        is asked again after a protective stop). A motion to the next cut's entry (the approach,
+        the whole truck's return) first chooses it by scouting (scout_entries), unless
+        `scouted` or asked again."""
         cfg = self.config
         phase = self.feedback.phase
+        to_entry = phase == APPROACH or (phase == RETURN and self.target_kg is not None
+                                         and self._return_to_entry)
+        if to_entry and not scouted and not again and \
+                self._scout('approach' if phase == APPROACH else 'return', now):
+            return
+        self._step = 'plan'
+        self._plan_pending = True
         if phase == APPROACH:
             goal = [float(v) for v in self._entry.entry]
             self._say(f'planning the approach ({cfg.approach_primitive}) to '
@@ -629,8 +701,9 @@ class LoadSequence:
             side = return_side(self.result.primitive, self._used[0])
             goal = [float(v) for v in self._home[:3]] + [self.config.return_pitch]
             if self.target_kg is not None and self._return_to_entry:
-                # Back to the next cut's entry, chosen on the newest pile map.
-                self._entry = self._next_entry(now) or self._entry
+                # Back to the next cut's entry, chosen on the newest pile map (or by scouting).
+                if not scouted:
+                    self._entry = self._next_entry(now) or self._entry
                 goal = [float(v) for v in self._entry.entry]
             self._say(f'planning the return (return_{side}){again}')
             scale = self.config.return_time_scale if self.config.timing == 'demonstration' \
@@ -654,6 +727,9 @@ class LoadSequence:
                 self._out.append(Stop())
             elif self._stop_answer is not None:
                 self._end_stop()
+            return self._out
+        if self._step == 'scout':
+            self._scouted_one(ok, predicted_fill, now)
             return self._out
         if self._step != 'plan':
             return self._out

@@ -6,6 +6,9 @@ in the bed to dump, how much each cut should take, and when the truck is full.
   is the first cell at least face_height high; the ray whose cut corridor (the bucket's width,
   drag_length towards the machine from the face) holds the most soil above the cut's floor
   wins, so that the bucket fills where the face is fullest and the pile is taken down evenly.
+  choose_entries gives the best few, on distinct rays: the task has the planner predict the
+  fill of a dig from each (the corridor is a rough guide; the fitted dig's prediction, which
+  keeps the bucket above the ground and within the efforts, is not) and takes the fullest.
 - choose_dump_spot: where over the bed the next bucket goes, as an offset in the truck frame from
   the bed's centre. Each candidate spot is scored by how high the load already is under the
   bucket's footprint, plus how far the load's centre of mass would be from the bed's centre
@@ -20,7 +23,7 @@ in the bed to dump, how much each cut should take, and when the truck is full.
 """
 from dataclasses import dataclass
 import math
-from typing import Optional, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -90,15 +93,26 @@ def choose_entry(pile: MapState, cfg: Optional[EntryConfig] = None,
                  zone: Optional[Sequence[float]] = None,
                  avoid: Sequence[float] = ()) -> Optional[DigChoice]:
     """The entry of the next cut (see the module), or None if no ray within reach meets a
-    face. zone: (x, y, radius) [m], the dig zone: only cells in it are soil to dig (elsewhere a
-    cell may be anything that stands above the ground). avoid: the angles [rad] of the last
-    cuts, whose corridors are dug out (and, hidden by the bucket while it dug, may not be seen
-    yet as they are now): rays within the bucket's width of them are not used, so that the
-    face is worked cut beside cut, as an operator does."""
+    face (choose_entries' best; the same arguments)."""
+    best = choose_entries(pile, cfg, angles, zone, avoid, 1)
+    return best[0] if best else None
+
+
+def choose_entries(pile: MapState, cfg: Optional[EntryConfig] = None,
+                   angles: Optional[Sequence[float]] = None,
+                   zone: Optional[Sequence[float]] = None,
+                   avoid: Sequence[float] = (), count: int = 1) -> List[DigChoice]:
+    """Up to `count` entries for the next cut, the most soil in their corridors first, their
+    rays at least a bucket's width apart at r_max (distinct cuts); none if no ray within reach
+    meets a face. zone: (x, y, radius) [m], the dig zone: only cells in it are soil to dig
+    (elsewhere a cell may be anything that stands above the ground). avoid: the angles [rad]
+    of the last cuts, whose corridors are dug out (and, hidden by the bucket while it dug, may
+    not be seen yet as they are now): rays within the bucket's width of them are not used, so
+    that the face is worked cut beside cut, as an operator does."""
     cfg = cfg or EntryConfig()
     h = pile.heights
     if not np.isfinite(h).any():
-        return None
+        return []
     gx, gy = pile.centres()
     known = np.isfinite(h)
     if zone is not None and zone[2] > 0.0:
@@ -107,11 +121,11 @@ def choose_entry(pile: MapState, cfg: Optional[EntryConfig] = None,
     h = np.where(known, h, np.nan)
     high = known & (h >= cfg.face_height)
     if not high.any():
-        return None
+        return []
     if angles is None:   # across the cells that are high enough, a little beyond
         a = np.arctan2(gy[high], gx[high])
         angles = np.arange(a.min() - 0.05, a.max() + 0.05 + 1e-9, cfg.angle_step)
-    best: Optional[DigChoice] = None
+    found: List[DigChoice] = []
     rs = np.arange(cfg.r_min, cfg.r_max + 1e-9, 0.5 * pile.resolution)
     cell_kg = cfg.density * pile.resolution ** 2
     for angle in angles:
@@ -139,10 +153,17 @@ def choose_entry(pile: MapState, cfg: Optional[EntryConfig] = None,
             (np.abs(across) <= 0.5 * cfg.width)
         floor = z_face - cfg.cut_depth
         kg = float(np.maximum(hh[inside] - floor, 0.0).sum()) * cell_kg
-        if best is None or kg > best.corridor_kg:
-            entry = tip_to_pivot(angle, r_face, z_face + cfg.entry_height, cfg.entry_pitch)
-            best = DigChoice(entry, (r_face * c, r_face * s), z_face, kg, float(angle))
-    return best
+        entry = tip_to_pivot(angle, r_face, z_face + cfg.entry_height, cfg.entry_pitch)
+        found.append(DigChoice(entry, (r_face * c, r_face * s), z_face, kg, float(angle)))
+    found.sort(key=lambda d: -d.corridor_kg)   # stable: of equals, the first ray
+    out: List[DigChoice] = []
+    for d in found:
+        if len(out) >= count:
+            break
+        if all(abs(math.remainder(d.angle - o.angle, 2 * math.pi)) * cfg.r_max >= cfg.width
+               for o in out):
+            out.append(d)
+    return out
 
 
 @dataclass

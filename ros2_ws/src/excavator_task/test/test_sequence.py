@@ -40,6 +40,7 @@ class World:
         self.t = t
         self.requests = []   # every request, in order
         self.phases = []     # every phase the feedback went through, in order
+        self.texts = []      # every feedback text, in order
         self.plans = []      # the Plan requests
         self.stamp = None    # of the newest plan that control runs
         self.heartbeat = None  # control/status, sent again every 0.1 s as control's heartbeat
@@ -48,6 +49,7 @@ class World:
     def take(self, requests):
         self.requests += requests
         for fb in self.run.emitted:
+            self.texts.append(fb.text)
             if not self.phases or self.phases[-1] != fb.phase_name:
                 self.phases.append(fb.phase_name)
         self.run.emitted.clear()
@@ -808,6 +810,59 @@ def test_a_return_to_an_entry_out_of_reach_goes_back_to_where_the_load_started()
     assert w.phases[-1] == 'approach', w.phases              # not at the entry: approach first
     w.payload()
     assert w.last(seq.Plan).label == 'approach'
+
+
+def test_the_next_cut_is_the_scouted_entry_predicted_to_fill_most():
+    """scout_entries 3: before the approach and before each return to the next cut, a dig is
+    planned (not executed) from each of the best three entries (on rays not just cut), with the
+    most a cut is fitted to; the motion goes to the one predicted to fill most, and a scout
+    that fails counts 0."""
+    cfg = replace(CFG, scout_entries=3)
+    w = World(seq.LoadSequence(*seq.passes_for(0, 4000.0, cfg, dig=True), config=cfg,
+                               target_kg=4000.0), 10.0)
+    w.take(w.run.pile_map(_pile_state(w.t)))
+    w.take(w.run.start(w.t))
+    w.advance(0.7)
+    w.take(w.run.pile_map(_pile_state(w.t)))
+    w.take(w.run.bed_map(_bed_state(w.t, 0.0)))
+    w.goal()
+    w.payload()
+
+    def scout(fills, oks=(True, True, True)):
+        starts = []
+        for kg, ok in zip(fills, oks):
+            plan = w.last(seq.Plan)
+            assert plan.label == 'scout' and not plan.execute and plan.use_start
+            assert plan.primitive == 'dig' and plan.fill_kg == pytest.approx(1.15 * 1600.0)
+            starts.append(list(plan.start))
+            w.take(w.run.planned(ok, 'planned dig' if ok else 'out of reach', 'dig', [0.0] * 4,
+                                 w.t, plan.start, 6.0, w.t, 6.0, kg if ok else math.nan))
+        assert len({tuple(s) for s in starts}) == len(fills)    # distinct entries
+        return starts
+
+    starts = scout([900.0, 1700.0, 1200.0])
+    approach = w.last(seq.Plan)
+    assert approach.label == 'approach' and list(approach.goal) == pytest.approx(starts[1])
+    w.planned(duration=2.0)
+    w.motion(2.0)
+    w.payload()
+    dig = w.last(seq.Plan)
+    assert dig.label == 'dig' and dig.execute and not dig.use_start
+    w.take(w.run.planned(True, 'planned dig', 'dig', dig.goal, w.t, starts[1], 6.0, w.t, 6.0,
+                         1600.0))
+    w.stamp = w.t
+    w.motion(6.0)
+    w.payload()
+    w.planned()                                               # the load
+    w.motion()
+    w.advance(cfg.dump_dwell)
+    w.take(w.run.pile_map(_pile_state(w.t)))
+    w.payload()
+    # Two now: the ray just cut is not dug again (avoid_cuts); the better one fails to plan.
+    starts = scout([1000.0, 1800.0], oks=(True, False))
+    ret = w.last(seq.Plan)
+    assert ret.label == 'return' and list(ret.goal) == pytest.approx(starts[0])
+    assert any('predicted fills' in fb for fb in w.texts), w.texts
 
 
 class _Scale:

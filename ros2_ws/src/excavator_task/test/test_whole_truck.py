@@ -1,7 +1,8 @@
 """The whole truck's choices as pure units: the dump spot, the entry of a cut, the fill, full."""
 import math
 
-from excavator_task.whole_truck import (choose_dump_spot, choose_entry, dump_goal, DumpConfig,
+from excavator_task.whole_truck import (choose_dump_spot, choose_entries, choose_entry, dump_goal,
+                                        DumpConfig,
                                         EntryConfig, fill_for_pass, fill_request, MapState,
                                         tip_to_pivot, truck_full)
 import numpy as np
@@ -92,6 +93,20 @@ def test_the_entry_moves_to_where_the_face_holds_more():
     pile.heights[np.abs(across) < 0.8] *= 0.3
     second = choose_entry(pile)
     assert second is not None and abs(second.angle - first.angle) > math.radians(4.0)
+
+
+def test_the_best_few_entries_are_on_distinct_rays_the_fullest_first():
+    pile = _pile_map()
+    cfg = EntryConfig()
+    few = choose_entries(pile, count=3)
+    assert len(few) == 3
+    assert few[0].angle == choose_entry(pile).angle
+    kg = [d.corridor_kg for d in few]
+    assert kg == sorted(kg, reverse=True)
+    for i in range(3):
+        for j in range(i):   # a bucket's width apart at the farthest reach: distinct cuts
+            assert abs(few[i].angle - few[j].angle) * cfg.r_max >= cfg.width - 1e-9
+    assert choose_entries(_pile_map(top=0.3), count=3) == []
 
 
 def test_no_face_within_reach_gives_no_entry():
