@@ -293,6 +293,8 @@ class LoadSequence:
         self._truck_yaw = 0.0         # [rad] the perceived truck's
         self._cut_angles: List[float] = []  # [rad] of the cuts made, in order
         self._predicted = math.nan    # [kg] the dig plan's predicted fill
+        self._spot = (0.0, 0.0)       # [m] the pass's dump spot in the truck frame
+        self._dumps: List[Tuple[float, float, float]] = []   # each dump's spot [m] and kg
         self.feedback = Feedback(passes_goal=passes)
         self.result = Result(passes_goal=passes, primitive=primitive)
         self.finished = False
@@ -545,6 +547,7 @@ class LoadSequence:
                 self._takes.append(kg / self._predicted)
         self.result.weighed.append(kg)
         self._weighed_kg += kg
+        self._dumps.append((self._spot[0], self._spot[1], float(kg)))
         return f'; the load {text}'
 
     def _fresh(self, m: Optional[MapState], now: float) -> bool:
@@ -691,7 +694,8 @@ class LoadSequence:
             where = ''
             if self.target_kg is not None:
                 bed = self._bed if self._fresh(self._bed, now) else None
-                dx, dy, why = choose_dump_spot(bed)
+                dx, dy, why = choose_dump_spot(bed, dumped=self._dumps)
+                self._spot = (dx, dy)
                 goal = dump_goal(goal, self._truck_yaw, dx, dy).tolist()
                 where = f'; dump at {why}'
             self._say(f'planning the load ({primitive}){where}{again}')

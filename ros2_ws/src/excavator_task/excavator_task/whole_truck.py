@@ -3,12 +3,13 @@ in the bed to dump, how much each cut should take, and when the truck is full.
 
 - choose_entry: the entry for the next cut, where the dig primitive starts (its tip entry_height
   above the pile's face, teeth down). Along rays from the swing axis across the pile, the face
-  is the first cell at least face_height high; the ray whose cut corridor (the bucket's width,
-  drag_length towards the machine from the face) holds the most soil above the cut's floor
-  wins, so that the bucket fills where the face is fullest and the pile is taken down evenly.
-  choose_entries gives the best few, on distinct rays: the task has the planner predict the
-  fill of a dig from each (the corridor is a rough guide; the fitted dig's prediction, which
-  keeps the bucket above the ground and within the efforts, is not) and takes the fullest.
+  is the first cell at least face_height high (else low_face_height); the ray whose cut
+  corridor (the bucket's width, drag_length towards the machine from the face) holds the most
+  soil above the cut's floor wins, so that the bucket fills where the face is fullest and the
+  pile is taken down evenly. choose_entries gives the best few, on distinct rays (the high
+  faces first): the task has the planner predict the fill of a dig from each (the corridor is
+  a rough guide; the fitted dig's prediction, which keeps the bucket above the ground and
+  within the efforts, is not) and takes the fullest.
 - choose_dump_spot: where over the bed the next bucket goes, as an offset in the truck frame from
   the bed's centre. Each candidate spot is scored by how high the load already is under the
   bucket's footprint, plus how far the load's centre of mass would be from the bed's centre
@@ -72,7 +73,11 @@ class DigChoice:
 class EntryConfig:
     entry_height: float = 0.5     # [m] of the tip above the face (as the demonstration's entry)
     entry_pitch: float = 1.2      # [rad] teeth down, the mouth towards the machine
-    face_height: float = 0.6      # [m] the face: the first cell at least this high on a ray
+    # [m] the face: the first cell at least this high on a ray (up the slope from the foot: a
+    # dig kept above the ground takes a full bucket there; from 0.6 m, one in three did, on the
+    # starting pile); where no ray has one, the first at least low_face_height
+    face_height: float = 0.9
+    low_face_height: float = 0.6
     drag_length: float = 1.9      # [m] of the cut's corridor towards the machine
     cut_depth: float = 0.5        # [m] the corridor's floor below the face's surface
     width: float = 1.2            # [m] the bucket's
@@ -102,14 +107,36 @@ def choose_entries(pile: MapState, cfg: Optional[EntryConfig] = None,
                    angles: Optional[Sequence[float]] = None,
                    zone: Optional[Sequence[float]] = None,
                    avoid: Sequence[float] = (), count: int = 1) -> List[DigChoice]:
-    """Up to `count` entries for the next cut, the most soil in their corridors first, their
-    rays at least a bucket's width apart at r_max (distinct cuts); none if no ray within reach
-    meets a face. zone: (x, y, radius) [m], the dig zone: only cells in it are soil to dig
-    (elsewhere a cell may be anything that stands above the ground). avoid: the angles [rad]
-    of the last cuts, whose corridors are dug out (and, hidden by the bucket while it dug, may
-    not be seen yet as they are now): rays within the bucket's width of them are not used, so
-    that the face is worked cut beside cut, as an operator does."""
+    """Up to `count` entries for the next cut, on faces face_height high before those only
+    low_face_height high, the most soil in their corridors first, their rays at least a
+    bucket's width apart at r_max (distinct cuts); none if no ray within reach meets a face.
+    zone: (x, y, radius) [m], the dig zone: only cells in it are soil to dig (elsewhere a cell
+    may be anything that stands above the ground). avoid: the angles [rad] of the last cuts,
+    whose corridors are dug out (and, hidden by the bucket while it dug, may not be seen yet
+    as they are now): rays within the bucket's width of them are not used, so that the face
+    is worked cut beside cut, as an operator does."""
     cfg = cfg or EntryConfig()
+    # The faces face_height high first, then the low ones; each the most soil first (stable:
+    # of equals, the first ray).
+    found = []
+    for face in (cfg.face_height, cfg.low_face_height):
+        found += sorted(_entries(pile, cfg, face, angles, zone, avoid),
+                        key=lambda d: -d.corridor_kg)
+    out: List[DigChoice] = []
+    for d in found:
+        if len(out) >= count:
+            break
+        if all(abs(math.remainder(d.angle - o.angle, 2 * math.pi)) * cfg.r_max >= cfg.width
+               for o in out):
+            out.append(d)
+    return out
+
+
+def _entries(pile: MapState, cfg: EntryConfig, face_height: float,
+             angles: Optional[Sequence[float]], zone: Optional[Sequence[float]],
+             avoid: Sequence[float]) -> List[DigChoice]:
+    """An entry on each ray (of `angles`, or across the pile) whose face is face_height [m]
+    high, not within a bucket's width of the `avoid` rays."""
     h = pile.heights
     if not np.isfinite(h).any():
         return []
@@ -119,7 +146,7 @@ def choose_entries(pile: MapState, cfg: Optional[EntryConfig] = None,
         known &= np.hypot(gx - zone[0], gy - zone[1]) <= zone[2]
     hh = np.where(known, h, 0.0)
     h = np.where(known, h, np.nan)
-    high = known & (h >= cfg.face_height)
+    high = known & (h >= face_height)
     if not high.any():
         return []
     if angles is None:   # across the cells that are high enough, a little beyond
@@ -138,7 +165,7 @@ def choose_entries(pile: MapState, cfg: Optional[EntryConfig] = None,
             i = int(round((r * c - pile.x0) / pile.resolution))
             j = int(round((r * s - pile.y0) / pile.resolution))
             z = h[j, i] if 0 <= i < h.shape[1] and 0 <= j < h.shape[0] else math.nan
-            if math.isfinite(z) and z >= cfg.face_height:
+            if math.isfinite(z) and z >= face_height:
                 face = (r, z)
                 break
         if face is None:
@@ -155,15 +182,7 @@ def choose_entries(pile: MapState, cfg: Optional[EntryConfig] = None,
         kg = float(np.maximum(hh[inside] - floor, 0.0).sum()) * cell_kg
         entry = tip_to_pivot(angle, r_face, z_face + cfg.entry_height, cfg.entry_pitch)
         found.append(DigChoice(entry, (r_face * c, r_face * s), z_face, kg, float(angle)))
-    found.sort(key=lambda d: -d.corridor_kg)   # stable: of equals, the first ray
-    out: List[DigChoice] = []
-    for d in found:
-        if len(out) >= count:
-            break
-        if all(abs(math.remainder(d.angle - o.angle, 2 * math.pi)) * cfg.r_max >= cfg.width
-               for o in out):
-            out.append(d)
-    return out
+    return found
 
 
 @dataclass
@@ -180,9 +199,15 @@ class DumpConfig:
     density: float = 1600.0
 
 
-def choose_dump_spot(bed: Optional[MapState], cfg: Optional[DumpConfig] = None
+def choose_dump_spot(bed: Optional[MapState], cfg: Optional[DumpConfig] = None,
+                     dumped: Sequence[Tuple[float, float, float]] = ()
                      ) -> Tuple[float, float, str]:
-    """(dx, dy, why): the next dump's offset [m] from the bed's centre in the truck frame."""
+    """(dx, dy, why): the next dump's offset [m] from the bed's centre in the truck frame.
+
+    dumped: the task's own record of the dumps so far, (dx, dy [m], kg) each: a cell is at
+    least as high as they make it, each spread evenly over its footprint (the bed map can miss
+    a heap its cameras see badly, and the chooser would dump there again and again).
+    """
     cfg = cfg or DumpConfig()
     if bed is None or not np.isfinite(bed.heights).any():
         return 0.0, 0.0, 'the bed not perceived yet: its centre'
@@ -191,6 +216,14 @@ def choose_dump_spot(bed: Optional[MapState], cfg: Optional[DumpConfig] = None
     cx = float(gx.mean())
     cy = float(gy.mean())
     cell_kg = cfg.density * bed.resolution ** 2
+    if dumped:
+        own = np.zeros_like(h)
+        for x, y, kg in dumped:
+            under = (np.abs(gx - (cx + x)) <= 0.5 * cfg.footprint[0]) & \
+                (np.abs(gy - (cy + y)) <= 0.5 * cfg.footprint[1])
+            if under.any():
+                own[under] += kg / (cell_kg * under.sum())
+        h = np.maximum(h, own)
     mass = h * cell_kg
     total = float(mass.sum())
     best = None

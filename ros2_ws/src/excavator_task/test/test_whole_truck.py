@@ -48,6 +48,23 @@ def test_a_spot_filled_near_the_walls_top_is_not_used():
     assert (dx, dy) == (0.0, 0.0) and 'walls' in why
 
 
+def test_the_dumps_remembered_count_where_the_map_misses_their_heap():
+    """Seen in a run: the bed map showed 0.1 m where five buckets had gone, at the tailgate
+    end, and every next bucket went there too (the load's centre ended 0.54 m off). With the
+    task's own record of its dumps the heap is there, and the next bucket goes elsewhere."""
+    bed = _empty_bed()
+    tail = [(-1.6, 0.0, 1300.0)] * 3
+    assert choose_dump_spot(bed)[0] == 0.0                      # blind: the centre
+    dx, _, why = choose_dump_spot(bed, dumped=tail)
+    assert dx > 0.5, why                                       # away from the tailgate's heap
+    assert 'm high there' in why
+    # What the map sees counts where it is higher than the record.
+    gx, gy = bed.centres()
+    bed.heights[:] = np.where(gx > 0.5, 0.8, 0.0)
+    dx, _, why = choose_dump_spot(bed, dumped=tail)
+    assert -1.0 < dx < 0.5, why
+
+
 def test_an_unseen_bed_dumps_at_its_centre():
     assert choose_dump_spot(None)[:2] == (0.0, 0.0)
     assert choose_dump_spot(_bed(np.full((11, 26), np.nan)))[:2] == (0.0, 0.0)
@@ -72,11 +89,11 @@ def test_the_entry_is_on_the_face_of_the_pile_towards_the_machine():
     choice = choose_entry(pile)
     assert choice is not None
     fx, fy = choice.face_xy
-    # On the near face: between the machine and the pile's centre, about 0.6 m high.
+    # On the near face: between the machine and the pile's centre, face_height high.
     assert math.hypot(fx, fy) < math.hypot(9.5, -1.5)
-    assert 0.6 <= choice.face_height < 0.9
-    # The entry puts the tip entry_height above the face, teeth down.
     cfg = EntryConfig()
+    assert cfg.face_height <= choice.face_height < cfg.face_height + 0.3
+    # The entry puts the tip entry_height above the face, teeth down.
     expected = tip_to_pivot(choice.angle, math.hypot(fx, fy), choice.face_height +
                             cfg.entry_height, cfg.entry_pitch)
     np.testing.assert_allclose(choice.entry, expected)
@@ -101,12 +118,22 @@ def test_the_best_few_entries_are_on_distinct_rays_the_fullest_first():
     few = choose_entries(pile, count=3)
     assert len(few) == 3
     assert few[0].angle == choose_entry(pile).angle
-    kg = [d.corridor_kg for d in few]
-    assert kg == sorted(kg, reverse=True)
+    high = [d.face_height >= cfg.face_height for d in few]
+    assert high[0] and high == sorted(high, reverse=True)   # the high faces first
+    kg = [d.corridor_kg for d in few if d.face_height >= cfg.face_height]
+    assert kg == sorted(kg, reverse=True)                    # of them, the most soil first
+    assert all(d.face_height >= cfg.low_face_height for d in few)
     for i in range(3):
         for j in range(i):   # a bucket's width apart at the farthest reach: distinct cuts
             assert abs(few[i].angle - few[j].angle) * cfg.r_max >= cfg.width - 1e-9
     assert choose_entries(_pile_map(top=0.3), count=3) == []
+
+
+def test_a_pile_worked_down_below_the_face_height_is_entered_lower():
+    cfg = EntryConfig()
+    low = _pile_map(top=0.5 * (cfg.face_height + cfg.low_face_height), radius=2.0)
+    choice = choose_entry(low)
+    assert choice is not None and cfg.low_face_height <= choice.face_height < cfg.face_height
 
 
 def test_no_face_within_reach_gives_no_entry():
