@@ -99,7 +99,7 @@ class PlannerConfig:
     # stops there against the limits) the bucket's lowest point stays.
     soil_n_gamma: float = 8.0
     dig_effort_share: float = 0.9
-    dig_ground_clearance: float = 0.1   # [m]
+    dig_ground_clearance: float = 0.05  # [m]
     # The share of a fitted dig's predicted soil efforts sent to control as feed-forward
     # (TaskTrajectory.efforts; 0: none, the feedback alone takes up the resistance).
     dig_feed_forward: float = 1.0
