@@ -422,10 +422,11 @@ class Planner:
                 sweep = sweep_cut(plan.pos, copy.deepcopy(field0), cfg.bucket_capacity_kg,
                                   dt=dt)
                 low = float(lowest_points(plan.pos).min())
-                ik = self.kin.ik_trajectory(plan.pos, None, self.kin.nominal)
                 if low < cfg.dig_ground_clearance:   # into the ground: it would stall there
                     tried[k] = (sweep.taken, math.inf, GROUND)
-                elif ik.success:
+                    return tried[k]
+                ik = self.kin.ik_trajectory(plan.pos, None, self.kin.nominal)
+                if ik.success:
                     tau_j = cut_efforts(sweep, ik.q, soil, self.kin.fk_batch, self._gravity)
                     share = np.abs(tau_j).max(axis=0) / limits
                     worst = int(np.argmax(share))

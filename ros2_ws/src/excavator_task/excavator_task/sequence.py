@@ -285,7 +285,6 @@ class LoadSequence:
         self._entry = None            # the entry chosen (whole_truck.DigChoice)
         self._scouts: List[Any] = []  # candidate entries being planned (scout_entries > 1)
         self._scouted: List[float] = []   # [kg] their predicted fills so far
-        self._scout_for = ''          # what follows the scouting: 'approach' or 'return'
         self._fill = 0.0              # [kg] the pass's cut is fitted to this
         self._want = 0.0              # [kg] and the bucket should hold this
         self._takes: List[float] = []  # each weighed load over its cut's predicted fill
@@ -565,17 +564,17 @@ class LoadSequence:
         avoid = self._cut_angles[-self.config.avoid_cuts:] if self.config.avoid_cuts else []
         return choose_entries(self._pile, zone=self.config.dig_zone, avoid=avoid, count=count)
 
-    def _scout(self, then: str, now: float) -> bool:
-        """Plan a dig from each of the best few entries (not executed) before `then` ('approach'
-        or 'return') goes to one; False if there is nothing to choose between (one candidate,
-        or scouting off): the entry stays the corridor's best."""
+    def _scout(self, now: float) -> bool:
+        """Plan a dig from each of the best few entries (not executed) before the phase's motion
+        goes to one (the approach or the return); False if there is nothing to choose between
+        (one candidate, or scouting off): the entry stays the corridor's best."""
         cfg = self.config
         if cfg.scout_entries <= 1:
             return False
         found = self._next_entries(now, cfg.scout_entries)
         if len(found) < 2:
             return False
-        self._scouts, self._scouted, self._scout_for = found, [], then
+        self._scouts, self._scouted = found, []
         self._step = 'scout'
         self._deadline = now + cfg.motion_timeout
         self._say(f'choosing the next cut: planning a dig from each of {len(found)} entries')
@@ -663,8 +662,7 @@ class LoadSequence:
         phase = self.feedback.phase
         to_entry = phase == APPROACH or (phase == RETURN and self.target_kg is not None
                                          and self._return_to_entry)
-        if to_entry and not scouted and not again and \
-                self._scout('approach' if phase == APPROACH else 'return', now):
+        if to_entry and not scouted and not again and self._scout(now):
             return
         self._step = 'plan'
         self._plan_pending = True

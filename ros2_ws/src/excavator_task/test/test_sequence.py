@@ -768,11 +768,10 @@ def test_the_whole_truck_digs_each_bucket_and_stops_when_the_bed_is_full():
     assert 'approach' in w.phases and 'dig' in w.phases
 
 
-def test_a_return_to_an_entry_out_of_reach_goes_back_to_where_the_load_started():
-    """A pile near the machine: the return straight to the next entry can leave the reach
-    (boom_joint past its limit, seen in a run); the return goes to where the load started,
-    and the next pass first approaches its entry."""
-    w = World(seq.LoadSequence(*seq.passes_for(0, 4000.0, CFG, dig=True), config=CFG,
+def _at_the_first_approach(cfg):
+    """A whole-truck goal of 4000 kg, the maps perceived and the pass begun: the approach's
+    payload_kg is answered (the next request is the approach's plan, or its scouting)."""
+    w = World(seq.LoadSequence(*seq.passes_for(0, 4000.0, cfg, dig=True), config=cfg,
                                target_kg=4000.0), 10.0)
     w.take(w.run.pile_map(_pile_state(w.t)))
     w.take(w.run.start(w.t))
@@ -781,6 +780,14 @@ def test_a_return_to_an_entry_out_of_reach_goes_back_to_where_the_load_started()
     w.take(w.run.bed_map(_bed_state(w.t, 0.0)))
     w.goal()
     w.payload()
+    return w
+
+
+def test_a_return_to_an_entry_out_of_reach_goes_back_to_where_the_load_started():
+    """A pile near the machine: the return straight to the next entry can leave the reach
+    (boom_joint past its limit, seen in a run); the return goes to where the load started,
+    and the next pass first approaches its entry."""
+    w = _at_the_first_approach(CFG)
     w.planned(duration=2.0)                                   # the approach
     w.motion(2.0)
     w.payload()
@@ -818,15 +825,7 @@ def test_the_next_cut_is_the_scouted_entry_predicted_to_fill_most():
     most a cut is fitted to; the motion goes to the one predicted to fill most, and a scout
     that fails counts 0."""
     cfg = replace(CFG, scout_entries=3)
-    w = World(seq.LoadSequence(*seq.passes_for(0, 4000.0, cfg, dig=True), config=cfg,
-                               target_kg=4000.0), 10.0)
-    w.take(w.run.pile_map(_pile_state(w.t)))
-    w.take(w.run.start(w.t))
-    w.advance(0.7)
-    w.take(w.run.pile_map(_pile_state(w.t)))
-    w.take(w.run.bed_map(_bed_state(w.t, 0.0)))
-    w.goal()
-    w.payload()
+    w = _at_the_first_approach(cfg)
 
     def scout(fills, oks=(True, True, True)):
         starts = []
