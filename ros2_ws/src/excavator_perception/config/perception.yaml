@@ -83,5 +83,11 @@ terrain:                   # the soil's height maps from the boom's stereo pair 
     resolution: 0.2                # [m] cells of both maps
     max_depth: 16.0                # [m] farther stereo points are not used
     min_points: 3                  # points a cell needs in one cloud to be updated
+    # Free space in the pile map (terrain.py's TerrainMap.carve): cells that carve_min_rays
+    # rays (the pairs' and the laser's, to their points) passed carve_tolerance under come
+    # down to them, except within carve_margin of the rays' ends; carve_min_rays 0: off
+    carve_margin: 0.4              # [m]
+    carve_tolerance: 0.1           # [m]
+    carve_min_rays: 2
     truck_frame: truck
     base_frame: base_link

@@ -8,7 +8,12 @@ cell at a wall also holds points of the wall's face). A cell's height is the med
 last `history` observations: a stream of soil falling from the bucket, seen once or twice on
 its way, does not become the surface. Cells a cloud does not see keep what they had: the bucket
 hides part of the bed while it dumps, and the surface does not change where nobody looks. A
-cell never seen is NaN.
+cell never seen is NaN. But a cut's floor, behind its walls, may not be seen again for many
+passes, and the map then offers soil that was dug out (measured against the simulator's pile:
+up to 3.6 m^2 of cells 0.3 m or more too high within reach, 2.5 t that was not there, where
+the next digs came up a quarter full). So the pile map also uses free space
+(TerrainMap.carve): a sensor's ray to a point passed over the cells on its way, and where
+enough rays passed well under a cell's height, the cell comes down to them.
 
 The bed's mass is its volume above the floor times the bulk density of the loose soil (the
 autonomy's parameter, not the simulator's truth). Cells of the bed never seen are filled in
@@ -131,6 +136,79 @@ class TerrainMap:
                                 else np.nanmin(seen, axis=0))
         self.updated.flat[cells] = stamp
         self.stamp = max(self.stamp, stamp)
+        return int(len(cells))
+
+    def carve(self, origin: Sequence[float], points: np.ndarray, stamp: float,
+              margin: float = 0.4, tolerance: float = 0.1, min_rays: int = 2,
+              max_samples: int = 100000) -> int:
+        """Free space from a sensor at `origin` (x, y, z [m], the map's frame): a ray to each of
+        `points` (N, 3) passed over the cells on its way, so where at least min_rays rays passed
+        more than `tolerance` [m] below a cell's height, the surface that it had is gone (dug
+        out where no cloud saw it again: the cut's floor hidden behind its walls) and the cell
+        is lowered to the min_rays-th lowest of those rays (plus tolerance), with its history.
+        Not within `margin` [m] (horizontally) of a ray's end, where a point's depth error puts
+        the ray under the surface that it hit, and not in cells never seen. Returns how many
+        cells were lowered. At most max_samples samples (every k-th ray beyond)."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        h = self.heights
+        if not len(pts) or not np.isfinite(h).any():
+            return 0
+        o = np.asarray(origin, dtype=float).reshape(3)
+        top = float(np.nanmax(h)) + self.floor + tolerance   # rays above it contradict nothing
+        d = pts - o
+        length = np.hypot(d[:, 0], d[:, 1])
+        use = length > margin + self.spec.resolution
+        d, length = d[use], length[use]
+        if not len(d):
+            return 0
+        s_end = (length - margin) / length
+        with np.errstate(divide='ignore', invalid='ignore'):
+            s_top = np.where(d[:, 2] < 0.0, (top - o[2]) / d[:, 2], np.inf)
+        s_start = np.where(o[2] < top, 0.0, np.clip(s_top, 0.0, None))
+        step = 0.5 * self.spec.resolution
+        n = np.maximum(np.ceil((s_end - s_start) * length / step), 0).astype(int)
+        total = int(n.sum())
+        if total == 0:
+            return 0
+        if total > max_samples:
+            k = int(math.ceil(total / max_samples))
+            keep = np.zeros(len(n), dtype=bool)
+            keep[::k] = True
+            n = np.where(keep, n, 0)
+        ray = np.repeat(np.arange(len(n)), n)
+        if not len(ray):
+            return 0
+        first = np.repeat(np.cumsum(n) - n, n)
+        k = np.arange(len(ray)) - first
+        sv = s_start[ray] + (k + 0.5) * step / length[ray]
+        x = o[0] + sv * d[ray, 0]
+        y = o[1] + sv * d[ray, 1]
+        z = o[2] + sv * d[ray, 2] - self.floor
+        i, j, inside = self.spec.cell(x, y)
+        i, j, z, ray = i[inside], j[inside], z[inside], ray[inside]
+        cell = j * self.spec.nx + i
+        below = z + tolerance < h.flat[cell]          # NaN (never seen): False
+        if not below.any():
+            return 0
+        cell, z, ray = cell[below], z[below], ray[below]
+        # Each ray's lowest pass over each cell, then each cell's min_rays-th lowest ray.
+        order = np.lexsort((z, ray, cell))
+        cell, z, ray = cell[order], z[order], ray[order]
+        firsts = np.r_[True, (cell[1:] != cell[:-1]) | (ray[1:] != ray[:-1])]
+        cell, z = cell[firsts], z[firsts]
+        order = np.lexsort((z, cell))
+        cell, z = cell[order], z[order]
+        starts = np.flatnonzero(np.r_[True, cell[1:] != cell[:-1]])
+        counts = np.diff(np.r_[starts, len(cell)])
+        ok = counts >= min_rays
+        if not ok.any():
+            return 0
+        cells = cell[starts[ok]]
+        value = z[starts[ok] + min_rays - 1] + tolerance
+        jj, ii = np.divmod(cells, self.spec.nx)
+        self.heights[jj, ii] = np.minimum(self.heights[jj, ii], value)
+        self._seen[:, jj, ii] = np.minimum(self._seen[:, jj, ii], value[None, :])
+        self.updated[jj, ii] = stamp
         return int(len(cells))
 
     def seen_share(self) -> float:
@@ -257,6 +335,12 @@ class WorkAreaConfig:
     resolution: float = 0.2      # [m]
     max_height: float = 4.0      # [m] higher points are not soil
     truck_margin: float = 0.5    # [m] around the perceived truck: not the pile
+    # Free space (TerrainMap.carve), for clouds given with their sensor's origin: cells that
+    # carve_min_rays rays passed more than carve_tolerance under are lowered, except within
+    # carve_margin of the rays' ends. carve_min_rays 0: off.
+    carve_margin: float = 0.4    # [m]
+    carve_tolerance: float = 0.1  # [m]
+    carve_min_rays: int = 2
 
 
 class PileMap:
@@ -270,9 +354,15 @@ class PileMap:
         self.footprint = truck_footprint
         self.map = TerrainMap(GridSpec.covering(c.x_range, c.y_range, c.resolution),
                               floor=0.0, min_points=min_points, quantile=0.5)
+        self.carved = 0   # cells lowered by free space, in all (a count for the logs)
 
     def update(self, points: np.ndarray, truck: Optional[Tuple[float, float, float]],
-               stamp: float, min_points: Optional[int] = None) -> int:
+               stamp: float, min_points: Optional[int] = None,
+               origin: Optional[Sequence[float]] = None) -> int:
+        """Take a cloud in base_link (the perceived truck's points left out); with its sensor's
+        `origin`, the free space along its rays lowers the cells that the pile no longer fills
+        (WorkAreaConfig's carve_*) before the points update theirs. Returns the cells the points
+        updated."""
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
         keep = (pts[:, 2] < self.cfg.max_height) & (pts[:, 2] > -0.5)
         if truck is not None:
@@ -281,4 +371,8 @@ class PileMap:
             m = self.cfg.truck_margin
             keep &= ~((local[:, 0] > x0 - m) & (local[:, 0] < x1 + m)
                       & (local[:, 1] > y0 - m) & (local[:, 1] < y1 + m))
+        c = self.cfg
+        if origin is not None and c.carve_min_rays > 0:
+            self.carved += self.map.carve(origin, pts[keep], stamp, c.carve_margin,
+                                          c.carve_tolerance, c.carve_min_rays)
         return self.map.update(pts[keep], stamp, min_points)

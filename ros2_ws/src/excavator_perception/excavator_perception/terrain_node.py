@@ -92,13 +92,23 @@ class TerrainNode(Node):
                   2.0, 50.0, read_only=True),
             Param('min_points', 3, 'points a cell needs in one cloud to be updated', '', 1, 100,
                   read_only=True),
+            Param('carve_margin', 0.4, 'free space in the pile map: the rays to the points '
+                  'lower the cells they passed under, except this near their ends (a stereo '
+                  "point's depth error)", 'm', 0.0, 5.0, read_only=True),
+            Param('carve_tolerance', 0.1, 'free space: a cell is lowered only where rays passed '
+                  'this far below its height, to there', 'm', 0.0, 2.0, read_only=True),
+            Param('carve_min_rays', 2, 'free space: rays that must pass under a cell to lower it '
+                  '(0: the pile map does not use free space)', '', 0, 100, read_only=True),
             Param('truck_frame', 'truck', 'frame of the bed map (the perceived truck)'),
             Param('base_frame', 'base_link', 'frame of the pile map'),
         ])
         self.p = p
         self.bed = BedMap(BedConfig(resolution=p['resolution'], density=p['density']),
                           min_points=p['min_points'])
-        self.pile = PileMap(WorkAreaConfig(resolution=p['resolution']),
+        self.pile = PileMap(WorkAreaConfig(resolution=p['resolution'],
+                                           carve_margin=p['carve_margin'],
+                                           carve_tolerance=p['carve_tolerance'],
+                                           carve_min_rays=p['carve_min_rays']),
                             min_points=p['min_points'])
         self.machine = MachineModel()
         self.matcher = StereoMatcher(MatcherConfig(max_depth=p['max_depth']))
@@ -251,7 +261,7 @@ class TerrainNode(Node):
                            scan.range_max, pos, rot, t)
         pts = beams.points
         pts = pts[~m.self_mask(pts, margin=self.p['mask_margin'])]
-        self.pile.update(pts, truck, t, min_points=1)
+        self.pile.update(pts, truck, t, min_points=1, origin=pos)
 
     def _use(self, prefix, t, left, right, info_l, info_r, q, truck) -> None:
         if q is None:
@@ -280,7 +290,7 @@ class TerrainNode(Node):
                                  m.optical_pose(f'{prefix}_right'), m, bodies=bodies,
                                  mask_margin=0.75 * margin)
         pts = pts[~m.self_mask(pts, margin=margin)]
-        self.pile.update(pts, truck, t)
+        self.pile.update(pts, truck, t, origin=m.optical_pose(f'{prefix}_left')[0])
         pile = self.pile.map
         self.pile_pub.publish(_map_msg(pile, self.p['base_frame'], t, pile.volume(),
                                        pile.volume() * self.p['density']))

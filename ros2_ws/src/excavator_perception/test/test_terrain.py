@@ -2,7 +2,7 @@
 import math
 
 from excavator_perception.terrain import BedConfig, BedMap, GridSpec, PileMap, StampWatch, \
-    TerrainMap, to_frame
+    TerrainMap, to_frame, WorkAreaConfig
 import numpy as np
 import pytest
 
@@ -135,3 +135,55 @@ def test_the_pile_map_leaves_the_truck_out():
     assert pile.map.heights[np.isfinite(pile.map.heights)].max() == pytest.approx(1.8, abs=0.1)
     i, j, inside = pile.map.spec.cell(np.array([6.0]), np.array([5.0]))
     assert inside[0] and np.isnan(pile.map.heights[j[0], i[0]])   # the truck was left out
+
+
+def _dug_pile():
+    """A map that saw a block 1.5 m high over x 5 to 7 m, which has since been dug down to
+    0.3 m where no cloud saw it; a cloud now sees the ground beyond, from a camera at 3 m."""
+    pile = PileMap()
+    for t in (0.5, 1.0):
+        pile.update(_cloud((5.0, 7.0), (-1.0, 1.0), 1.5, step=0.1), None, t)
+    beyond = _cloud((7.5, 10.0), (-0.6, 0.6), 0.0, step=0.1)
+    return pile, beyond
+
+
+def test_free_space_lowers_the_cells_that_rays_passed_under():
+    """The cut's floor hidden behind its walls: rays to the ground beyond passed through where
+    the map still has the soil that was dug out, so it is not there any more."""
+    pile, beyond = _dug_pile()
+    m = pile.map
+    i, j, _ = m.spec.cell(np.array([6.6]), np.array([0.0]))
+    assert m.heights[j[0], i[0]] == pytest.approx(1.5)
+    pile.update(beyond, None, 2.0, origin=(0.0, 0.0, 3.0))
+    # The ray from 3 m to the ground at 7.5 m passes 6.6 m at 0.36 m: lowered to about there.
+    assert m.heights[j[0], i[0]] < 0.9
+    assert pile.carved > 0
+    # Cells beside the rays' fan keep their height, and cells never seen stay unknown.
+    i, j, _ = m.spec.cell(np.array([5.9]), np.array([0.7]))
+    assert m.heights[j[0], i[0]] == pytest.approx(1.5)
+    assert np.isnan(m.heights[m.spec.cell(np.array([12.0]), np.array([0.0]))[1][0],
+                              m.spec.cell(np.array([12.0]), np.array([0.0]))[0][0]])
+    # The history went down too: one later cloud of the old height does not bring it back.
+    i, j, _ = m.spec.cell(np.array([6.6]), np.array([0.0]))
+    pile.update(_cloud((6.5, 6.7), (-0.1, 0.1), 1.5, step=0.05), None, 3.0)
+    assert m.heights[j[0], i[0]] < 0.9
+
+
+def test_free_space_needs_rays_well_under_the_surface_and_away_from_their_ends():
+    pile, beyond = _dug_pile()
+    m = pile.map
+    before = m.heights.copy()
+    # A ray that ends on the block (what a camera sees of it) lowers nothing: under the
+    # surface only within the margin of its end.
+    pile.update(_cloud((5.0, 7.0), (-1.0, 1.0), 1.5, step=0.1), None, 2.0,
+                origin=(0.0, 0.0, 3.0))
+    np.testing.assert_array_equal(m.heights, before)
+    # One ray alone is not enough (min_rays 2): a stereo outlier does not dig the pile.
+    pile.update(np.array([[8.0, 0.0, 0.0]]), None, 3.0, origin=(0.0, 0.0, 3.0), min_points=1)
+    i, j, _ = m.spec.cell(np.array([6.6]), np.array([0.0]))
+    assert m.heights[j[0], i[0]] == pytest.approx(1.5)
+    # Off: nothing lowered.
+    off = PileMap(WorkAreaConfig(carve_min_rays=0))
+    off.update(_cloud((5.0, 7.0), (-1.0, 1.0), 1.5, step=0.1), None, 1.0)
+    off.update(beyond, None, 2.0, origin=(0.0, 0.0, 3.0))
+    assert off.map.heights[j[0], i[0]] == pytest.approx(1.5) and off.carved == 0
