@@ -5,9 +5,9 @@ primitives learned from the shipped bags into a fresh library).
 It checks the summary's fields (issue 12) from the figures themselves: the soil's ground truth
 adds up, the machine never touched the truck, the passes stay within ceil(target / nominal
 bucket) + 1, the task's own weighing agrees with what reached the truck, and the exit status
-agrees with the verdict. It does not ask for SUCCESS: the job does not yet meet the spill
-criterion (2 % of what was dug; the runs in README's "The whole truck" spilled 2.6 to 6.7 %),
-and the full truck is not yet filled within 11 passes: both are named there as not done.
+agrees with the verdict. It does not ask for SUCCESS: the full truck is not yet filled to 95 %
+within 11 passes (README's "The whole truck" names it as not done), so the verdict on a short
+target says little either way.
 """
 import json
 import math
@@ -16,6 +16,8 @@ from pathlib import Path
 import signal
 import subprocess
 
+from excavator_sim.scene import SceneConfig
+from excavator_sim.soil import SoilConfig
 from excavator_task.whole_truck import truck_full
 from graph import fresh_domain, processes_of, ROOT, ros_env
 
@@ -57,7 +59,9 @@ def test_run_demo_whole_truck_digs_loads_and_weighs_pass_after_pass(tmp_path):
     # Each pass was dug, weighed and dumped: no more than the target's passes allow.
     assert 2 <= s['passes'] <= math.ceil(TARGET / NOMINAL) + 1
     assert len(s['fills_kg']) == len(s['weighed_kg']) == s['passes']
-    assert all(0.0 < f <= 1840.0 for f in s['fills_kg'])   # the bucket's heaped capacity
+    # The bucket's heaped capacity, give or take the one particle that the last draw rounds to.
+    most = SoilConfig().bucket_capacity + SceneConfig().particle_mass
+    assert all(0.0 < f <= most for f in s['fills_kg']), s['fills_kg']
     # The task stopped by its own rule on its own estimate (the loads it weighed), or at the
     # most passes.
     assert truck_full(sum(s['weighed_kg']), TARGET, NOMINAL) or 'the most for' in s['message']

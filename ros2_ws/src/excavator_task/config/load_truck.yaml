@@ -26,6 +26,9 @@ load_truck:
                                 # are each planned as a dig (not executed; about 1.5 s each)
                                 # and the one predicted to fill most is dug; 1: the
                                 # corridor's best, not planned first
+    take_prior: 0.8             # [-] the whole truck: what a cut takes of its predicted
+                                # fill before any load is weighed (the runs' median: 0.8); the
+                                # first cut is fitted to the fill wanted over this; 1: none
     weigh: true                 # the whole truck: the bed's load is the sum of the loads
                                 # weighed from the joints' efforts in each load motion
                                 # (on-board weighing); false: perception/bed_map's mass

@@ -130,6 +130,8 @@ class TaskConfig:
     fill_tolerance: float = 0.03     # [-] the truck is full at (1 - this) x the target
     take_memory: int = 3             # the cut is asked for the fill wanted over the median of
     # what the last this many cuts took (weighed) of their predicted fills (0: not corrected)
+    take_prior: float = 1.0          # [-] what a cut takes of its prediction before any is
+    # weighed (whole_truck.fill_request; 1: no correction)
     fill_request_max: float = 1.15   # [-] of full_bucket_kg: the most a cut is fitted to (the
     # bucket's heaped capacity: the planner refuses more)
     scout_entries: int = 1           # the best this many entries (whole_truck.choose_entries)
@@ -677,7 +679,8 @@ class LoadSequence:
             self._want = fill_for_pass(bed, self.target_kg, cfg.full_bucket_kg)
             takes = self._takes[-cfg.take_memory:] if cfg.take_memory > 0 else []
             self._fill, why = fill_request(self._want, takes,
-                                           cfg.fill_request_max * cfg.full_bucket_kg)
+                                           cfg.fill_request_max * cfg.full_bucket_kg,
+                                           cfg.take_prior)
             self._say(f'planning the dig ({cfg.dig_primitive}) to take {self._want:.0f} kg{why} '
                       f'(about {bed:.0f} of {self.target_kg:.0f} kg in the bed){again}')
             # No goal: the planner ends the dig where its demonstration ended, turned with the

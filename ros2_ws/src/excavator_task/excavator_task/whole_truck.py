@@ -126,10 +126,14 @@ def choose_entries(pile: MapState, cfg: Optional[EntryConfig] = None,
     for d in found:
         if len(out) >= count:
             break
-        if all(abs(math.remainder(d.angle - o.angle, 2 * math.pi)) * cfg.r_max >= cfg.width
-               for o in out):
+        if not _near_any(d.angle, [o.angle for o in out], cfg):
             out.append(d)
     return out
+
+
+def _near_any(angle: float, rays: Sequence[float], cfg: EntryConfig) -> bool:
+    """Whether the ray at `angle` [rad] is within a bucket's width (at r_max) of one of `rays`."""
+    return any(abs(math.remainder(angle - a, 2 * math.pi)) * cfg.r_max < cfg.width for a in rays)
 
 
 def _entries(pile: MapState, cfg: EntryConfig, face_height: float,
@@ -157,8 +161,7 @@ def _entries(pile: MapState, cfg: EntryConfig, face_height: float,
     cell_kg = cfg.density * pile.resolution ** 2
     for angle in angles:
         c, s = math.cos(angle), math.sin(angle)
-        if any(abs(math.remainder(angle - a, 2 * math.pi)) * cfg.r_max < cfg.width
-               for a in avoid):
+        if _near_any(angle, avoid, cfg):
             continue
         face = None
         for r in rs:
@@ -256,15 +259,19 @@ def fill_for_pass(bed_kg: float, target_kg: float, full_kg: float,
     return float(min(full_kg, max(left, min_share * full_kg)))
 
 
-def fill_request(want_kg: float, takes: Sequence[float], most_kg: float
-                 ) -> Tuple[float, str]:
+def fill_request(want_kg: float, takes: Sequence[float], most_kg: float,
+                 prior: float = 1.0) -> Tuple[float, str]:
     """(the fill [kg] to fit the next cut to, why): the fill wanted, over the median of what
     the last cuts took of their predicted fills (weighed / predicted: the prediction on the
     perceived pile reads the cut some 20 % rich, the soil that falls off the bucket's sides
-    not counted), at most most_kg; no takes: the fill wanted."""
+    not counted), at most most_kg; no takes yet: over `prior` (1: the fill wanted)."""
     takes = [t for t in takes if math.isfinite(t) and t > 0.0]
     if not takes:
-        return float(want_kg), ''
+        if not math.isfinite(prior) or prior <= 0.0 or prior == 1.0:
+            return float(want_kg), ''
+        ask = float(min(most_kg, want_kg / prior))
+        return ask, (f' (the cut fitted to {ask:.0f} kg: none weighed yet, a cut takes about '
+                     f'{prior:.2f} of its prediction)')
     take = float(np.median(takes))
     ask = float(min(most_kg, want_kg / take))
     return ask, (f' (the cut fitted to {ask:.0f} kg: the last {len(takes)} took {take:.2f} of '

@@ -153,6 +153,9 @@ def test_the_fill_is_a_full_bucket_or_what_is_left():
 
 def test_the_cut_asks_for_more_when_the_last_cuts_took_less_than_predicted():
     assert fill_request(1600.0, [], 2240.0) == (1600.0, '')      # nothing learnt yet
+    ask, why = fill_request(1600.0, [], 2240.0, prior=0.8)        # ... but a prior
+    assert ask == pytest.approx(2000.0) and 'none weighed yet' in why
+    assert fill_request(1600.0, [1.0], 2240.0, prior=0.8)[0] == pytest.approx(1600.0)
     ask, why = fill_request(1600.0, [0.8, 0.75, math.nan, 0.85], 2240.0)
     assert ask == pytest.approx(1600.0 / 0.8) and '0.80 of their predictions' in why
     assert fill_request(1600.0, [0.5], 2240.0)[0] == 2240.0       # at most
