@@ -63,7 +63,7 @@ from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .whole_truck import (choose_dump_spot, choose_entries, dump_goal, fill_for_pass,
+from .whole_truck import (choose_dump_spot, choose_entries, dump_goal, DumpConfig, fill_for_pass,
                           fill_request, MapState, truck_full)
 
 # The phases, in the order of LoadTruck.Feedback's PHASE_ constants.
@@ -87,6 +87,10 @@ OBSTACLE_REFUSAL = ' m from '
 # Refusals that may pass by themselves, asked again for obstacle_wait: something in the way, and
 # a planner that has not heard a joint state yet (it has just started, or restarted).
 WAIT_REFUSALS = (OBSTACLE_REFUSAL, 'no joint state received yet')
+# A plan refused for the perceived truck's own bodies (avoid.py: "... m from truck bed_wall_left"):
+# the whole truck's load tries its other dump spots before it waits.
+TRUCK_REFUSAL = ' m from truck '
+DUMP_SPOTS = len(DumpConfig().x_spots) * len(DumpConfig().y_spots)
 JOINT_NAMES = ('swing_joint', 'boom_joint', 'stick_joint', 'bucket_joint')   # joint_states'
 
 
@@ -296,6 +300,7 @@ class LoadSequence:
         self._predicted = math.nan    # [kg] the dig plan's predicted fill
         self._spot = (0.0, 0.0)       # [m] the pass's dump spot in the truck frame
         self._dumps: List[Tuple[float, float, float]] = []   # each dump's spot [m] and kg
+        self._refused_spots: List[Tuple[float, float]] = []  # this pass's, for the truck
         self.feedback = Feedback(passes_goal=passes)
         self.result = Result(passes_goal=passes, primitive=primitive)
         self.finished = False
@@ -380,6 +385,7 @@ class LoadSequence:
         fb = self.feedback
         fb.pass_number += 1
         self._home = None
+        self._refused_spots = []
         self._asked = now
         self._used = None
         self._step = 'goal'
@@ -695,7 +701,8 @@ class LoadSequence:
             where = ''
             if self.target_kg is not None:
                 bed = self._bed if self._fresh(self._bed, now) else None
-                dx, dy, why = choose_dump_spot(bed, dumped=self._dumps)
+                dx, dy, why = choose_dump_spot(bed, dumped=self._dumps,
+                                               exclude=self._refused_spots)
                 self._spot = (dx, dy)
                 goal = dump_goal(goal, self._truck_yaw, dx, dy).tolist()
                 where = f'; dump at {why}'
@@ -739,6 +746,10 @@ class LoadSequence:
         if self._step != 'plan':
             return self._out
         label = self._label()
+        if not ok and label == 'load' and self.target_kg is not None \
+                and TRUCK_REFUSAL in message and not math.isfinite(self._protected_until) \
+                and self._another_spot(message, now):
+            return self._out
         if not ok and any(w in message for w in WAIT_REFUSALS) \
                 and not math.isfinite(self._protected_until) and self.config.obstacle_wait > 0.0:
             # Refused for what stands in the way (a person may walk on), or by a planner that
@@ -790,6 +801,19 @@ class LoadSequence:
         if self._status is not None:
             self._check_motion(now)
         return self._out
+
+    def _another_spot(self, message: str, now: float) -> bool:
+        """The whole truck's load refused for the truck itself at this pass's dump spot (its
+        path from the dig's end crosses a wall or the cab): the next best spot, if one is left
+        (False: none; the refusal is handled as any other)."""
+        self._refused_spots.append(self._spot)
+        if len(self._refused_spots) >= DUMP_SPOTS:
+            return False
+        dx, dy = self._spot
+        self._say(f'the load to the spot at {dx:+.1f}, {dy:+.1f} m cannot be planned clear of '
+                  f'the truck ({message}); another spot')
+        self._ask_plan(' to another spot', now)
+        return True
 
     def control(self, state: str, stamp: Any, message: str, tracking_error: Sequence[float],
                 progress: float, tracking_rms: float, tracking_max: float,

@@ -203,13 +203,16 @@ class DumpConfig:
 
 
 def choose_dump_spot(bed: Optional[MapState], cfg: Optional[DumpConfig] = None,
-                     dumped: Sequence[Tuple[float, float, float]] = ()
+                     dumped: Sequence[Tuple[float, float, float]] = (),
+                     exclude: Sequence[Tuple[float, float]] = ()
                      ) -> Tuple[float, float, str]:
     """(dx, dy, why): the next dump's offset [m] from the bed's centre in the truck frame.
 
     dumped: the task's own record of the dumps so far, (dx, dy [m], kg) each: a cell is at
     least as high as they make it, each spread evenly over its footprint (the bed map can miss
     a heap its cameras see badly, and the chooser would dump there again and again).
+    exclude: spots (dx, dy) not to choose (the load there could not be planned clear of the
+    truck).
     """
     cfg = cfg or DumpConfig()
     if bed is None or not np.isfinite(bed.heights).any():
@@ -232,6 +235,8 @@ def choose_dump_spot(bed: Optional[MapState], cfg: Optional[DumpConfig] = None,
     best = None
     for x in cfg.x_spots:
         for y in cfg.y_spots:
+            if any(abs(x - ex) < 1e-6 and abs(y - ey) < 1e-6 for ex, ey in exclude):
+                continue
             under = (np.abs(gx - (cx + x)) <= 0.5 * cfg.footprint[0]) & \
                 (np.abs(gy - (cy + y)) <= 0.5 * cfg.footprint[1])
             level = float(h[under].mean()) if under.any() else 0.0
@@ -245,7 +250,7 @@ def choose_dump_spot(bed: Optional[MapState], cfg: Optional[DumpConfig] = None,
                 best = (score, x, y, level, offset)
     if best is None:
         return 0.0, 0.0, (f'every spot stands within {cfg.heap_height:g} m of the top of the '
-                          'walls: the centre')
+                          'walls' + (' or was refused' if exclude else '') + ': the centre')
     _, x, y, level, offset = best
     return x, y, (f'the spot at {x:+.1f}, {y:+.1f} m (the load {level:.2f} m high there; its '
                   f'centre {offset:.2f} m off with this bucket)')

@@ -783,6 +783,43 @@ def _at_the_first_approach(cfg):
     return w
 
 
+def test_a_load_refused_for_the_truck_at_its_dump_spot_tries_the_next_spot():
+    """Seen in an evaluation: from a dig at the pile's far side, the load to the chosen spot
+    crossed the bed's near wall and no bend helped; another spot of the bed can be reached
+    clear of it. Every spot refused: the refusal is handled as before (wait, then fail)."""
+    w = _at_the_first_approach(CFG)
+    w.planned(duration=2.0)                                   # the approach
+    w.motion(2.0)
+    w.payload()
+    dig = w.last(seq.Plan)
+    w.take(w.run.planned(True, 'planned dig', 'dig', dig.goal, w.t, HOME, 6.0, w.t, 6.0, 1500.0))
+    w.stamp = w.t
+    w.motion(6.0)
+    w.payload()
+    refusal = ('no plan of load_left keeps 0.15 m from truck bed_wall_left: the path comes '
+               'within -0.17 m of it (bucket, t = 2.76 s); bends tried: lift +0.25 m: out of '
+               'reach.')
+    goals = []
+    for _ in range(seq.DUMP_SPOTS):
+        load = w.last(seq.Plan)
+        assert load.label == 'load'
+        goals.append(tuple(load.goal))
+        w.take(w.run.planned(False, refusal, 'load_left', load.goal, w.t, HOME, 0.0, w.t))
+        assert not w.run.finished
+    assert len(set(goals)) == seq.DUMP_SPOTS                   # each spot once
+    assert sum('cannot be planned clear of the truck' in t for t in w.texts) == seq.DUMP_SPOTS - 1
+    # The last spot refused too: as any refusal for what is in the way, asked again, then it
+    # fails with the planner's message.
+    w.advance(CFG.obstacle_wait + 2.0 * CFG.replan_interval)
+    for _ in range(int(CFG.obstacle_wait / CFG.replan_interval) + 3):
+        if w.run.finished:
+            break
+        plan = w.last(seq.Plan)
+        w.take(w.run.planned(False, refusal, 'load_left', plan.goal, w.t, HOME, 0.0, w.t))
+        w.advance(CFG.replan_interval)
+    assert w.run.finished and 'bed_wall_left' in w.run.result.message
+
+
 def test_a_return_to_an_entry_out_of_reach_goes_back_to_where_the_load_started():
     """A pile near the machine: the return straight to the next entry can leave the reach
     (boom_joint past its limit, seen in a run); the return goes to where the load started,

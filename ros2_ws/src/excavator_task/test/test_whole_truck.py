@@ -65,6 +65,17 @@ def test_the_dumps_remembered_count_where_the_map_misses_their_heap():
     assert -1.0 < dx < 0.5, why
 
 
+def test_a_spot_excluded_is_not_chosen_and_the_next_best_is():
+    bed = _empty_bed()
+    assert choose_dump_spot(bed)[:2] == (0.0, 0.0)
+    dx, dy, why = choose_dump_spot(bed, exclude=[(0.0, 0.0)])
+    cfg = DumpConfig()
+    nearest = min(abs(x) for x in cfg.x_spots if x != 0.0)
+    assert (dx, dy) != (0.0, 0.0) and abs(dx) == nearest, why
+    every = [(x, y) for x in cfg.x_spots for y in cfg.y_spots]
+    assert 'every spot' in choose_dump_spot(bed, exclude=every)[2]
+
+
 def test_an_unseen_bed_dumps_at_its_centre():
     assert choose_dump_spot(None)[:2] == (0.0, 0.0)
     assert choose_dump_spot(_bed(np.full((11, 26), np.nan)))[:2] == (0.0, 0.0)
