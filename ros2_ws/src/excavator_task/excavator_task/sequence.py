@@ -750,6 +750,11 @@ class LoadSequence:
                 and TRUCK_REFUSAL in message and not math.isfinite(self._protected_until) \
                 and self._another_spot(message, now):
             return self._out
+        if not ok and label == 'return' and self.target_kg is not None \
+                and self._return_to_entry and TRUCK_REFUSAL in message \
+                and not math.isfinite(self._protected_until):
+            # Refused for the truck itself (it does not walk away): back at once.
+            return self._return_home(message, now)
         if not ok and any(w in message for w in WAIT_REFUSALS) \
                 and not math.isfinite(self._protected_until) and self.config.obstacle_wait > 0.0:
             # Refused for what stands in the way (a person may walk on), or by a planner that
@@ -769,13 +774,7 @@ class LoadSequence:
             return self._out
         if not ok and label == 'return' and self.target_kg is not None \
                 and self._return_to_entry:
-            # A return straight to an entry near the machine can leave the reach: back to where
-            # the load started (reached before), and the approach to the entry next pass.
-            self._return_to_entry = False
-            self._say(f"the return to the next cut's entry cannot be planned ({message}); "
-                      'back to where the load started, then the approach')
-            self._ask_plan(' to where the load started', now)
-            return self._out
+            return self._return_home(message, now)
         if not ok:
             return self._fail(ERROR_PLANNING, f'plan_load ({label}): {message}')
         if resumed:
@@ -800,6 +799,16 @@ class LoadSequence:
         self._say(f'{label}: {message}')
         if self._status is not None:
             self._check_motion(now)
+        return self._out
+
+    def _return_home(self, message: str, now: float) -> List[Any]:
+        """A return straight to the next entry refused (an entry near the machine can leave the
+        reach; from a dump spot near the truck's cab, the path can cross it): back to where the
+        load started (reached before), and the approach to the entry next pass."""
+        self._return_to_entry = False
+        self._say(f"the return to the next cut's entry cannot be planned ({message}); "
+                  'back to where the load started, then the approach')
+        self._ask_plan(' to where the load started', now)
         return self._out
 
     def _another_spot(self, message: str, now: float) -> bool:

@@ -820,10 +820,17 @@ def test_a_load_refused_for_the_truck_at_its_dump_spot_tries_the_next_spot():
     assert w.run.finished and 'bed_wall_left' in w.run.result.message
 
 
-def test_a_return_to_an_entry_out_of_reach_goes_back_to_where_the_load_started():
+CAB_REFUSAL = ('no plan of return_right keeps 0.15 m from truck cab: the path comes within '
+               '-0.17 m of it (bucket, t = 1.56 s); bends tried: lift +0.25 m: out of reach.')
+
+
+@pytest.mark.parametrize('refusal', ['no such goal', CAB_REFUSAL])
+def test_a_return_to_an_entry_out_of_reach_goes_back_to_where_the_load_started(refusal):
     """A pile near the machine: the return straight to the next entry can leave the reach
     (boom_joint past its limit, seen in a run); the return goes to where the load started,
-    and the next pass first approaches its entry."""
+    and the next pass first approaches its entry. So does a return refused for the truck's
+    cab (from the dump spot nearest it, seen in an evaluation), at once: the truck does not
+    walk away as a person would."""
     w = _at_the_first_approach(CFG)
     w.planned(duration=2.0)                                   # the approach
     w.motion(2.0)
@@ -840,7 +847,7 @@ def test_a_return_to_an_entry_out_of_reach_goes_back_to_where_the_load_started()
     to_entry = w.last(seq.Plan)
     assert to_entry.label == 'return' and to_entry.goal[3] == pytest.approx(1.2)
     n = len(w.requests)
-    w.planned(ok=False)                                       # refused: out of reach
+    w.take(w.run.planned(False, refusal, 'return_left', to_entry.goal, w.t, HOME, 0.0, w.t))
     assert not w.run.finished, w.run.result.message
     home = w.last(seq.Plan)
     assert len(w.requests) == n + 1 and home.label == 'return'
