@@ -354,7 +354,7 @@ class PileMap:
         self.footprint = truck_footprint
         self.map = TerrainMap(GridSpec.covering(c.x_range, c.y_range, c.resolution),
                               floor=0.0, min_points=min_points, quantile=0.5)
-        self.carved = 0   # cells lowered by free space, in all (a count for the logs)
+        self.carved = 0   # cells lowered by free space, in all
 
     def update(self, points: np.ndarray, truck: Optional[Tuple[float, float, float]],
                stamp: float, min_points: Optional[int] = None,

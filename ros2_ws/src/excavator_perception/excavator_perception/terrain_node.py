@@ -285,12 +285,12 @@ class TerrainNode(Node):
         bodies = ('stick', 'bucket') if prefix.startswith('boom') else ('boom', 'stick',
                                                                         'bucket')
         margin = self.p['mask_margin']
-        pts, _, _ = stereo_cloud(self.matcher, cam, gl, gr, None,
-                                 m.optical_pose(f'{prefix}_left'),
+        left_pose = m.optical_pose(f'{prefix}_left')
+        pts, _, _ = stereo_cloud(self.matcher, cam, gl, gr, None, left_pose,
                                  m.optical_pose(f'{prefix}_right'), m, bodies=bodies,
                                  mask_margin=0.75 * margin)
         pts = pts[~m.self_mask(pts, margin=margin)]
-        self.pile.update(pts, truck, t, origin=m.optical_pose(f'{prefix}_left')[0])
+        self.pile.update(pts, truck, t, origin=left_pose[0])
         pile = self.pile.map
         self.pile_pub.publish(_map_msg(pile, self.p['base_frame'], t, pile.volume(),
                                        pile.volume() * self.p['density']))

@@ -783,11 +783,10 @@ def _at_the_first_approach(cfg):
     return w
 
 
-def test_a_load_refused_for_the_truck_at_its_dump_spot_tries_the_next_spot():
-    """Seen in an evaluation: from a dig at the pile's far side, the load to the chosen spot
-    crossed the bed's near wall and no bend helped; another spot of the bed can be reached
-    clear of it. Every spot refused: the refusal is handled as before (wait, then fail)."""
-    w = _at_the_first_approach(CFG)
+def _at_the_first_load(cfg):
+    """As _at_the_first_approach, then the approach and a dig (1500 kg predicted) done: the
+    load's payload_kg is answered (the next request is the load's plan)."""
+    w = _at_the_first_approach(cfg)
     w.planned(duration=2.0)                                   # the approach
     w.motion(2.0)
     w.payload()
@@ -796,6 +795,14 @@ def test_a_load_refused_for_the_truck_at_its_dump_spot_tries_the_next_spot():
     w.stamp = w.t
     w.motion(6.0)
     w.payload()
+    return w
+
+
+def test_a_load_refused_for_the_truck_at_its_dump_spot_tries_the_next_spot():
+    """Seen in an evaluation: from a dig at the pile's far side, the load to the chosen spot
+    crossed the bed's near wall and no bend helped; another spot of the bed can be reached
+    clear of it. Every spot refused: the refusal is handled as before (wait, then fail)."""
+    w = _at_the_first_load(CFG)
     refusal = ('no plan of load_left keeps 0.15 m from truck bed_wall_left: the path comes '
                'within -0.17 m of it (bucket, t = 2.76 s); bends tried: lift +0.25 m: out of '
                'reach.')
@@ -831,15 +838,7 @@ def test_a_return_to_an_entry_out_of_reach_goes_back_to_where_the_load_started(r
     and the next pass first approaches its entry. So does a return refused for the truck's
     cab (from the dump spot nearest it, seen in an evaluation), at once: the truck does not
     walk away as a person would."""
-    w = _at_the_first_approach(CFG)
-    w.planned(duration=2.0)                                   # the approach
-    w.motion(2.0)
-    w.payload()
-    dig = w.last(seq.Plan)
-    w.take(w.run.planned(True, 'planned dig', 'dig', dig.goal, w.t, HOME, 6.0, w.t, 6.0, 1500.0))
-    w.stamp = w.t
-    w.motion(6.0)
-    w.payload()
+    w = _at_the_first_load(CFG)
     w.planned()                                               # the load, from HOME
     w.motion()
     w.advance(CFG.dump_dwell)
