@@ -190,23 +190,7 @@ class HeightField:
         m = self.mass[rows, cols]
         if corners[:, 2].min() >= self.base + float(m.max()) / self.kg_per_m:
             return 0.0, 0.0, 0.0  # above every column under it
-        dx = self.xs[cols][None, :] - c[0]  # (1, nc): broadcast over the rows
-        dy = self.ys[rows][:, None] - c[1]  # (nr, 1)
-        # The vertical line through each column, in the box frame: a + t b, t the field's z,
-        # a = (column - c) r and b = r[2] (the field's z axis in the box frame).
-        t_in = np.full(m.shape, -np.inf)
-        t_out = np.full(m.shape, np.inf)
-        for k in range(3):
-            a = dx * r[0, k] + dy * r[1, k] - c[2] * r[2, k]
-            b = r[2, k]
-            if abs(b) < 1e-12:
-                outside = (a < lo[k]) | (a > hi[k])
-                t_in[outside], t_out[outside] = np.inf, -np.inf
-                continue
-            t0 = (lo[k] - a) / b
-            t1 = (hi[k] - a) / b
-            np.maximum(t_in, np.minimum(t0, t1), out=t_in)
-            np.minimum(t_out, np.maximum(t0, t1), out=t_out)
+        t_in, t_out = box_crossings(self.xs[cols], self.ys[rows], c, r, lo, hi)
         crossed = t_in <= t_out
         if not crossed.any():
             return 0.0, 0.0, 0.0
@@ -243,6 +227,34 @@ class HeightField:
         if not ring.any():  # the cut covers the field: put it back where it was cut
             ring = full
         self.mass[r0:r1, c0:c1][ring] += mass / ring.sum()
+
+
+def box_crossings(xs: np.ndarray, ys: np.ndarray, centre: np.ndarray, rot: np.ndarray,
+                  lo: Sequence[float], hi: Sequence[float]) -> Tuple[np.ndarray, np.ndarray]:
+    """Where the vertical line through each column (ny, nx) (xs (nx,), ys (ny,) [m]) enters
+    and leaves the oriented box [lo, hi] (its frame at `centre` turned by `rot`, box frame to
+    field frame): (t_in, t_out), the z [m] of entry and exit; t_in > t_out where it misses."""
+    c = np.asarray(centre, dtype=float)
+    r = np.asarray(rot, dtype=float).reshape(3, 3)
+    dx = np.asarray(xs, dtype=float)[None, :] - c[0]  # (1, nc): broadcast over the rows
+    dy = np.asarray(ys, dtype=float)[:, None] - c[1]  # (nr, 1)
+    shape = (dy.shape[0], dx.shape[1])
+    # The vertical line through each column, in the box frame: a + t b, t the field's z,
+    # a = (column - c) r and b = r[2] (the field's z axis in the box frame).
+    t_in = np.full(shape, -np.inf)
+    t_out = np.full(shape, np.inf)
+    for k in range(3):
+        a = dx * r[0, k] + dy * r[1, k] - c[2] * r[2, k]
+        b = r[2, k]
+        if abs(b) < 1e-12:
+            outside = np.broadcast_to((a < lo[k]) | (a > hi[k]), shape)
+            t_in[outside], t_out[outside] = np.inf, -np.inf
+            continue
+        t0 = (lo[k] - a) / b
+        t1 = (hi[k] - a) / b
+        np.maximum(t_in, np.minimum(t0, t1), out=t_in)
+        np.minimum(t_out, np.maximum(t0, t1), out=t_out)
+    return t_in, t_out
 
 
 def _box_corners(lo: Sequence[float], hi: Sequence[float]) -> np.ndarray:

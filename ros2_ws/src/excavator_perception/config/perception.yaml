@@ -89,5 +89,10 @@ terrain:                   # the soil's height maps from the boom's stereo pair 
     carve_margin: 0.4              # [m]
     carve_tolerance: 0.1           # [m]
     carve_min_rays: 2
+    # The bucket's own volume (TerrainMap.sweep): the cells that its box crossed, at the joint
+    # states every sweep_period, stand at most where it entered them (the cut just made,
+    # which the bucket hides from the sensors); false: off
+    bucket_sweep: true
+    sweep_period: 0.05             # [s] of sim time
     truck_frame: truck
     base_frame: base_link

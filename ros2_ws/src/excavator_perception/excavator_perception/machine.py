@@ -100,6 +100,12 @@ class MachineModel:
         d = self.data
         return self._in_base(d.site_xpos[sid].copy(), d.site_xmat[sid].reshape(3, 3).copy())
 
+    def bucket_pose(self) -> Tuple[np.ndarray, np.ndarray]:
+        """The bucket body's frame (the one excavator_common's BUCKET_CUT_BOX is in): its
+        origin [m] and rotation in base_link."""
+        d, b = self.data, self.bucket_id
+        return self._in_base(d.xpos[b].copy(), d.xmat[b].reshape(3, 3).copy())
+
     def has_site(self, name: str) -> bool:
         try:
             self.model.site(name)

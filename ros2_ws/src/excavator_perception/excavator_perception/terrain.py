@@ -13,7 +13,10 @@ passes, and the map then offers soil that was dug out (measured against the simu
 up to 3.6 m^2 of cells 0.3 m or more too high within reach, 2.5 t that was not there, where
 the next digs came up a quarter full). So the pile map also uses free space
 (TerrainMap.carve): a sensor's ray to a point passed over the cells on its way, and where
-enough rays passed well under a cell's height, the cell comes down to them.
+enough rays passed well under a cell's height, the cell comes down to them. And the machine
+knows where its own bucket went (TerrainMap.sweep, from the joints and the machine model): the
+cells its box crossed hold no soil above where the box entered them, which puts the cut just
+made into the map while the bucket still hides it from every sensor.
 
 The bed's mass is its volume above the floor times the bulk density of the loose soil (the
 autonomy's parameter, not the simulator's truth). Cells of the bed never seen are filled in
@@ -30,7 +33,7 @@ from dataclasses import dataclass
 import math
 from typing import Optional, Sequence, Tuple
 
-from excavator_common.heightfield import inpaint
+from excavator_common.heightfield import box_crossings, BUCKET_CUT_BOX, inpaint
 import numpy as np
 
 
@@ -211,6 +214,46 @@ class TerrainMap:
         self.updated[jj, ii] = stamp
         return int(len(cells))
 
+    def sweep(self, centre: Sequence[float], rot: np.ndarray, box: Sequence[Sequence[float]],
+              stamp: float) -> int:
+        """Free space from the machine's own bucket: the oriented box [lo, hi] = box (its frame
+        at `centre` [m] turned by `rot`, in the map's frame) holds no soil, and soil over it
+        falls in (a height map holds no cavities), so each seen cell whose vertical line
+        crosses the box stands at most where the line enters it. Lowers those cells, with
+        their history; returns how many. The cut just made, which the bucket itself hides
+        from the sensors until the turret faces it again, is then known at once."""
+        (bx0, bx1), (by0, by1), (bz0, bz1) = box
+        lo, hi = (bx0, by0, bz0), (bx1, by1, bz1)
+        c = np.asarray(centre, dtype=float).reshape(3)
+        r = np.asarray(rot, dtype=float).reshape(3, 3)
+        corners = np.array([[x, y, z] for x in (bx0, bx1) for y in (by0, by1)
+                            for z in (bz0, bz1)]) @ r.T + c
+        s = self.spec
+        i0 = max(0, int(math.ceil((corners[:, 0].min() - s.x0) / s.resolution)))
+        i1 = min(s.nx - 1, int(math.floor((corners[:, 0].max() - s.x0) / s.resolution)))
+        j0 = max(0, int(math.ceil((corners[:, 1].min() - s.y0) / s.resolution)))
+        j1 = min(s.ny - 1, int(math.floor((corners[:, 1].max() - s.y0) / s.resolution)))
+        if i0 > i1 or j0 > j1:
+            return 0
+        h = self.heights[j0:j1 + 1, i0:i1 + 1]
+        if not np.isfinite(h).any() or \
+                corners[:, 2].min() - self.floor >= float(np.nanmax(h)):
+            return 0   # above every cell under it
+        xs = s.x0 + s.resolution * np.arange(i0, i1 + 1)
+        ys = s.y0 + s.resolution * np.arange(j0, j1 + 1)
+        t_in, t_out = box_crossings(xs, ys, c, r, lo, hi)
+        low = np.maximum(t_in - self.floor, 0.0)
+        lower = (t_in <= t_out) & (low < h)          # NaN (never seen): False
+        if not lower.any():
+            return 0
+        jj, ii = np.nonzero(lower)
+        jj, ii, value = jj + j0, ii + i0, low[lower]
+        self.heights[jj, ii] = value
+        self._seen[:, jj, ii] = np.minimum(self._seen[:, jj, ii], value[None, :])
+        self.updated[jj, ii] = stamp
+        self.stamp = max(self.stamp, stamp)
+        return int(len(jj))
+
     def seen_share(self) -> float:
         return float(np.isfinite(self.heights).mean())
 
@@ -341,6 +384,9 @@ class WorkAreaConfig:
     carve_margin: float = 0.4    # [m]
     carve_tolerance: float = 0.1  # [m]
     carve_min_rays: int = 2
+    # Free space from the bucket (PileMap.sweep: the bucket's box at the joints' positions):
+    # the cells it crossed stand at most where it entered them. False: off.
+    bucket_sweep: bool = True
 
 
 class PileMap:
@@ -355,6 +401,7 @@ class PileMap:
         self.map = TerrainMap(GridSpec.covering(c.x_range, c.y_range, c.resolution),
                               floor=0.0, min_points=min_points, quantile=0.5)
         self.carved = 0   # cells lowered by free space, in all
+        self.swept = 0    # cells lowered by the bucket's own volume, in all
 
     def update(self, points: np.ndarray, truck: Optional[Tuple[float, float, float]],
                stamp: float, min_points: Optional[int] = None,
@@ -376,3 +423,14 @@ class PileMap:
             self.carved += self.map.carve(origin, pts[keep], stamp, c.carve_margin,
                                           c.carve_tolerance, c.carve_min_rays)
         return self.map.update(pts[keep], stamp, min_points)
+
+    def sweep(self, centre: Sequence[float], rot: np.ndarray, stamp: float,
+              box: Sequence[Sequence[float]] = BUCKET_CUT_BOX) -> int:
+        """The bucket's box (its frame at `centre`, `rot` in base_link) is free of soil
+        (TerrainMap.sweep), unless WorkAreaConfig.bucket_sweep is off; returns the cells
+        lowered."""
+        if not self.cfg.bucket_sweep:
+            return 0
+        n = self.map.sweep(centre, rot, box, stamp)
+        self.swept += n
+        return n

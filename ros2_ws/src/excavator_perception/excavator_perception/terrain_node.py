@@ -6,9 +6,10 @@ the pile) and the boom's (boom_stereo/...: looking down from near the boom's tip
 bed from above while the bucket dumps, and the pile from above while it digs). The planar
 lasers' scans (scan_topics; the low one, 1.1 m up, cuts the pile's face along a contour that
 the bucket, hanging in front of the face, hides from the cameras) add their echoes. Also
-joint_states (each pair's pose at its images' stamp, and the machine's own bodies to leave out)
-and truck/pose (the perceived truck: the bed's frame). Publishes, latched, after every pair it
-uses:
+joint_states (each pair's pose at its images' stamp, the machine's own bodies to leave out, and
+the bucket's own volume: the cells its box crossed stand at most where it entered them, so the
+cut just made is in the map before any sensor sees it again) and truck/pose (the perceived
+truck: the bed's frame). Publishes, latched, after every pair it uses:
 
   perception/pile_map   excavator_interfaces/HeightMap  (base_link; the work area's surface)
   perception/bed_map    excavator_interfaces/HeightMap  (truck; the load above the bed's floor,
@@ -99,6 +100,11 @@ class TerrainNode(Node):
                   'this far below its height, to there', 'm', 0.0, 2.0, read_only=True),
             Param('carve_min_rays', 2, 'free space: rays that must pass under a cell to lower it '
                   '(0: the pile map does not use free space)', '', 0, 100, read_only=True),
+            Param('bucket_sweep', True, "free space from the machine's own bucket: the map's "
+                  'cells that its box crossed (joint_states and the machine model) stand at '
+                  'most where it entered them (false: off)', read_only=True),
+            Param('sweep_period', 0.05, 'the bucket is swept through the joint states at this '
+                  'period of sim time', 's', 0.01, 0.5, read_only=True),
             Param('truck_frame', 'truck', 'frame of the bed map (the perceived truck)'),
             Param('base_frame', 'base_link', 'frame of the pile map'),
         ])
@@ -108,11 +114,14 @@ class TerrainNode(Node):
         self.pile = PileMap(WorkAreaConfig(resolution=p['resolution'],
                                            carve_margin=p['carve_margin'],
                                            carve_tolerance=p['carve_tolerance'],
-                                           carve_min_rays=p['carve_min_rays']),
+                                           carve_min_rays=p['carve_min_rays'],
+                                           bucket_sweep=p['bucket_sweep']),
                             min_points=p['min_points'])
         self.machine = MachineModel()
         self.matcher = StereoMatcher(MatcherConfig(max_depth=p['max_depth']))
-        self.joints = JointHistory(horizon=3.0, max_extrapolation=0.1)
+        # Long enough that the bucket's sweep (after each job of the worker) misses no motion.
+        self.joints = JointHistory(horizon=6.0, max_extrapolation=0.1)
+        self._swept_to = -math.inf   # [s] sim time up to which the bucket has been swept
         self.truck: Optional[tuple] = None
         self.images: Dict[tuple, Image] = {}     # (prefix, side): the newest
         self.infos: Dict[tuple, CameraInfo] = {}
@@ -243,12 +252,39 @@ class TerrainNode(Node):
             if job is None:
                 return
             try:
+                self._sweep_bucket()
                 if job[0] == 'scan':
                     self._use_scan(*job[1:])
                 else:
                     self._use(*job)
             except Exception as exc:  # noqa: BLE001 - keep mapping; say what went wrong
                 self._warn('pair', f'stereo pair not used: {type(exc).__name__}: {exc}')
+
+    def _sweep_bucket(self) -> None:
+        """Sweep the bucket's box through the pile map at the joints' positions since the last
+        sweep, every sweep_period of sim time (PileMap.sweep)."""
+        if not self.p['bucket_sweep']:
+            return
+        step = self.p['sweep_period']
+        with self._cv:
+            newest = self.joints.latest()
+            if newest is None:
+                return
+            t1 = newest[0]
+            if t1 < self._swept_to - 1.0:        # sim time went back: a reset
+                self._swept_to = -math.inf
+            t0 = max(self._swept_to, t1 - self.joints.horizon + step)
+            times = np.arange(t0 + step, t1 + 1e-9, step) if t1 > t0 else []
+            qs = [(t, self.joints.at(t)) for t in times]
+        m = self.machine
+        for t, q in qs:
+            if q is None:
+                continue
+            m.set_joints(q)
+            centre, rot = m.bucket_pose()
+            self.pile.sweep(centre, rot, t)
+        if len(times):
+            self._swept_to = float(times[-1])
 
     def _use_scan(self, topic: str, t: float, scan: LaserScan, q, truck) -> None:
         if q is None:

@@ -187,3 +187,60 @@ def test_free_space_needs_rays_well_under_the_surface_and_away_from_their_ends()
     off.update(_cloud((5.0, 7.0), (-1.0, 1.0), 1.5, step=0.1), None, 1.0)
     off.update(beyond, None, 2.0, origin=(0.0, 0.0, 3.0))
     assert off.map.heights[j[0], i[0]] == pytest.approx(1.5) and off.carved == 0
+
+
+def _level_bucket(x: float, z: float) -> tuple:
+    """The bucket frame at (x, 0, z) [m], mouth down (frame axes = base_link's: its box
+    BUCKET_CUT_BOX spans x .. x + 1.57, y -0.6 .. 0.6, z .. z + 0.88)."""
+    return np.array([x, 0.0, z]), np.eye(3)
+
+
+def test_the_bucket_sweeps_the_soil_it_passed_through_out_of_the_map():
+    """The cut just made, hidden from the sensors by the bucket itself: where the bucket's box
+    went, the soil stands at most at the box's bottom."""
+    pile, _ = _dug_pile()            # a block 1.5 m high over x 5 to 7, y -1 to 1
+    m = pile.map
+    before = m.heights.copy()
+    # Above the block: nothing changes.
+    assert pile.sweep(*_level_bucket(5.2, 1.6), 2.0) == 0
+    np.testing.assert_array_equal(m.heights, before)
+    # Into it, its bottom at 0.9 m: the cells under the box are lowered to 0.9 m.
+    n = pile.sweep(*_level_bucket(5.2, 0.9), 3.0)
+    assert n > 0 and pile.swept == n
+    i, j, _ = m.spec.cell(np.array([5.6, 6.4]), np.array([0.0, 0.4]))
+    np.testing.assert_allclose(m.heights[j, i], 0.9, atol=1e-9)
+    # Not beside it (y 0.7 is outside the box's +-0.6), and cells never seen stay unknown.
+    i, j, _ = m.spec.cell(np.array([6.0]), np.array([0.7]))
+    assert m.heights[j[0], i[0]] == pytest.approx(1.5)
+    i, j, _ = m.spec.cell(np.array([5.4, 6.6]), np.array([-1.4, 1.4]))
+    assert np.isnan(m.heights[j, i]).all()
+    # Buried deeper than its height (its top under the surface): still its bottom, since soil
+    # over the box falls into the space.
+    pile.sweep(*_level_bucket(5.2, 0.2), 4.0)
+    i, j, _ = m.spec.cell(np.array([6.0]), np.array([0.0]))
+    assert m.heights[j[0], i[0]] == pytest.approx(0.2)
+    # The history went down too: one later cloud of the old height does not bring it back.
+    pile.update(_cloud((5.9, 6.1), (-0.1, 0.1), 1.5, step=0.05), None, 5.0)
+    assert m.heights[j[0], i[0]] == pytest.approx(0.2)
+
+
+def test_a_tilted_bucket_lowers_each_cell_to_where_its_line_enters_the_box():
+    m = TerrainMap(GridSpec.covering((0.0, 4.0), (-1.0, 1.0), 0.2))
+    m.update(_cloud((0.0, 4.0), (-1.0, 1.0), 1.0), 1.0)
+    # The box turned 30 deg about y (x down toward +x): its bottom face falls along x.
+    a = math.radians(30.0)
+    rot = np.array([[math.cos(a), 0.0, math.sin(a)], [0.0, 1.0, 0.0],
+                    [-math.sin(a), 0.0, math.cos(a)]])
+    centre = np.array([1.0, 0.0, 1.2])
+    assert m.sweep(centre, rot, ((0.02, 1.57), (-0.6, 0.6), (0.0, 0.88)), 2.0) > 0
+    for x in (1.3, 1.5, 2.1):
+        i, j, _ = m.spec.cell(np.array([x]), np.array([0.0]))
+        bottom = centre[2] - math.tan(a) * (m.spec.x0 + i[0] * m.spec.resolution - centre[0])
+        assert m.heights[j[0], i[0]] == pytest.approx(min(1.0, bottom), abs=1e-9)
+
+
+def test_the_bucket_sweep_can_be_turned_off():
+    pile = PileMap(WorkAreaConfig(bucket_sweep=False))
+    pile.update(_cloud((5.0, 7.0), (-1.0, 1.0), 1.5, step=0.1), None, 1.0)
+    assert pile.sweep(*_level_bucket(5.2, 0.9), 2.0) == 0 and pile.swept == 0
+    assert np.nanmin(pile.map.heights) == pytest.approx(1.5)
