@@ -47,8 +47,11 @@ DUMP = np.array([0.9, 5.4, 4.6, 0.4])
 
 
 def soil_scene() -> Scene:
+    # The tests' 30 t pile, which their dig waypoints were written for (the graph's default is
+    # 45 t: the same field of cells, so the same cost a step).
     return Scene(SceneConfig(n_particles=150, fill=False,
-                             soil=SoilConfig(pile_xy=digs.PILE, pile_half_size=4.5)))
+                             soil=SoilConfig(pile_xy=digs.PILE, pile_half_size=4.5,
+                                             pile_mass=digs.PILE_KG)))
 
 
 def dig_and_swing(scene: Scene, after_step) -> Tuple[float, float]:

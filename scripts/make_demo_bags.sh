@@ -159,7 +159,9 @@ make_dig() {  # SEED: the approach to the pile's face (demo_approach), then the 
     fi
   done
   log "dig: simulator with the pile at ($pile_x, $pile_y), control, scripted operator (seed $seed)"
-  start sim "$HERE/start_sim.sh" --no-stereo --no-lasers --pile "$pile_x" "$pile_y"
+  # The 30 t pile that the scripted operator's dig profile models (dig_profile.pile_surface).
+  start sim "$HERE/start_sim.sh" --no-stereo --no-lasers --pile "$pile_x" "$pile_y" \
+    -p pile_mass:=30000.0
   start control "$HERE/start_control.sh" -p "joint_controller:teleop_accel_limit:=[0.6, 1.0, 1.5, 6.0]" \
     -p joint_controller:teleop_task_speed_limit:=4.0
   wait_log control 'trajectory follower:' 90 || return 1

@@ -15,7 +15,7 @@
 #                       [--no-record] [--no-video]
 #     --whole-truck    dig, load, dump and return until the truck holds its rated payload
 #     --pile X Y       with --whole-truck: the pile's centre in base_link [m] (default 7.5 -1.5:
-#                      25 t of its 30 t within the dig's 9 m reach, its face 5.5 m out)
+#                      36 t of its 45 t within the dig's 9 m reach, its foot 4.1 m out)
 #     --target KG      with --whole-truck: the mass to load [kg] (default the truck's rated
 #                      payload, 15000); the summary judges the load against it
 #     --out DIR        outputs (default runs/demo_<date>): summary.txt/json, paths.png, run.gif,

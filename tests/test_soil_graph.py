@@ -23,6 +23,7 @@ from std_srvs.srv import Trigger
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 SENSOR_DEEP = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
 PILE = (8.5, -3.0)
+PILE_KG = SoilConfig().pile_mass   # [kg] sim.yaml's pile_mass is the same default
 
 
 @pytest.fixture(scope='module')
@@ -65,9 +66,9 @@ def test_sim_soil_carries_the_masses_at_10_hz_and_they_add_up(sim):
     assert rate == pytest.approx(10.0, rel=0.05)
     for m in msgs:
         assert m.header.frame_id == 'world'
-        assert m.total_kg == pytest.approx(30000.0)
+        assert m.total_kg == pytest.approx(PILE_KG)
         assert _accounts(m) == pytest.approx(m.total_kg, rel=1e-9)
-    assert msgs[-1].pile_kg == pytest.approx(30000.0)
+    assert msgs[-1].pile_kg == pytest.approx(PILE_KG)
     assert msgs[-1].bucket_kg == 0.0  # the bucket starts empty with a pile
 
 
@@ -131,5 +132,5 @@ def test_reset_restores_the_pile(sim):
     listener.clear('/sim/soil')
     listener.wait_for(lambda: len(listener.get('/sim/soil')) > 2, 30.0, '/sim/soil after reset')
     msg = listener.get('/sim/soil')[-1]
-    assert msg.pile_kg == pytest.approx(30000.0) and msg.dug_kg == 0.0
+    assert msg.pile_kg == pytest.approx(PILE_KG) and msg.dug_kg == 0.0
     assert math.isfinite(msg.total_kg)

@@ -32,8 +32,8 @@ from .metrics import summarize
 PILE_RADIUS = (7.4, 7.9)       # [m] of the pile's centre from the swing axis (run_demo.sh: 7.65)
 PILE_BEARING = (5.0, 15.0)     # [deg] off the forward axis, away from the truck's side (11)
 PILE_CLEARANCE = 0.5           # [m] from the pile's foot to the truck's footprint, at least
-PILE_FOOT = 3.2                # [m] the radius of the pile's foot (excavator_sim.soil.make_pile:
-#                                30 t at 1600 kg/m^3, 1.8 m high, 30 deg slopes: 3.14 m)
+PILE_FOOT = 3.6                # [m] the radius of the pile's foot (excavator_sim.soil.make_pile:
+#                                45 t at 1600 kg/m^3, 1.8 m high, 30 deg slopes: 3.59 m)
 TRUCK_FOOTPRINT = ((-2.65, 4.05), (-1.2, 1.2))  # [m] in the truck frame (excavator_sim.scene)
 
 Pose = Tuple[Tuple[float, float, float], Tuple[float, float]]

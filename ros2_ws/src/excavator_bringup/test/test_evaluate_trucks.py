@@ -27,9 +27,9 @@ def test_every_pile_stands_in_front_away_from_the_truck_and_clear_of_it(seed):
 
 def test_a_pile_over_the_truck_is_not_clear():
     assert not et.pile_clear_of_truck((1.0, 6.0), (1.0, 6.0, 0.0))
-    # The foot 3.2 m + 0.5 m from the centre: just clear of the footprint's long side at y 4.8.
-    assert et.pile_clear_of_truck((1.0, 0.99), (1.0, 6.0, 0.0))
-    assert not et.pile_clear_of_truck((1.0, 1.2), (1.0, 6.0, 0.0))
+    # The foot 3.6 m + 0.5 m from the centre: just clear of the footprint's long side at y 4.8.
+    assert et.pile_clear_of_truck((1.0, 0.69), (1.0, 6.0, 0.0))
+    assert not et.pile_clear_of_truck((1.0, 0.9), (1.0, 6.0, 0.0))
 
 
 def test_the_pile_and_truck_sizes_are_the_simulators():

@@ -15,7 +15,7 @@ mujoco_sim:
     pile_enabled: false          # a soil pile to dig and a bed that keeps its load (read-only;
                                  # start_sim.sh --pile sets it and n_particles 240)
     pile_xy: [9.5, -1.5]         # [m] the pile's centre in base_link (read-only)
-    pile_mass: 30000.0           # [kg] the pile at reset (read-only)
+    pile_mass: 45000.0           # [kg] the pile at reset (read-only)
     clock_rate: 100.0            # [Hz]
     joint_state_rate: 100.0      # [Hz]
     ground_truth_rate: 10.0      # [Hz] /sim/truck_pose, /sim/payload

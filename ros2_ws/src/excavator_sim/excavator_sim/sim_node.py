@@ -158,8 +158,9 @@ class SimNode(Node):
                   'two heaped buckets', read_only=True),
             Param('pile_xy', [9.5, -1.5], "the pile's centre in base_link at reset", 'm',
                   check=length_check(2), read_only=True),
-            Param('pile_mass', 30000.0, "the pile's mass at reset (bulk density 1600 kg/m^3, "
-                  'a flat top 1.8 m high, 30 deg slopes)', 'kg', 1000.0, 60000.0,
+            Param('pile_mass', 45000.0, "the pile's mass at reset (bulk density 1600 kg/m^3, "
+                  'a flat top 1.8 m high, 30 deg slopes: 45 t has a foot of 3.6 m radius)', 'kg',
+                  1000.0, 60000.0,
                   read_only=True),
             Param('max_obstacles', 8, 'obstacle slots for mujoco_sim/set_obstacles (upright '
                   'cylinders on mocap bodies)', '', 0, 64, read_only=True),

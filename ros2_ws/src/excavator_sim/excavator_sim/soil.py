@@ -30,7 +30,8 @@ class SoilConfig:
     """The pile and the soil's properties. Units: m, kg, s, rad."""
 
     pile_xy: Tuple[float, float] = (7.5, -1.0)   # [m] the pile's centre in the world/base frame
-    pile_mass: float = 30000.0        # [kg] at least 1.5 x the truck's rated payload
+    pile_mass: float = 45000.0        # [kg] 3 x the truck's rated payload (at least 1.5 x): a
+    #   30 t pile left only thin layers within reach for a truck's last passes (README)
     pile_height: float = 1.8          # [m] of the flat top
     density: float = 1600.0           # [kg/m^3] loose bulk density (as the particles: 1.6 t/m^3)
     repose_angle: float = math.radians(35.0)   # [rad] angle of repose of the loose soil

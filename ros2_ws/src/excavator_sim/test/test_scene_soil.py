@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 PILE = (9.5, -1.5)
+PILE_KG = 30000.0   # [kg] the pile these digs were written for (the default is 45 t)
 N_PARTICLES = 150
 KP = np.array([4e5, 3e6, 1.5e6, 4e5])   # [N m/rad] a stiff joint PD with gravity compensation
 KD = np.array([2e5, 1e6, 4e5, 1e5])     # [N m s/rad]
@@ -23,7 +24,8 @@ def kin():
 @pytest.fixture(scope='module')
 def scene():
     return Scene(SceneConfig(n_particles=N_PARTICLES, fill=False,
-                             soil=SoilConfig(pile_xy=PILE, pile_half_size=4.5)))
+                             soil=SoilConfig(pile_xy=PILE, pile_half_size=4.5,
+                                             pile_mass=PILE_KG)))
 
 
 def _radial(scene, r):
@@ -108,7 +110,7 @@ def test_mass_is_conserved_in_every_step_of_a_dig_swing_and_dump(scene, kin):
     _drive(scene, dump.q, dump.q, 3.0, check)
     st = scene.soil.status()
     total = scene.soil.total
-    assert total == pytest.approx(30000.0)
+    assert total == pytest.approx(PILE_KG)
     assert worst[0] < 1e-6 * total, f'the accounts missed the total by {worst[0]} kg'
     # The dump reached the bed, and what came to rest there merged into its height field.
     assert st['truck'] > 0.6 * dug
@@ -161,7 +163,7 @@ def test_reset_restores_the_pile_and_empties_the_bed(scene, kin):
     assert scene.soil.status()['pile'] < 29000.0
     scene.reset()
     st = scene.soil.status()
-    assert st['pile'] == pytest.approx(30000.0)
+    assert st['pile'] == pytest.approx(PILE_KG)
     assert st['bucket'] == st['truck'] == st['spilled'] == st['in_flight'] == 0.0
     assert scene.soil.parked.all()
     assert scene.payload_status()['total'] == 0
