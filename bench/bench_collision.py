@@ -4,9 +4,9 @@
     python bench/bench_collision.py [--repeat 20]
 
 The path: load_left (learned from bags/demo_load_left) from the simulator's start pose to the
-dump goal over the truck of evaluate.sh 8 --seed 20261217's load 4 (the one that touched the
-cab), sampled every 0.04 s of the DMP's time as the planner samples it (about 130 samples), and
-its IK. Timed, interleaved, in this process:
+dump goal over the truck of evaluate.sh 8 --single-pass --seed 20261217's load 4 (the one that
+touched the cab), sampled every 0.04 s of the DMP's time as the planner samples it (about
+130 samples), and its IK. Timed, interleaved, in this process:
 
 - ours: excavator_description.collision.MachineCollision.clearance (the sphere cover, the broad
   phases, and the bound between samples), as the planner calls it (near 0.45 m);

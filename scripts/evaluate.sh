@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# N autonomous loads against random trucks (default 20), from a seed that it prints, with a
-# table (evaluation.md, evaluation.json) and a plot (evaluation.png). Runs without a person.
+# Whole trucks against random truck and pile poses (default 10), or with --single-pass N
+# single loads against random trucks (default 20), from a seed that it prints, with a table
+# (evaluation.md, evaluation.json) and, for single loads, a plot (evaluation.png). Runs without
+# a person.
 #   scripts/evaluate.sh [N] [--seed S] [--out DIR] [--library DIR] [--workers W] [--ray ADDR]
 #                       [--domain D|auto] [--share W:w] [--single-pass | --whole-truck]
 #                       [--target KG]
@@ -10,17 +12,18 @@
 #                   this machine); every host needs this repository at the same path, set up
 #     --domain D    the ROS domain (default ROS_DOMAIN_ID, 42); auto: a free one, held locked
 #     --share W:w   run only worker w's loads (what each worker runs)
-#     --single-pass one load a truck from a bucket the simulator filled (the default for now, as
-#                   run_demo.sh's: the whole truck does not meet its criteria yet, issue 12)
-#     --whole-truck N whole trucks (default 10), each against a random truck and pile pose:
-#                   run_demo.sh --whole-truck --truck X Y YAW --pile X Y, a graph of its own
-#                   each (evaluate_trucks draws the poses and writes the report); one worker
+#     --whole-truck (the default) N whole trucks (default 10), each against a random truck and
+#                   pile pose: run_demo.sh --whole-truck --truck X Y YAW --pile X Y, a graph of
+#                   its own each (evaluate_trucks draws the poses and writes the report); one
+#                   worker
+#     --single-pass one load a truck from a bucket the simulator filled (the first round's
+#                   evaluation; --workers, --ray and --share need it)
 #     --target KG   with --whole-truck: the mass to load in each truck (default its rated 15 t)
 set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 ROOT="$(cd "$HERE/.." && pwd)"
 n=20; seed=(); out="$ROOT/runs/eval_$(date +%Y%m%d_%H%M%S)"; library="$ROOT/library"
-workers=1; ray=""; domain=""; share="1:0"; whole=0; target=(); n_given=0
+workers=1; ray=""; domain=""; share="1:0"; whole=1; target=(); n_given=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --seed) seed=(--seed "$2"); shift ;;
@@ -33,7 +36,7 @@ while [ $# -gt 0 ]; do
     --single-pass) whole=0 ;;
     --whole-truck) whole=1 ;;
     --target) target=(--target "${2:?--target needs KG}"); shift ;;
-    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
     [0-9]*) n="$1"; n_given=1 ;;
     *) echo "evaluate.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
@@ -60,8 +63,8 @@ free_domain() {
 
 if [ "$whole" = 1 ]; then
   if [ "$workers" != 1 ] || [ -n "$ray" ] || [ "$share" != 1:0 ]; then
-    echo "evaluate.sh: --workers, --ray and --share run single loads only so far; the whole" \
-      "trucks run one after another (drop them, or add --single-pass)" >&2; exit 2
+    echo "evaluate.sh: --workers, --ray and --share run single loads only so far (add" \
+      "--single-pass); the whole trucks run one after another (drop them)" >&2; exit 2
   fi
   [ "$n_given" = 1 ] || n=10
   [ "${#seed[@]}" -gt 0 ] || seed=(--seed "$(( $(date +%s) % 100000 ))")
@@ -111,8 +114,9 @@ if [ "$workers" -gt 1 ] || [ -n "$ray" ]; then
     if [ -d "$library" ] && [ ! -e "$out/worker_$w/library" ]; then
       cp -r "$library" "$out/worker_$w/library"
     fi
-    "$0" "$n" "${seed[@]}" --out "$out/worker_$w" --library "$out/worker_$w/library" \
-      --share "$workers:$w" --domain auto > "$out/worker_$w.log" 2>&1 &
+    "$0" "$n" --single-pass "${seed[@]}" --out "$out/worker_$w" \
+      --library "$out/worker_$w/library" --share "$workers:$w" --domain auto \
+      > "$out/worker_$w.log" 2>&1 &
     pids+=("$!")
   done
   trap 'kill -TERM "${pids[@]}" 2>/dev/null; wait; exit 143' INT TERM

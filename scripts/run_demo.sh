@@ -1,19 +1,22 @@
 #!/usr/bin/env bash
 # The main job: an autonomous truck load in simulation, from the shipped demonstrations. It
 # sets up (first run only takes long), starts the graph as separate processes (simulator,
-# perception, planner, control, the task, and a recorder of every topic), learns the primitives
+# perception, planner, control, the task; with --single-pass or --record a recorder of every
+# topic), learns the primitives
 # from bags/ if the library lacks them, runs the job printing its progress, prints a summary and
 # writes its outputs; then it ends every process it started. Exit status 0 only if it succeeded.
-# By default one load from a bucket the simulator filled (--single-pass). --whole-truck fills
-# the truck pass after pass, digging each bucket from the soil pile (work in progress, issue 12:
-# it does not yet meet its criteria; see README).
+# By default the whole truck (--whole-truck): pass after pass, each bucket dug from the soil
+# pile, until the truck holds its rated payload (about 8 minutes here). --single-pass is the
+# first round's job: one load from a bucket the simulator filled (under a minute).
 #
 #   scripts/run_demo.sh [--out DIR] [--truck X Y YAW] [--single-pass | --whole-truck]
 #                       [--pile X Y] [--target KG] [--primitive NAME] [--library DIR]
 #                       [--demo-left BAG]
 #                       [--demo-right BAG] [--return-left BAG] [--return-right BAG]
-#                       [--no-record] [--no-video]
-#     --whole-truck    dig, load, dump and return until the truck holds its rated payload
+#                       [--record | --no-record] [--no-video]
+#     --whole-truck    (the default) dig, load, dump and return until the truck holds its
+#                      rated payload
+#     --single-pass    one load from a bucket the simulator filled, no pile
 #     --pile X Y       with --whole-truck: the pile's centre in base_link [m] (default 7.5 -1.5:
 #                      36 t of its 45 t within the dig's 9 m reach, its foot 4.1 m out)
 #     --target KG      with --whole-truck: the mass to load [kg] (default the truck's rated
@@ -21,7 +24,9 @@
 #     --out DIR        outputs (default runs/demo_<date>): summary.txt/json, paths.png, run.gif,
 #                      bag/ (MCAP of every topic), logs/ (each process's log)
 #     --truck X Y YAW  the truck's pose in base_link [m, m, rad] (default 1.0 6.0 0.0)
-#     --no-record      no bag (the whole truck's bag of every topic is large)
+#     --record         a bag of every topic in DIR/bag (the default with --single-pass; the
+#                      whole truck's is large: 3 minutes of sim time, every image)
+#     --no-record      no bag (the default with --whole-truck)
 #     --primitive N    use this library entry instead of choosing by the truck's side
 #     --library DIR    the DMP library (default <repo>/library)
 #     --demo-left/right BAG    load demonstrations to learn from when the library lacks them
@@ -32,7 +37,7 @@ set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 ROOT="$(cd "$HERE/.." && pwd)"
 out="$ROOT/runs/demo_$(date +%Y%m%d_%H%M%S)"; truck=(1.0 6.0 0.0); library="$ROOT/library"
-record=1; demo_args=(); pile=(7.5 -1.5); single=1
+record=''; demo_args=(); pile=(7.5 -1.5); single=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) out="$(realpath -m "$2")"; shift ;;
@@ -47,13 +52,15 @@ while [ $# -gt 0 ]; do
     --demo-right) demo_args+=(--demo-right "$(realpath -m "$2")"); shift ;;
     --return-left) demo_args+=(--return-left "$(realpath -m "$2")"); shift ;;
     --return-right) demo_args+=(--return-right "$(realpath -m "$2")"); shift ;;
+    --record) record=1 ;;
     --no-record) record=0 ;;
     --no-video) demo_args+=(--no-video) ;;
-    -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,35p' "$0"; exit 0 ;;
     *) echo "run_demo.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift
 done
+[ -n "$record" ] || record="$single"   # a bag by default for the single load only
 if [ "$record" = 1 ] && [ -e "$out/bag" ]; then
   echo "run_demo.sh: $out/bag exists (a bag is never overwritten): give a new --out" >&2; exit 2
 fi

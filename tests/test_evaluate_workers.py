@@ -24,7 +24,8 @@ def test_two_ray_workers_run_their_shares_and_merge(tmp_path):
     env = ros_env(0)  # (each worker takes a free domain of its own: --domain auto)
     out = tmp_path / 'eval'
     try:
-        proc = subprocess.run([str(ROOT / 'scripts' / 'evaluate.sh'), '2', '--seed', str(SEED),
+        proc = subprocess.run([str(ROOT / 'scripts' / 'evaluate.sh'), '2', '--single-pass',
+                               '--seed', str(SEED),
                                '--workers', '2', '--ray', 'local', '--out', str(out),
                                '--library', str(tmp_path / 'library')],
                               env=env, capture_output=True, text=True, timeout=2400)

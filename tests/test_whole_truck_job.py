@@ -1,13 +1,13 @@
-"""The whole truck as a user runs it, cut short: scripts/run_demo.sh --whole-truck --target 2500
-(two or three passes of dig, load, dump and return over DDS, every process its own, the
-primitives learned from the shipped bags into a fresh library).
+"""The whole truck as a user runs it, cut short: scripts/run_demo.sh --target 2500 (the main
+job's default mode, the whole truck; two or three passes of dig, load, dump and return over
+DDS, every process its own, the primitives learned from the shipped bags into a fresh
+library; no bag, the whole truck's default).
 
 It checks the summary's fields (issue 12) from the figures themselves: the soil's ground truth
 adds up, the machine never touched the truck, the passes stay within ceil(target / nominal
 bucket) + 1, the task's own weighing agrees with what reached the truck, and the exit status
-agrees with the verdict. It does not ask for SUCCESS: the full truck is not yet filled to 95 %
-within 11 passes (README's "The whole truck" names it as not done), so the verdict on a short
-target says little either way.
+agrees with the verdict. It does not ask for SUCCESS: the verdict on a short target says
+little either way (the full truck's is scripts/evaluate.sh's).
 """
 import json
 import math
@@ -33,8 +33,8 @@ def test_run_demo_whole_truck_digs_loads_and_weighs_pass_after_pass(tmp_path):
     out = tmp_path / 'truck'
     try:
         # The timeout only ends a hung job (sim time runs as fast as the machine allows).
-        proc = subprocess.run([str(ROOT / 'scripts' / 'run_demo.sh'), '--whole-truck',
-                               '--target', str(TARGET), '--out', str(out), '--no-record',
+        proc = subprocess.run([str(ROOT / 'scripts' / 'run_demo.sh'),
+                               '--target', str(TARGET), '--out', str(out),
                                '--no-video', '--library', str(tmp_path / 'library')],
                               env=env, capture_output=True, text=True, timeout=2400)
     finally:
@@ -78,3 +78,4 @@ def test_run_demo_whole_truck_digs_loads_and_weighs_pass_after_pass(tmp_path):
     assert not left, f'processes left over: {left}'
     assert (tmp_path / 'library' / 'dig.json').is_file()
     assert Path(out / 'summary.txt').read_text().startswith('result')
+    assert not (out / 'bag').exists()   # no bag unless --record

@@ -5,10 +5,11 @@
 
 It expects the graph to be running (scripts/run_demo.sh starts it): the simulator (with the pile
 for --whole-truck), perception (and the terrain maps), the planner, control and the task node.
-By default (--single-pass, as run_demo.sh and netns_demo.sh) one goal of one pass from a bucket
-the simulator filled, as the first round's main job. With --whole-truck one LoadTruck goal with
-dig for the truck's rated payload (truck_run.RATED_PAYLOAD_KG, or --target) and the whole job
-measured (truck_run.py). It exits 0 only if the job succeeded by the thresholds in --help.
+By default (--single-pass, as netns_demo.sh runs it; run_demo.sh always gives its mode, by
+default --whole-truck) one goal of one pass from a bucket the simulator filled, as the first
+round's main job. With --whole-truck one LoadTruck goal with dig for the truck's rated payload
+(truck_run.RATED_PAYLOAD_KG, or --target) and the whole job measured (truck_run.py). It exits
+0 only if the job succeeded by the thresholds in --help.
 """
 import argparse
 import json

@@ -3,14 +3,16 @@
     evaluate_ray --address ADDR|local --workers W --n N --seed S --out DIR --library DIR
 
 Ray (pinned in requirements.txt) places the tasks on the cluster's hosts; each task runs
-`scripts/evaluate.sh N --seed S --share W:w --domain auto` there (its own graph on a free ROS
-domain, with its own copy of the library), and returns the worker's evaluation.json and the end
-of its log. This driver writes them into DIR/worker_w/ and merges them as evaluate --merge does.
-Every host needs this repository at the same path, set up with scripts/setup.sh.
+`scripts/evaluate.sh N --single-pass --seed S --share W:w --domain auto` there (its own graph
+on a free ROS domain, with its own copy of the library), and returns the worker's
+evaluation.json and the end of its log. This driver writes them into DIR/worker_w/ and
+merges them as evaluate --merge does. Every host needs this repository at the same path, set
+up with scripts/setup.sh.
 
 `--address local` starts a cluster on this machine for this run (W worker processes). On
 several hosts: `ray start --head --port 6379` on one, `ray start --address HEAD:6379` on the
-others, then `scripts/evaluate.sh N --workers W --ray HEAD:6379` anywhere in the cluster.
+others, then `scripts/evaluate.sh N --single-pass --workers W --ray HEAD:6379` anywhere in
+the cluster.
 """
 import argparse
 import os
@@ -38,7 +40,8 @@ def run_share(root: str, n: int, seed: int, workers: int, index: int,
         lib = Path(tmp) / 'library'
         if Path(library).is_dir():
             subprocess.run(['cp', '-r', library, str(lib)], check=True)
-        proc = subprocess.run(['bash', str(script), str(n), '--seed', str(seed), '--share',
+        proc = subprocess.run(['bash', str(script), str(n), '--single-pass', '--seed',
+                               str(seed), '--share',
                                f'{workers}:{index}', '--domain', 'auto', '--out', str(out),
                                '--library', str(lib)],
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

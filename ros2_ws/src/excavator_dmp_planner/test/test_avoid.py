@@ -1,6 +1,6 @@
 """Keeping plans clear: the bend's profile, and plan_load's checks (with primitives learned from
-the shipped demonstrations) against the truck of a load that hit its cab (evaluate.sh 8 --seed
-20261217, load 4), poles and a blocked swing."""
+the shipped demonstrations) against the truck of a load that hit its cab (evaluate.sh 8
+--single-pass --seed 20261217, load 4), poles and a blocked swing."""
 from dataclasses import replace
 import math
 from pathlib import Path
@@ -102,9 +102,10 @@ def test_the_return_that_hit_the_cab_is_bent_over_it(planner, machine, kin, timi
     np.testing.assert_allclose(seen.plan.pos[0], kin.fk(at_goal), atol=1e-6)
 
 
-# A truck close to the machine (5.08 m) with its cab in the swing (evaluate.sh 40 --seed 40,
-# load 33): the load's path passed 0.11 m into the cab's clearance, a lift put the path out of
-# reach, and the load was refused. The perceived goal is perception's for the true pose.
+# A truck close to the machine (5.08 m) with its cab in the swing (evaluate.sh 40 --single-pass
+# --seed 40, load 33): the load's path passed 0.11 m into the cab's clearance, a lift put the
+# path out of reach, and the load was refused. The perceived goal is perception's for the true
+# pose.
 CLOSE_TRUCK = (-0.24082697490242055, 5.0792316664917845, -0.10842806549367956, 2.5)
 CLOSE_GOAL = np.array([-0.22253974384780167, 4.693539477721371, 4.758440889997706, 0.6])
 
@@ -128,8 +129,8 @@ def test_a_load_over_a_close_cab_is_bent_by_curling_the_bucket(planner, machine,
         < planner.config.avoid.clearance
 
 
-# A close truck (evaluate.sh 100 --seed 1000, load 83) whose load path, from the simulator's
-# start, passed the boom's raise limit (-1.135 rad) by up to 1 mrad mid-swing: refused.
+# A close truck (evaluate.sh 100 --single-pass --seed 1000, load 83) whose load path, from the
+# simulator's start, passed the boom's raise limit (-1.135 rad) by up to 1 mrad mid-swing: refused.
 REACH_TRUCK = (-0.9395238688536948, 5.078074705519235, -0.21123036344266208, 2.5)
 REACH_GOAL = np.array([-0.8692767600510313, 4.698392955888016, 4.758440889997706, 0.6])
 
