@@ -90,6 +90,10 @@ WAIT_REFUSALS = (OBSTACLE_REFUSAL, 'no joint state received yet')
 # A plan refused for the perceived truck's own bodies (avoid.py: "... m from truck bed_wall_left"):
 # the whole truck's load tries its other dump spots before it waits.
 TRUCK_REFUSAL = ' m from truck '
+# A load refused because its dump goal or its path leaves the reach or the joint limits
+# (planner.py's messages): a spot near the swing axis of a truck parked close and turned can be
+# out of reach where the bed's other spots are not; tried as TRUCK_REFUSAL.
+REACH_REFUSALS = ('cannot be reached', "leaves the machine's reach")
 DUMP_SPOTS = len(DumpConfig().x_spots) * len(DumpConfig().y_spots)
 JOINT_NAMES = ('swing_joint', 'boom_joint', 'stick_joint', 'bucket_joint')   # joint_states'
 
@@ -747,7 +751,8 @@ class LoadSequence:
             return self._out
         label = self._label()
         if not ok and label == 'load' and self.target_kg is not None \
-                and TRUCK_REFUSAL in message and not math.isfinite(self._protected_until) \
+                and (TRUCK_REFUSAL in message or any(r in message for r in REACH_REFUSALS)) \
+                and not math.isfinite(self._protected_until) \
                 and self._another_spot(message, now):
             return self._out
         if not ok and label == 'return' and self.target_kg is not None \
@@ -813,14 +818,16 @@ class LoadSequence:
 
     def _another_spot(self, message: str, now: float) -> bool:
         """The whole truck's load refused for the truck itself at this pass's dump spot (its
-        path from the dig's end crosses a wall or the cab): the next best spot, if one is left
-        (False: none; the refusal is handled as any other)."""
+        path from the dig's end crosses a wall or the cab), or for the reach (the spot's goal
+        or the path to it out of reach): the next best spot, if one is left (False: none; the
+        refusal is handled as any other)."""
         self._refused_spots.append(self._spot)
         if len(self._refused_spots) >= DUMP_SPOTS:
             return False
         dx, dy = self._spot
-        self._say(f'the load to the spot at {dx:+.1f}, {dy:+.1f} m cannot be planned clear of '
-                  f'the truck ({message}); another spot')
+        why = 'clear of the truck' if TRUCK_REFUSAL in message else 'within the reach'
+        self._say(f'the load to the spot at {dx:+.1f}, {dy:+.1f} m cannot be planned {why} '
+                  f'({message}); another spot')
         self._ask_plan(' to another spot', now)
         return True
 

@@ -827,6 +827,25 @@ def test_a_load_refused_for_the_truck_at_its_dump_spot_tries_the_next_spot():
     assert w.run.finished and 'bed_wall_left' in w.run.result.message
 
 
+def test_a_load_refused_for_the_reach_at_its_dump_spot_tries_the_next_spot():
+    """Seen in an evaluation (a truck parked close, turned 12 deg): the spot towards its
+    tailgate put the dump goal out of the boom's reach; the bed's other spots are within it."""
+    w = _at_the_first_load(CFG)
+    load = w.last(seq.Plan)
+    refusal = ('the goal [0.472, 4.148, 4.758, 0.6] cannot be reached: target (x, y, z) = '
+               '(0.4717, 4.148, 4.758) m needs boom_joint = -1.174 rad, past its lower limit '
+               '-1.135 rad')
+    w.take(w.run.planned(False, refusal, 'load_left', load.goal, w.t, HOME, 0.0, w.t))
+    assert not w.run.finished
+    again = w.last(seq.Plan)
+    assert again.label == 'load' and tuple(again.goal) != tuple(load.goal)
+    assert any('cannot be planned within the reach' in t for t in w.texts)
+    # Planned there: the load goes on.
+    w.take(w.run.planned(True, 'planned load_left', 'load_left', again.goal, w.t, HOME, 4.0,
+                         w.t))
+    assert not w.run.finished and w.run.result.goal == list(again.goal)
+
+
 CAB_REFUSAL = ('no plan of return_right keeps 0.15 m from truck cab: the path comes within '
                '-0.17 m of it (bucket, t = 1.56 s); bends tried: lift +0.25 m: out of reach.')
 
