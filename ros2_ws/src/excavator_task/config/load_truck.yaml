@@ -29,6 +29,9 @@ load_truck:
     take_prior: 0.8             # [-] the whole truck: what a cut takes of its predicted
                                 # fill before any load is weighed (the runs' median: 0.8); the
                                 # first cut is fitted to the fill wanted over this; 1: none
+    check_return: true          # the whole truck: before each load to a dump spot, the way
+                                # back from it is planned (not executed); refused for the
+                                # truck: another spot
     weigh: true                 # the whole truck: the bed's load is the sum of the loads
                                 # weighed from the joints' efforts in each load motion
                                 # (on-board weighing); false: perception/bed_map's mass

@@ -107,6 +107,9 @@ class LoadTruckNode(Node):
             Param('take_prior', 0.8, 'the whole truck: what a cut takes of its predicted fill '
                   'before any load is weighed (the first cut is fitted to the fill wanted over '
                   'this; then over what the last cuts took); 1: not corrected', '', 0.3, 1.0),
+            Param('check_return', True, 'the whole truck: before each load to a dump spot, the '
+                  'way back from it (to where the load starts) is planned, not executed; refused '
+                  'for the truck, another spot is taken'),
             Param('weigh', True, "the whole truck: the bed's load is the sum of the loads "
                   "weighed from the joints' efforts in each load motion (on-board weighing); "
                   "false: perception/bed_map's mass", read_only=True),
@@ -115,7 +118,8 @@ class LoadTruckNode(Node):
             'full_bucket_kg', 'max_passes', 'goal_timeout', 'goal_fresh', 'goal_settle',
             'service_timeout', 'motion_timeout', 'dump_dwell', 'timing', 'return_time_scale',
             'return_pitch', 'control_silence', 'dig_primitive', 'approach_primitive',
-            'map_max_age', 'scout_entries', 'take_prior')}, dig_zone=tuple(p['dig_zone']))
+            'map_max_age', 'scout_entries', 'take_prior', 'check_return')},
+            dig_zone=tuple(p['dig_zone']))
         self.add_post_set_parameters_callback(self._on_params_applied)
         self.run: Optional[seq.LoadSequence] = None   # the goal being executed
         self._handle = None

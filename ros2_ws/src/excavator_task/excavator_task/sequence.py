@@ -142,6 +142,9 @@ class TaskConfig:
     # weighed (whole_truck.fill_request; 1: no correction)
     fill_request_max: float = 1.15   # [-] of full_bucket_kg: the most a cut is fitted to (the
     # bucket's heaped capacity: the planner refuses more)
+    check_return: bool = True        # the whole truck: before a load to a dump spot, plan the
+    # way back from it (to where the load starts) without executing it; refused for the truck:
+    # another spot (a return that no bend keeps clear would leave the arm over the bed)
     scout_entries: int = 1           # the best this many entries (whole_truck.choose_entries)
     # are each planned as a dig (not executed) and the one predicted to fill most is dug; 1:
     # the corridor's best, not planned first
@@ -157,7 +160,9 @@ class SetPayload:
 @dataclass
 class Plan:
     """Call plan_load; answer with planned. label: 'approach', 'dig', 'load', 'return', or
-    'scout' (a dig from a candidate entry, planned for its predicted fill, not executed)."""
+    'scout' (a dig from a candidate entry, planned for its predicted fill, not executed), or
+    'check' (the whole truck's way back from a dump spot, planned before the load to it, not
+    executed)."""
 
     label: str
     primitive: str = ''
@@ -295,6 +300,8 @@ class LoadSequence:
         self._entry = None            # the entry chosen (whole_truck.DigChoice)
         self._scouts: List[Any] = []  # candidate entries being planned (scout_entries > 1)
         self._scouted: List[float] = []   # [kg] their predicted fills so far
+        self._dig_end: Optional[List[float]] = None   # the pass's dig's goal: the load's start
+        self._check_load: Optional[Plan] = None   # the load, while the way back is checked
         self._fill = 0.0              # [kg] the pass's cut is fitted to this
         self._want = 0.0              # [kg] and the bucket should hold this
         self._takes: List[float] = []  # each weighed load over its cut's predicted fill
@@ -436,6 +443,10 @@ class LoadSequence:
             self._finish(False, ERROR_CANCELED, 'canceled, but control did not answer the stop '
                          f'within {cfg.service_timeout:g} s of sim time: use the emergency '
                          'stop (control/emergency_stop)')
+        elif self._step == 'check':
+            # The way back not answered in time: the load as before (the return has its own
+            # fallbacks).
+            self._checked(True, '', now)
         elif self._step == 'scout':
             # A scout not answered in time: choose among those that were (a late answer is
             # only a plan, never executed).
@@ -711,8 +722,20 @@ class LoadSequence:
                 goal = dump_goal(goal, self._truck_yaw, dx, dy).tolist()
                 where = f'; dump at {why}'
             self._say(f'planning the load ({primitive}){where}{again}')
-            self._out.append(Plan('load', primitive=primitive, use_goal=True, goal=list(goal),
-                                  timing=cfg.timing))
+            load = Plan('load', primitive=primitive, use_goal=True, goal=list(goal),
+                        timing=cfg.timing)
+            if self.target_kg is not None and cfg.check_return and self._dig_end is not None \
+                    and not self._following:
+                # First the way back from the spot, to where the load starts (the return's
+                # fallback), not executed.
+                self._check_load = load
+                self._step = 'check'
+                back = [float(v) for v in self._dig_end[:3]] + [cfg.return_pitch]
+                self._out.append(Plan('check', primitive=f'return_{side}', use_goal=True,
+                                      goal=back, bucket_empty=True, timing=cfg.timing,
+                                      execute=False, use_start=True, start=list(goal)))
+                return
+            self._out.append(load)
         else:
             side = return_side(self.result.primitive, self._used[0])
             goal = [float(v) for v in self._home[:3]] + [self.config.return_pitch]
@@ -746,6 +769,9 @@ class LoadSequence:
             return self._out
         if self._step == 'scout':
             self._scouted_one(ok, predicted_fill, now)
+            return self._out
+        if self._step == 'check':
+            self._checked(ok, message, now)
             return self._out
         if self._step != 'plan':
             return self._out
@@ -793,6 +819,7 @@ class LoadSequence:
             self._home = [float(v) for v in start]
         if label == 'dig':
             self._predicted = float(predicted_fill)
+            self._dig_end = [float(v) for v in goal]
         self._plan_stamp = stamp
         self._plan_at = now
         self._duration = float(duration)
@@ -815,6 +842,23 @@ class LoadSequence:
                   'back to where the load started, then the approach')
         self._ask_plan(' to where the load started', now)
         return self._out
+
+    def _checked(self, ok: bool, message: str, now: float) -> None:
+        """The way back from the dump spot: refused for the truck, another spot (if one is
+        left); otherwise the load to this spot."""
+        load, self._check_load = self._check_load, None
+        if not ok and TRUCK_REFUSAL in message and len(self._refused_spots) + 1 < DUMP_SPOTS:
+            self._refused_spots.append(self._spot)
+            dx, dy = self._spot
+            self._say(f'the way back from the spot at {dx:+.1f}, {dy:+.1f} m cannot be planned '
+                      f'clear of the truck ({message}); another spot')
+            self._ask_plan(' to another spot', now)
+            return
+        self._step = 'plan'
+        self._plan_pending = True
+        self._deadline = now + self.config.motion_timeout
+        if load is not None:
+            self._out.append(load)
 
     def _another_spot(self, message: str, now: float) -> bool:
         """The whole truck's load refused for the truck itself at this pass's dump spot (its

@@ -44,6 +44,11 @@ class World:
         self.plans = []      # the Plan requests
         self.stamp = None    # of the newest plan that control runs
         self.heartbeat = None  # control/status, sent again every 0.1 s as control's heartbeat
+        # The whole truck's check of the way back from a dump spot (Plan 'check', not
+        # executed) is answered at once: refused with the first of these messages (taken),
+        # clear once none is left.
+        self.check_refusals = []
+        self.checks = []     # the 'check' Plan requests, in order
         self.beat_at = t
 
     def take(self, requests):
@@ -53,6 +58,15 @@ class World:
             if not self.phases or self.phases[-1] != fb.phase_name:
                 self.phases.append(fb.phase_name)
         self.run.emitted.clear()
+        checks = [r for r in requests if isinstance(r, seq.Plan) and r.label == 'check']
+        if checks and not self.run.finished:
+            c = checks[-1]
+            self.checks.append(c)
+            assert not c.execute and c.use_start and c.bucket_empty
+            why = self.check_refusals.pop(0) if self.check_refusals else None
+            ok = why is None
+            self.take(self.run.planned(ok, 'planned' if ok else why,
+                                       c.primitive, c.goal, None, c.start, 4.0, self.t))
         return requests
 
     def last(self, kind):
@@ -844,6 +858,54 @@ def test_a_load_refused_for_the_reach_at_its_dump_spot_tries_the_next_spot():
     w.take(w.run.planned(True, 'planned load_left', 'load_left', again.goal, w.t, HOME, 4.0,
                          w.t))
     assert not w.run.finished and w.run.result.goal == list(again.goal)
+
+
+WALL_REFUSAL = ('no plan of return_left keeps 0.15 m from truck bed_wall_left: the path comes '
+                'within 0.04 m of it (bucket, t = 1.12 s); bends tried: lift +0.25 m: out of '
+                'reach')
+
+
+def _dug(cfg, refusals):
+    """As _at_the_first_load, with these refusals for the checks of the way back."""
+    w = _at_the_first_approach(cfg)
+    w.planned(duration=2.0)                                   # the approach
+    w.motion(2.0)
+    w.payload()
+    dig = w.last(seq.Plan)
+    w.take(w.run.planned(True, 'planned dig', 'dig', dig.goal, w.t, HOME, 6.0, w.t, 6.0, 1500.0))
+    w.stamp = w.t
+    w.motion(6.0)
+    w.check_refusals = list(refusals)
+    w.payload()
+    return w, dig
+
+
+def test_a_dump_spot_whose_way_back_is_refused_for_the_truck_is_not_loaded_to():
+    """Seen in an evaluation (the truck on the right): the load to the spot towards the
+    tailgate was clear, but no return from it kept clear of the bed's near wall, and the arm
+    stayed over the bed until the goal failed. The way back is planned first, not executed."""
+    w, dig = _dug(CFG, [WALL_REFUSAL])
+    assert len(w.checks) == 2 and w.checks[0].start != w.checks[1].start   # another spot
+    first = w.checks[0]
+    assert first.primitive == 'return_left' and first.use_goal
+    assert list(first.goal) == [float(v) for v in dig.goal[:3]] + [CFG.return_pitch]
+    load = w.last(seq.Plan)
+    assert load.label == 'load' and list(load.goal) == list(w.checks[1].start)
+    assert any('the way back from the spot' in t for t in w.texts)
+    assert not w.run.finished
+
+
+def test_the_way_back_refused_from_every_spot_still_loads_to_the_last():
+    """Nothing better left: the load goes to the last spot, as before the check (the return
+    has its own fallbacks)."""
+    w, _ = _dug(CFG, [WALL_REFUSAL] * seq.DUMP_SPOTS)
+    assert len(w.checks) == seq.DUMP_SPOTS
+    assert len({tuple(c.start) for c in w.checks}) == seq.DUMP_SPOTS
+    load = w.last(seq.Plan)
+    assert load.label == 'load' and list(load.goal) == list(w.checks[-1].start)
+    # Off: no check.
+    w, _ = _dug(replace(CFG, check_return=False), [WALL_REFUSAL])
+    assert not w.checks and w.last(seq.Plan).label == 'load'
 
 
 CAB_REFUSAL = ('no plan of return_right keeps 0.15 m from truck cab: the path comes within '
