@@ -847,12 +847,8 @@ class LoadSequence:
         """The way back from the dump spot: refused for the truck, another spot (if one is
         left); otherwise the load to this spot."""
         load, self._check_load = self._check_load, None
-        if not ok and TRUCK_REFUSAL in message and len(self._refused_spots) + 1 < DUMP_SPOTS:
-            self._refused_spots.append(self._spot)
-            dx, dy = self._spot
-            self._say(f'the way back from the spot at {dx:+.1f}, {dy:+.1f} m cannot be planned '
-                      f'clear of the truck ({message}); another spot')
-            self._ask_plan(' to another spot', now)
+        if not ok and TRUCK_REFUSAL in message \
+                and self._another_spot(message, now, 'the way back from'):
             return
         self._step = 'plan'
         self._plan_pending = True
@@ -860,17 +856,18 @@ class LoadSequence:
         if load is not None:
             self._out.append(load)
 
-    def _another_spot(self, message: str, now: float) -> bool:
+    def _another_spot(self, message: str, now: float, what: str = 'the load to') -> bool:
         """The whole truck's load refused for the truck itself at this pass's dump spot (its
         path from the dig's end crosses a wall or the cab), or for the reach (the spot's goal
         or the path to it out of reach): the next best spot, if one is left (False: none; the
-        refusal is handled as any other)."""
+        refusal is handled as any other). `what` names the motion refused (the way back from a
+        spot, when it is checked before the load)."""
         self._refused_spots.append(self._spot)
         if len(self._refused_spots) >= DUMP_SPOTS:
             return False
         dx, dy = self._spot
         why = 'clear of the truck' if TRUCK_REFUSAL in message else 'within the reach'
-        self._say(f'the load to the spot at {dx:+.1f}, {dy:+.1f} m cannot be planned {why} '
+        self._say(f'{what} the spot at {dx:+.1f}, {dy:+.1f} m cannot be planned {why} '
                   f'({message}); another spot')
         self._ask_plan(' to another spot', now)
         return True

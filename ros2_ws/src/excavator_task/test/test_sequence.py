@@ -797,9 +797,10 @@ def _at_the_first_approach(cfg):
     return w
 
 
-def _at_the_first_load(cfg):
-    """As _at_the_first_approach, then the approach and a dig (1500 kg predicted) done: the
-    load's payload_kg is answered (the next request is the load's plan)."""
+def _dug(cfg, refusals=()):
+    """(world, the dig's Plan): as _at_the_first_approach, then the approach and a dig (1500 kg
+    predicted) done, and the load's payload_kg answered, the checks of the way back from the
+    dump spots refused with `refusals` (the next request is the load's plan)."""
     w = _at_the_first_approach(cfg)
     w.planned(duration=2.0)                                   # the approach
     w.motion(2.0)
@@ -808,8 +809,14 @@ def _at_the_first_load(cfg):
     w.take(w.run.planned(True, 'planned dig', 'dig', dig.goal, w.t, HOME, 6.0, w.t, 6.0, 1500.0))
     w.stamp = w.t
     w.motion(6.0)
+    w.check_refusals = list(refusals)
     w.payload()
-    return w
+    return w, dig
+
+
+def _at_the_first_load(cfg):
+    """_dug's world, every way back clear."""
+    return _dug(cfg)[0]
 
 
 def test_a_load_refused_for_the_truck_at_its_dump_spot_tries_the_next_spot():
@@ -863,21 +870,6 @@ def test_a_load_refused_for_the_reach_at_its_dump_spot_tries_the_next_spot():
 WALL_REFUSAL = ('no plan of return_left keeps 0.15 m from truck bed_wall_left: the path comes '
                 'within 0.04 m of it (bucket, t = 1.12 s); bends tried: lift +0.25 m: out of '
                 'reach')
-
-
-def _dug(cfg, refusals):
-    """As _at_the_first_load, with these refusals for the checks of the way back."""
-    w = _at_the_first_approach(cfg)
-    w.planned(duration=2.0)                                   # the approach
-    w.motion(2.0)
-    w.payload()
-    dig = w.last(seq.Plan)
-    w.take(w.run.planned(True, 'planned dig', 'dig', dig.goal, w.t, HOME, 6.0, w.t, 6.0, 1500.0))
-    w.stamp = w.t
-    w.motion(6.0)
-    w.check_refusals = list(refusals)
-    w.payload()
-    return w, dig
 
 
 def test_a_dump_spot_whose_way_back_is_refused_for_the_truck_is_not_loaded_to():
