@@ -179,10 +179,9 @@ def _child(role: str, ns, *extra: str) -> subprocess.Popen:
                             stderr=subprocess.DEVNULL)
 
 
-def _wait_ready(proc: subprocess.Popen, timeout: float = 30.0) -> bool:
-    deadline = time.monotonic() + timeout
-    line = proc.stdout.readline() if proc.poll() is None else ''
-    return line.strip() == 'ready' and time.monotonic() < deadline
+def _wait_ready(proc: subprocess.Popen) -> bool:
+    """Whether the child printed 'ready' (it prints nothing else first; EOF if it died)."""
+    return proc.stdout.readline().strip() == 'ready'
 
 
 def _result(proc: subprocess.Popen, timeout: float):
