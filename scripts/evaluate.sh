@@ -47,19 +47,7 @@ case "$workers" in
 esac
 source "$HERE/env.sh"
 
-# A ROS domain that no test (tests/graph.py's lock files) and no other worker holds; locked on
-# fd 9, which this script and everything it starts keep open until they end.
-free_domain() {
-  local d dir="/tmp/excavator_test_domains"
-  mkdir -p "$dir"
-  for d in $(seq 60 101) $(seq 1 59); do
-    [ "$d" = 42 ] && continue
-    exec 9> "$dir/$d.lock"
-    if flock -n 9; then ROS_DOMAIN_ID="$d"; export ROS_DOMAIN_ID; return 0; fi
-    exec 9>&-
-  done
-  echo "evaluate.sh: no free ROS domain in 1..101" >&2; exit 1
-}
+source "$HERE/lib/domain.sh"
 
 if [ "$whole" = 1 ]; then
   if [ "$workers" != 1 ] || [ -n "$ray" ] || [ "$share" != 1:0 ]; then
@@ -69,9 +57,10 @@ if [ "$whole" = 1 ]; then
   [ "$n_given" = 1 ] || n=10
   [ "${#seed[@]}" -gt 0 ] || seed=(--seed "$(( $(date +%s) % 100000 ))")
   if [ "$domain" = auto ]; then
-    free_domain
-  elif [ -n "$domain" ]; then
-    export ROS_DOMAIN_ID="$domain"
+    domain_auto evaluate.sh
+  else
+    [ -z "$domain" ] || export ROS_DOMAIN_ID="$domain"
+    domain_claim evaluate.sh  # held for every truck, not only while each one's graph runs
   fi
   BIN="$ROOT/ros2_ws/install/excavator_bringup/lib/excavator_bringup"
   mkdir -p "$out"
@@ -134,9 +123,10 @@ if [ "$workers" -gt 1 ] || [ -n "$ray" ]; then
 fi
 
 if [ "$domain" = auto ]; then
-  free_domain
-elif [ -n "$domain" ]; then
-  export ROS_DOMAIN_ID="$domain"
+  domain_auto evaluate.sh
+else
+  [ -z "$domain" ] || export ROS_DOMAIN_ID="$domain"
+  domain_claim evaluate.sh
 fi
 source "$HERE/lib/procs.sh"
 GRAPH_TAG=evaluate

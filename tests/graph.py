@@ -111,6 +111,9 @@ def ros_env(domain: int) -> Dict[str, str]:
     env['ROS_DOMAIN_ID'] = str(domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env[RUN_MARK] = f'{os.getpid()}-{domain}-{uuid.uuid4().hex}'
+    # The domain's lock file is held by this process (fresh_domain): the scripts must not take
+    # it again (scripts/lib/domain.sh).
+    env['EXCAVATOR_DOMAIN_HELD'] = str(domain)
     return env
 
 

@@ -88,6 +88,13 @@ def graph(tmp_path_factory):
         wanted = ['/clock', '/joint_states', LATCHED_TOPIC, '/tf', '/diagnostics']
         listener.wait_for(lambda: all(f'advertised {t} ' in bridge.output() for t in wanted),
                           60.0, f'the bridge to advertise {wanted}\n{bridge.output()[-3000:]}')
+        # The client's messages are compared with this process's over DDS: this process must
+        # hear /tf before the client connects, or the first the client gets may have been
+        # published before this subscription matched the state publisher (reliable delivery
+        # keeps everything after the first one heard, in order).
+        listener.wait_for(lambda: listener.get('/tf') and listener.get('/robot_description'),
+                          60.0, '/tf and /robot_description over DDS\n'
+                          + scripts[2].output()[-3000:])
         port = re.search(r'listening on ws://127\.0\.0\.1:(\d+)', bridge.output()).group(1)
         yield {'url': f'ws://127.0.0.1:{port}', 'listener': listener, 'bridge': bridge,
                'env': env}

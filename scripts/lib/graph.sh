@@ -9,6 +9,7 @@
 #   graph_client CMD [ARGS ...]   a client program (that a signal to the script ends too)
 # GRAPH_TAG (default graph), set before calling them, prefixes their lines.
 _GRAPH_HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+source "$_GRAPH_HERE/lib/domain.sh"
 
 # The client program of graph_run_client, while it runs: a signal ends it too.
 _GRAPH_CLIENT=''
@@ -44,6 +45,7 @@ graph_traps() {
 
 graph_start() {
   local library="$1"; shift
+  domain_claim "${GRAPH_TAG:-graph}"  # one graph per ROS domain (lib/domain.sh)
   graph_traps
   echo "[${GRAPH_TAG:-graph}] starting the graph (logs in $PROCS_LOG_DIR)"
   local sim=()
