@@ -214,6 +214,7 @@ class SimNode(Node):
         self.payload_pub = self.create_publisher(PayloadStatus, 'sim/payload', RECORDED)
         self.clearance_pub = self.create_publisher(Clearance, 'sim/clearance', RELIABLE)
         self.obstacles_pub = self.create_publisher(Obstacles, 'sim/obstacles', LATCHED)
+        self._spills_seen = 0  # soil spill merges logged (_log_spills)
         self.soil_pub = (self.create_publisher(SoilStatus, 'sim/soil', RECORDED)
                          if self.scene.soil is not None else None)
         self.state_pub = self.create_publisher(Float64MultiArray, STATE_TOPIC, STATE_QOS)
@@ -508,7 +509,22 @@ class SimNode(Node):
         msg.header.frame_id = 'world'
         return msg
 
+    def _log_spills(self) -> None:
+        """One line for each particle merged as spilled since the last call: where it is."""
+        soil = self.scene.soil
+        seen = self._spills_seen
+        if soil.spill_count < seen:  # a reset
+            seen = 0
+        new = soil.spill_count - seen
+        if new:
+            for t, x, y, z, why in list(soil.spill_events)[-min(new, len(soil.spill_events)):]:
+                self.get_logger().info(
+                    f'soil: {soil.particle_mass:.0f} kg spilled at t = {t:.2f} s, '
+                    f'({x:.2f}, {y:.2f}, {z:.2f}) m in world, {why}')
+        self._spills_seen = soil.spill_count
+
     def _soil_msg(self, t: float) -> SoilStatus:
+        self._log_spills()
         c = self.scene.soil.status()
         msg = SoilStatus(pile_kg=c['pile'], bucket_kg=c['bucket'], truck_kg=c['truck'],
                          spilled_kg=c['spilled'], in_flight_kg=c['in_flight'],

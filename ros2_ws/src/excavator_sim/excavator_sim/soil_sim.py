@@ -20,8 +20,9 @@ as particles (less than one particle's mass); truck = the bed field + particles 
 spilled = the spill account + particles at rest elsewhere; in flight = the other free particles.
 Their sum is the total in every step.
 """
+from collections import deque
 import math
-from typing import Dict, Tuple
+from typing import Deque, Dict, Tuple
 
 from excavator_common.heightfield import (BUCKET_CUT_BOX, BUCKET_EDGE_WIDTH, BUCKET_TIP,
                                           cut_depth)
@@ -38,6 +39,7 @@ BUCKET_WIDTH = BUCKET_EDGE_WIDTH  # [m] the cutting edge
 TIP = np.array(BUCKET_TIP)  # [m] the cutting edge's middle in the bucket frame (bucket_tip)
 # The bed's field in the truck frame: inside the walls (BED_INSIDE) less half a cell, on the floor.
 BED_HALF = (2.55, 1.10)  # [m]
+SPILL_EVENTS = 1000  # spill merges kept with their place (SoilSim.spill_events)
 BED_FLOOR = 1.45         # [m]
 PILE_TOP = 4.0           # [m] the highest surface the pile's hfield shows
 BED_TOP = 2.0            # [m] above the floor, the bed's
@@ -74,6 +76,11 @@ class SoilSim:
                                base=BED_FLOOR)
         self.total = self.pile.total()
         self.spill = 0.0      # [kg] merged on bare ground
+        # Where each merged spill came to rest: (sim time [s], x, y, z [m] world, why), the
+        # newest SPILL_EVENTS (the simulator logs them: what a user asks of a spill).
+        self.spill_events: Deque[Tuple[float, float, float, float, str]] = deque(
+            maxlen=SPILL_EVENTS)
+        self.spill_count = 0  # spill merges since the reset (the events kept are the newest)
         self.pending = 0.0    # [kg] cut into the bucket, not yet a particle
         self.pushed = 0.0     # [kg] pushed aside so far (a flow: the same soil again and again)
         self.cut_total = 0.0  # [kg] taken into the bucket, so far
@@ -145,6 +152,8 @@ class SoilSim:
         self.pile = make_pile(self.cfg)
         self.bed.mass[:] = 0.0
         self.spill = self.pending = self.pushed = self.cut_total = 0.0
+        self.spill_events.clear()
+        self.spill_count = 0
         self.force[:] = 0.0
         self.depth = 0.0
         self.parked[:] = False
@@ -445,6 +454,14 @@ class SoilSim:
                 pile = True
             else:
                 self.spill += self.particle_mass
+                if not self.pile.contains(x, y):
+                    why = 'off the field of the pile'
+                else:
+                    lift = z - self.radius - self.pile.surface(x, y)
+                    why = f'on the field of the pile, {lift:.2f} m above its surface'
+
+                self.spill_events.append((float(d.time), float(x), float(y), float(z), why))
+                self.spill_count += 1
             self._park(int(k))
         if bed:
             self.bed.relax(self.cfg.repose_angle, iterations=8)

@@ -246,3 +246,29 @@ def test_the_lasers_march_the_soil_and_find_what_ray_casting_finds(scene):
     r = low.scan(scene.data)
     assert np.isfinite(r).sum() > 100
     scene.reset()
+
+
+def test_a_spill_is_recorded_with_where_it_came_to_rest(scene):
+    """A particle at rest on bare ground merges into the spill account, and its place and why
+    are recorded (the simulator logs them); one at rest on the pile merges into the pile."""
+    scene.reset()
+    soil = scene.soil
+    soil.reset(keep=2)
+    pm, r = soil.particle_mass, soil.radius
+    pile0 = soil.pile.total()
+    d = scene.data
+    places = [(2.0, -6.0, r + 0.002), (PILE[0], PILE[1], soil.pile.surface(*PILE) + r + 0.002)]
+    for k, place in enumerate(places):
+        d.qpos[scene.particle_qadr[k]:scene.particle_qadr[k] + 3] = place
+    mujoco.mj_forward(scene.model, d)
+    scene.set_command(np.zeros(4))
+    scene.step(int(round(2.0 * soil.cfg.rest_time / scene.model.opt.timestep)) + 100)
+    assert soil.parked[:2].all(), 'the particles at rest were not merged'
+    assert soil.spill_count == 1 and soil.spill == pytest.approx(pm)
+    t, x, y, z, why = soil.spill_events[-1]
+    assert (x, y) == pytest.approx(places[0][:2], abs=0.05) and z < 2.0 * r
+    assert why == 'off the field of the pile'
+    assert 0.0 < t <= d.time
+    assert soil.pile.total() == pytest.approx(pile0 + pm)
+    soil.reset()
+    assert soil.spill_count == 0 and not soil.spill_events
