@@ -250,25 +250,32 @@ def test_the_lasers_march_the_soil_and_find_what_ray_casting_finds(scene):
 
 def test_a_spill_is_recorded_with_where_it_came_to_rest(scene):
     """A particle at rest on bare ground merges into the spill account, and its place and why
-    are recorded (the simulator logs them); one at rest on the pile merges into the pile."""
+    are recorded (the simulator logs them); one at rest on the pile, or on a particle at rest on
+    the pile, merges into the pile; one lying on the machine rides on it and merges nowhere."""
     scene.reset()
     soil = scene.soil
-    soil.reset(keep=2)
+    soil.reset(keep=4)
     pm, r = soil.particle_mass, soil.radius
     pile0 = soil.pile.total()
     d = scene.data
-    places = [(2.0, -6.0, r + 0.002), (PILE[0], PILE[1], soil.pile.surface(*PILE) + r + 0.002)]
+    top = soil.pile.surface(*PILE) + r + 0.002
+    places = [(2.0, -6.0, r + 0.002),                  # bare ground, off the pile's field
+              (PILE[0], PILE[1], top),                 # on the pile's flat top
+              (PILE[0], PILE[1], top + 2.0 * r + 0.002),  # on that particle
+              (1.5, 1.15, 0.9 + r + 0.002)]            # on the left track's top
     for k, place in enumerate(places):
         d.qpos[scene.particle_qadr[k]:scene.particle_qadr[k] + 3] = place
     mujoco.mj_forward(scene.model, d)
     scene.set_command(np.zeros(4))
-    scene.step(int(round(2.0 * soil.cfg.rest_time / scene.model.opt.timestep)) + 100)
-    assert soil.parked[:2].all(), 'the particles at rest were not merged'
+    scene.step(int(round(3.0 * soil.cfg.rest_time / scene.model.opt.timestep)) + 100)
+    assert soil.parked[:3].all(), 'the particles at rest were not merged'
+    assert not soil.parked[3], 'a particle lying on the machine merged'
     assert soil.spill_count == 1 and soil.spill == pytest.approx(pm)
     t, x, y, z, why = soil.spill_events[-1]
     assert (x, y) == pytest.approx(places[0][:2], abs=0.05) and z < 2.0 * r
     assert why == 'off the field of the pile'
     assert 0.0 < t <= d.time
-    assert soil.pile.total() == pytest.approx(pile0 + pm)
+    assert soil.pile.total() == pytest.approx(pile0 + 2.0 * pm)
+    assert soil.status()['spilled'] == pytest.approx(2.0 * pm)  # the one merged, the one lying
     soil.reset()
     assert soil.spill_count == 0 and not soil.spill_events
