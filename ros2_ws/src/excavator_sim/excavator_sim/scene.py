@@ -273,6 +273,13 @@ class Scene:
         self.particle_bodies = np.array(
             [m.body(f'particle_{i}').id for i in range(self.config.n_particles)], dtype=int)
         self._particle_mass = m.body_mass[self.particle_bodies].copy()
+        # Per geom: the particle it is (-1: none), and whether it is the bucket's (riding).
+        self._geom_particle = np.full(m.ngeom, -1, dtype=int)
+        self._geom_particle[[m.geom(f'particle_{i}').id
+                             for i in range(self.config.n_particles)]] = np.arange(
+                                 self.config.n_particles)
+        self._geom_bucket = np.zeros(m.ngeom, dtype=bool)
+        self._geom_bucket[self.bucket_geoms] = True
         if self.soil is not None:
             self.soil.bind()
         # Obstacle slots: one mocap body with one cylinder each (see _add_obstacle_slots).
@@ -904,6 +911,24 @@ class Scene:
                     & (pts[:, 2] > tz0) & (pts[:, 2] < tz1 + 1.0)) & ~in_bucket
         return in_bucket, in_truck
 
+    def riding(self, in_bucket: np.ndarray) -> np.ndarray:
+        """Per particle: whether it touches the bucket, or a particle in the bucket's cavity
+        (`in_bucket`, _payload_masks), in MuJoCo's contacts of the last step: it is carried (a
+        heap above the cavity's rim, a particle on the bucket's back), not at rest. (One on the
+        tracks or the house is spilled.)"""
+        d = self.data
+        riding = np.zeros(len(self.particle_bodies), dtype=bool)
+        if not d.ncon:
+            return riding
+        g = d.contact.geom[:d.ncon]
+        pa, pb = self._geom_particle[g[:, 0]], self._geom_particle[g[:, 1]]
+        carried = self._geom_bucket[g]  # (a copy)
+        carried[:, 0] |= (pa >= 0) & in_bucket[np.maximum(pa, 0)]
+        carried[:, 1] |= (pb >= 0) & in_bucket[np.maximum(pb, 0)]
+        riding[pa[(pa >= 0) & carried[:, 1]]] = True
+        riding[pb[(pb >= 0) & carried[:, 0]]] = True
+        return riding
+
     def payload_status(self) -> Dict[str, int]:
         """Count the particles in the bucket, in the truck bed, spilled and in flight (with soil,
         the free ones: a parked particle is in no count, see soil_sim.py)."""
@@ -911,10 +936,12 @@ class Scene:
         d = self.data
         r = self.config.particle_radius
         in_bucket, in_truck = self._payload_masks()
-        # Spilled: at rest outside the bucket and the bed, on the ground or on anything else.
+        # Spilled: at rest outside the bucket and the bed, on the ground or on anything but the
+        # bucket and its load (what rides on them is carried: in flight).
         idx = self.particle_dadr[:, None] + np.arange(3)[None, :]
         speed = np.linalg.norm(d.qvel[idx], axis=1) if len(pts) else np.zeros(0)
-        spilled = ((pts[:, 2] < 3.0 * r) | (speed < 0.05)) & ~in_truck & ~in_bucket
+        spilled = (((pts[:, 2] < 3.0 * r) | (speed < 0.05)) & ~in_truck & ~in_bucket
+                   & ~self.riding(in_bucket))
         total = len(pts)
         if self.soil is not None:
             free = ~self.soil.parked

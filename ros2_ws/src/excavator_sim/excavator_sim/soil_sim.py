@@ -7,8 +7,8 @@ Material lives in one of three forms, and moves between them without loss (soil.
 - a free particle at rest for SoilConfig.rest_time merges into the field below it (the bed, or
   the pile's, whether it lies on the pile or on particles at rest on it), or, outside both
   fields, into the spill account (its place is kept: spill_events); one that touches the
-  machine, or a particle in the bucket, is not at rest, whatever its speed: it rides on the
-  bucket, and leaves with it. A merged particle is then parked (under the ground,
+  bucket, or a particle in it, is not at rest, whatever its speed: it rides on the bucket, and
+  leaves with it. A merged particle is then parked (under the ground,
   no contacts, gravity compensated, so that it costs no contacts and cannot wake the site) until
   a cut needs it again. So the contacts do not grow as the bed fills.
 
@@ -134,11 +134,6 @@ class SoilSim:
                                 for i in range(self.scene.config.n_particles)], dtype=int)
         self._tip_site = m.site('bucket_tip').id
         n = len(self._geoms)
-        # Per geom: the particle it is (-1: none), and whether it is the machine's (_riding).
-        self._geom_particle = np.full(m.ngeom, -1, dtype=int)
-        self._geom_particle[self._geoms] = np.arange(n)
-        self._geom_machine = np.zeros(m.ngeom, dtype=bool)
-        self._geom_machine[self.scene.machine_geoms] = True
         self.parked = np.zeros(n, dtype=bool)
         self._rest = np.zeros(n, dtype=int)   # merge passes at rest, per particle
         self._steps = 0
@@ -437,10 +432,10 @@ class SoilSim:
         self._in_bucket_count = int((in_bucket & active).sum())
         idx = s.particle_dadr[:, None] + np.arange(3)[None, :]
         speed = np.linalg.norm(d.qvel[idx], axis=1)
-        # Still outside the bucket's cavity, and not riding on the machine: a particle heaped
-        # above the cavity's rim, or lying on the bucket's back, is still while the bucket is,
-        # and leaves with it.
-        still = (active & ~in_bucket & ~self._riding(in_bucket)
+        # Still outside the bucket's cavity, and not riding on the bucket (Scene.riding): a
+        # particle heaped above the cavity's rim, or lying on the bucket's back, is still while
+        # the bucket is, and leaves with it.
+        still = (active & ~in_bucket & ~s.riding(in_bucket)
                  & (speed < self.cfg.rest_speed))
         self._rest[still] += 1
         self._rest[~still] = 0
@@ -473,22 +468,6 @@ class SoilSim:
         if bed:
             self.bed.relax(self.cfg.repose_angle, iterations=8)
         return pile, bed
-
-    def _riding(self, in_bucket: np.ndarray) -> np.ndarray:
-        """Per particle: whether it touches the machine, or a particle in the bucket's cavity
-        (MuJoCo's contacts of the last step)."""
-        d = self.scene.data
-        riding = np.zeros(len(self._geoms), dtype=bool)
-        if not d.ncon:
-            return riding
-        g = d.contact.geom[:d.ncon]
-        pa, pb = self._geom_particle[g[:, 0]], self._geom_particle[g[:, 1]]
-        carried = self._geom_machine[g]  # (a copy)
-        carried[:, 0] |= (pa >= 0) & in_bucket[np.maximum(pa, 0)]
-        carried[:, 1] |= (pb >= 0) & in_bucket[np.maximum(pb, 0)]
-        riding[pa[(pa >= 0) & carried[:, 1]]] = True
-        riding[pb[(pb >= 0) & carried[:, 0]]] = True
-        return riding
 
     # --- accounts -------------------------------------------------------------------------------
     def status(self) -> Dict[str, float]:

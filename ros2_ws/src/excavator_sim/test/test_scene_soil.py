@@ -249,9 +249,9 @@ def test_the_lasers_march_the_soil_and_find_what_ray_casting_finds(scene):
 
 
 def test_a_spill_is_recorded_with_where_it_came_to_rest(scene):
-    """A particle at rest on bare ground merges into the spill account, and its place and why
-    are recorded (the simulator logs them); one at rest on the pile, or on a particle at rest on
-    the pile, merges into the pile; one lying on the machine rides on it and merges nowhere."""
+    """A particle at rest on bare ground, or on the machine's tracks, merges into the spill
+    account, and its place and why are recorded (the simulator logs them); one at rest on the
+    pile, or on a particle at rest on the pile, merges into the pile."""
     scene.reset()
     soil = scene.soil
     soil.reset(keep=4)
@@ -259,23 +259,46 @@ def test_a_spill_is_recorded_with_where_it_came_to_rest(scene):
     pile0 = soil.pile.total()
     d = scene.data
     top = soil.pile.surface(*PILE) + r + 0.002
-    places = [(2.0, -6.0, r + 0.002),                  # bare ground, off the pile's field
-              (PILE[0], PILE[1], top),                 # on the pile's flat top
+    places = [(2.0, -6.0, r + 0.002),                     # bare ground, off the pile's field
+              (PILE[0], PILE[1], top),                    # on the pile's flat top
               (PILE[0], PILE[1], top + 2.0 * r + 0.002),  # on that particle
-              (1.5, 1.15, 0.9 + r + 0.002)]            # on the left track's top
+              (1.5, 1.15, 0.9 + r + 0.002)]               # on the left track's top
     for k, place in enumerate(places):
         d.qpos[scene.particle_qadr[k]:scene.particle_qadr[k] + 3] = place
     mujoco.mj_forward(scene.model, d)
     scene.set_command(np.zeros(4))
     scene.step(int(round(3.0 * soil.cfg.rest_time / scene.model.opt.timestep)) + 100)
-    assert soil.parked[:3].all(), 'the particles at rest were not merged'
-    assert not soil.parked[3], 'a particle lying on the machine merged'
-    assert soil.spill_count == 1 and soil.spill == pytest.approx(pm)
-    t, x, y, z, why = soil.spill_events[-1]
-    assert (x, y) == pytest.approx(places[0][:2], abs=0.05) and z < 2.0 * r
-    assert why == 'off the field of the pile'
-    assert 0.0 < t <= d.time
+    assert soil.parked[:4].all(), 'the particles at rest were not merged'
+    assert soil.spill_count == 2 and soil.spill == pytest.approx(2.0 * pm)
+    events = sorted(soil.spill_events, key=lambda e: e[1])
+    for (t, x, y, z, why), k in zip(events, (3, 0)):
+        assert (x, y) == pytest.approx(places[k][:2], abs=0.05), (k, x, y)
+        assert z < places[k][2] and why == 'off the field of the pile'
+        assert 0.0 < t <= d.time
     assert soil.pile.total() == pytest.approx(pile0 + 2.0 * pm)
-    assert soil.status()['spilled'] == pytest.approx(2.0 * pm)  # the one merged, the one lying
     soil.reset()
     assert soil.spill_count == 0 and not soil.spill_events
+
+
+def test_a_particle_touching_the_bucket_rides_on_it(scene):
+    """Carried, not at rest, not spilled: a particle that touches the bucket, and one that
+    touches a particle in the bucket's cavity (Scene.riding)."""
+    scene.reset()
+    soil = scene.soil
+    soil.reset(keep=3)
+    d, m, r = scene.data, scene.model, soil.radius
+    rear = m.geom('bucket_rear').id
+    normal = d.geom_xmat[rear].reshape(3, 3)[:, 0]  # the rear plate's outward face (+x)
+    outside = d.geom_xpos[rear] + normal * (m.geom_size[rear][0] + r - 0.003)
+    far = np.array([2.0, -6.0, r + 0.002])
+    for k, place in enumerate((outside, far, far + [0.0, 2.0 * r - 0.003, 0.0])):
+        d.qpos[scene.particle_qadr[k]:scene.particle_qadr[k] + 3] = place
+    mujoco.mj_forward(scene.model, d)
+    none = np.zeros(len(scene.particle_bodies), dtype=bool)
+    riding = scene.riding(none)
+    assert riding[0] and not riding[1] and not riding[2]
+    in_bucket = none.copy()
+    in_bucket[1] = True  # as if particle 1 were in the cavity: particle 2 touches it
+    riding = scene.riding(in_bucket)
+    assert riding[0] and riding[2]
+    soil.reset()
