@@ -431,6 +431,18 @@ class TruckGeometry:
         walls = [p for p in self.parts if 'wall' in p[0] or 'tailgate' in p[0]]
         self.wall_top = float(max(p[1][2] + p[3][2] for p in walls)) if walls else math.nan
 
+    def bed_inside(self) -> Tuple[Tuple[float, float], Tuple[float, float]]:
+        """((x0, x1), (y0, y1)) [m] in the truck frame: the bed's walls' inner faces (the
+        tailgate and the front wall along x, the side walls along y)."""
+        part = {name: (pos, half) for name, pos, _, half in self.parts}
+        try:
+            (tail, th), (front, fh) = part['bed_tailgate'], part['bed_wall_front']
+            (right, rh), (left, lh) = part['bed_wall_right'], part['bed_wall_left']
+        except KeyError as exc:
+            raise ValueError(f'the truck model has no bed wall {exc}') from None
+        return ((float(tail[0] + th[0]), float(front[0] - fh[0])),
+                (float(right[1] + rh[1]), float(left[1] - lh[1])))
+
     def boxes(self, x: float, y: float, yaw: float, wall_top: Optional[float] = None,
               inflate: float = 0.0) -> List[Box]:
         """The truck at (x, y) [m], yaw [rad] in base_link, raised so that its walls' top is at

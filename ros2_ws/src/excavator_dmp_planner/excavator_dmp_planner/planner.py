@@ -25,11 +25,13 @@ from pathlib import Path
 import threading
 from typing import Dict, List, Optional, Sequence, Tuple
 
+from excavator_common.heightfield import BUCKET_TIP
 from excavator_description.collision import Cylinder, MachineCollision, TruckGeometry
 from excavator_description.kinematics import ExcavatorKinematics
 import numpy as np
 
 from .avoid import AvoidConfig, into_reach, keep_clear, Verdict
+from .carry import hold_pitch
 from .demo_bag import DemoBagError, read_demo
 from .dig import (bearing, cut_efforts, DigFit, field_from_map, fit_depth, lowest_points,
                   PileMapState, scaled_weights, soil_efforts, SoilFigures, sweep_cut,
@@ -100,6 +102,14 @@ class PlannerConfig:
     soil_n_gamma: float = 8.0
     dig_effort_share: float = 0.9
     dig_ground_clearance: float = 0.05  # [m]
+    # A load with a payload keeps the bucket's pitch at its start (curled, as the dig left
+    # it) until its pivot is hold_margin [m] inside the perceived bed's walls (and its cutting
+    # edge inside them), then hands the pitch back to the primitive over hold_release [s of
+    # path] (carry.py): the heap does not slide over the lip short of the truck.
+    hold_load: bool = True
+    hold_margin: float = 0.3         # [m]
+    hold_release: float = 1.0        # [s] (0.5: the opening's speed limit made loads 0.5 s
+    #                                   slower again than 1.0 did)
     # The share of a fitted dig's predicted soil efforts sent to control as feed-forward
     # (TaskTrajectory.efforts; 0: none, the feedback alone takes up the resistance).
     dig_feed_forward: float = 1.0
@@ -363,7 +373,12 @@ class Planner:
                 return PlanResult(False, why, primitive, g)
         if turn:
             dmp = TurnedDMP(dmp, turn)
-        result = self._timed(dmp, primitive, x0, g, seed, time_scale, payload, around, timing)
+        truck = None
+        if load_goal is not None and load_goal.truck is not None and \
+                all(map(math.isfinite, load_goal.truck)):
+            truck = tuple(load_goal.truck[:3])
+        result = self._timed(dmp, primitive, x0, g, seed, time_scale, payload, around, timing,
+                             truck)
         if fit is not None:
             result.predicted_fill_kg, result.depth_scale = fit.predicted_kg, fit.scale
             if result.success and result.plan is not None and cfg.dig_feed_forward > 0.0:
@@ -373,12 +388,29 @@ class Planner:
                                'pile')
         return result
 
-    def _timed(self, dmp, primitive, x0, g, seed, time_scale, payload, around, timing):
+    def _timed(self, dmp, primitive, x0, g, seed, time_scale, payload, around, timing,
+               truck=None):
         if timing == 'optimal':
             return self._plan_optimal(dmp, primitive, x0, g, seed, time_scale or 1.0, payload,
-                                      around)
+                                      around, truck)
         return self._plan_within_limits(dmp, primitive, x0, g, seed,
-                                        time_scale or 1.0, payload, around)
+                                        time_scale or 1.0, payload, around, truck)
+
+    def _hold(self, path: Plan, primitive: str, payload_kg: float, truck,
+              stretch: float = 1.0) -> Tuple[Plan, str]:
+        """A load with a payload, the truck perceived: its pitch held until it is over the bed
+        (carry.hold_pitch), and what was done ('' when nothing). stretch: the plan's tau over
+        the one asked for (a slowed-down plan's release is as much longer)."""
+        cfg = self.config
+        if not (cfg.hold_load and truck is not None and payload_kg > 0.0
+                and primitive.startswith('load')):
+            return path, ''
+        held, t_release = hold_pitch(path, truck, self.truck_geometry.bed_inside(),
+                                     BUCKET_TIP, cfg.hold_margin, cfg.hold_release * stretch)
+        if t_release is None:
+            return path, ''
+        return held, (f'the pitch held at {held.pos[0, 3]:.2f} rad until over the bed '
+                      f'(t = {t_release:.2f} s of the path); ')
 
     # --- the dig's depth --------------------------------------------------------------------
     def _fit_dig(self, dmp: DMP, primitive: str, x0: np.ndarray, g: np.ndarray,
@@ -610,7 +642,7 @@ class Planner:
 
     def _plan_optimal(self, dmp: DMP, primitive: str, x0: np.ndarray, g: np.ndarray,
                       seed: Optional[np.ndarray], time_scale: float,
-                      payload_kg: float, around=()) -> PlanResult:
+                      payload_kg: float, around=(), truck=None) -> PlanResult:
         """The DMP's path at the demonstration's tau, re-timed by TOPP-RA (see the module)."""
         cfg = self.config
         tau = dmp.tau * cfg.tau_scale
@@ -619,6 +651,7 @@ class Planner:
                                        cfg.optimal_finish_time)
         if refused:
             return refused
+        path, held = self._hold(path, primitive, payload_kg, truck)
         ik, refused, path, into = self._reach(path, seed, primitive, g, velocities=False)
         if refused:
             return refused
@@ -655,12 +688,12 @@ class Planner:
                           f'{bound.duration:.2f} s that the limits allow along this path, to '
                           f'{np.round(g, 3).tolist()}, final error '
                           f'{1000 * np.linalg.norm(path.final_error[:3]):.2f} mm; '
-                          f'{_clear_note(clear)}', primitive, g, plan, ratio, 'optimal', T,
+                          f'{held}{_clear_note(clear)}', primitive, g, plan, ratio, 'optimal', T,
                           bound.duration, clear.clearance, clear.obstacle, clear.bend)
 
     def _plan_within_limits(self, dmp: DMP, primitive: str, x0: np.ndarray, g: np.ndarray,
                             seed: Optional[np.ndarray], time_scale: float = 1.0,
-                            payload_kg: float = 0.0, around=()) -> PlanResult:
+                            payload_kg: float = 0.0, around=(), truck=None) -> PlanResult:
         """The demonstration's timing: tau stretched until the speeds and efforts fit."""
         cfg = self.config
         asked = dmp.tau * cfg.tau_scale * time_scale
@@ -672,6 +705,7 @@ class Planner:
                                            cfg.finish_time * tau / asked)
             if refused:
                 return refused
+            plan, held = self._hold(plan, primitive, payload_kg, truck, tau / asked)
             # Slowed down, the blend is stretched with the rest of the plan.
             blend = int(round(cfg.finish_time * tau / asked / cfg.dt)) + 1 \
                 if cfg.finish_time > 0.0 else 0
@@ -706,9 +740,9 @@ class Planner:
                                   'limits allow along this path) to '
                                   f'{np.round(g, 3).tolist()}, final error '
                                   f'{1000 * np.linalg.norm(plan.final_error[:3]):.2f} mm'
-                                  f'{note}; {_clear_note(clear)}', primitive, g, plan, ratio,
-                                  'demonstration', T, bound, clear.clearance, clear.obstacle,
-                                  clear.bend)
+                                  f'{note}; {held}{_clear_note(clear)}', primitive, g, plan,
+                                  ratio, 'demonstration', T, bound, clear.clearance,
+                                  clear.obstacle, clear.bend)
             tau *= ratio / cfg.speed_margin * 1.02
         return PlanResult(False, f'{primitive} exceeds the joint speed or effort limits (speed '
                           f'{ratio:.2f}x, effort {effort:.2f}x of the limits) even slowed down; '

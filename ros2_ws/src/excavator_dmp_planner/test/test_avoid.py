@@ -113,8 +113,19 @@ CLOSE_GOAL = np.array([-0.22253974384780167, 4.693539477721371, 4.75844088999770
 @pytest.mark.parametrize('timing', ['optimal', 'demonstration'])
 def test_a_load_over_a_close_cab_is_bent_by_curling_the_bucket(planner, machine, timing):
     state = LoadGoalState(CLOSE_GOAL, 'left', 0.0, CLOSE_TRUCK)
-    seen = planner.plan('load_left', joints=START, timing=timing, load_goal=state,
+    # With the load's pitch held until over the bed (carry.py), the bucket is curled on its
+    # way over the cab anyway: clear without a bend. The bend is what this test is about.
+    held = planner.plan('load_left', joints=START, timing=timing, load_goal=state,
                         payload_kg=1600.0)
+    assert held.success and held.bend == '' and 'pitch held' in held.message, held.message
+    assert _executed_clearance(planner, machine, held, planner._obstacles(state, []), START) \
+        >= planner.config.avoid.clearance - 0.01
+    planner.config.hold_load = False
+    try:
+        seen = planner.plan('load_left', joints=START, timing=timing, load_goal=state,
+                            payload_kg=1600.0)
+    finally:
+        planner.config.hold_load = True
     assert seen.success, seen.message
     assert seen.bend.startswith('curl'), seen.message
     cab = planner._obstacles(state, [])
