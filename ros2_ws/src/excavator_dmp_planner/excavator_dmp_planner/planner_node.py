@@ -80,6 +80,12 @@ class PlannerNode(Node):
                   1e5),
             Param('alpha', 5.0, 'DMP phase decay when learning: s(tau) = exp(-alpha)', '', 0.1,
                   50.0),
+            Param('hold_load', True, 'a load with a payload keeps the bucket curled, its pitch '
+                  'at the start, until the bucket is over the perceived bed (carry.py)'),
+            Param('hold_margin', 0.3, 'hold_load: the pivot this far inside the bed walls '
+                  'before the pitch is handed back', 'm', 0.0, 1.0),
+            Param('hold_release', 1.0, 'hold_load: the hand-back of the pitch takes this much '
+                  'of the path', 's', 0.1, 5.0),
             Param('frame_id', 'base_link', 'frame of plans and goals'),
             Param('accept_timeout', 2.0, 'with execute: wall time to wait for control to accept '
                   'the plan', 's', 0.0, 60.0),
@@ -94,7 +100,8 @@ class PlannerNode(Node):
             dt=p['dt'], pos_tol=p['pos_tol'], q_tol=p['q_tol'], vel_tol=p['vel_tol'],
             finish_time=p['finish_time'], goal_max_age=p['goal_max_age'],
             tau_scale=p['tau_scale'], speed_margin=p['speed_margin'], n_basis=p['n_basis'],
-            K=p['K'], alpha=p['alpha']))
+            K=p['K'], alpha=p['alpha'], hold_load=p['hold_load'], hold_margin=p['hold_margin'],
+            hold_release=p['hold_release']))
         self.add_post_set_parameters_callback(self._on_params)
         for error in self.planner.load_errors:
             self.get_logger().error(f'library entry skipped: {error}')
