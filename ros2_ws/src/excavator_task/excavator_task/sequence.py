@@ -140,8 +140,12 @@ class TaskConfig:
     # what the last this many cuts took (weighed) of their predicted fills (0: not corrected)
     take_prior: float = 1.0          # [-] what a cut takes of its prediction before any is
     # weighed (whole_truck.fill_request; 1: no correction)
-    fill_request_max: float = 1.15   # [-] of full_bucket_kg: the most a cut is fitted to (the
-    # bucket's heaped capacity: the planner refuses more)
+    fill_request_max: float = 1.05   # [-] of full_bucket_kg: the most a cut is fitted to. Not
+    # the heaped capacity (1.15): a cut fitted to the brim overflows as it is dragged on and
+    # curled, and the soil falls off the pile's field (scripts/run_demo.sh, 2026-12-24: 1 to 7
+    # particles off the field at the end of each dig fitted to 1840 kg, 1 at 1682 kg)
+    scout_fill: float = 1.15         # [-] of full_bucket_kg: the fill the scouts are planned
+    # for (the heaped capacity, the planner's most): where a cut can take most
     check_return: bool = True        # the whole truck: before a load to a dump spot, plan the
     # way back from it (to where the load starts) without executing it; refused for the truck:
     # another spot (a return that no bend keeps clear would leave the arm over the bed)
@@ -609,7 +613,7 @@ class LoadSequence:
         e = self._scouts[len(self._scouted)]
         self._plan_pending = True
         self._out.append(Plan('scout', primitive=cfg.dig_primitive, bucket_empty=True,
-                              timing=cfg.timing, fill_kg=cfg.fill_request_max
+                              timing=cfg.timing, fill_kg=cfg.scout_fill
                               * cfg.full_bucket_kg, execute=False, use_start=True,
                               start=[float(v) for v in e.entry]))
 
