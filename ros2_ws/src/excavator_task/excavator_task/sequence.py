@@ -140,11 +140,12 @@ class TaskConfig:
     # what the last this many cuts took (weighed) of their predicted fills (0: not corrected)
     take_prior: float = 1.0          # [-] what a cut takes of its prediction before any is
     # weighed (whole_truck.fill_request; 1: no correction)
-    fill_request_max: float = 1.10   # [-] of full_bucket_kg: the most a cut is fitted to. Not
-    # the heaped capacity (1.15): a cut fitted to the brim overflows as it is dragged on and
-    # curled, and the soil falls off the pile's field (run_demo.sh, 2026-12-24: 1 to 7
-    # particles of 16 kg off the field at the end of each dig fitted to 1840 kg, 1 at 1682 kg;
-    # at 1.05, a truck spilled 0.7 % but took 11 passes, the most allowed, fill factor 0.84)
+    fill_request_max: float = 1.15   # [-] of full_bucket_kg: the most a cut is fitted to (the
+    # bucket's heaped capacity: the planner refuses more). Tried lower (run_demo.sh,
+    # 2026-12-24): a cut fitted to the brim overflows as it is dragged and curled (1 to 7
+    # particles of 16 kg off the pile's field at the end of a dig fitted to 1840 kg), but at
+    # 1.05 and 1.10 two trucks took 11 passes, the most allowed (fill factor 0.84), and spilled
+    # 0.7 and 2.3 %: no clear gain in spill for a pass more
     scout_fill: float = 1.15         # [-] of full_bucket_kg: the fill the scouts are planned
     # for (the heaped capacity, the planner's most): where a cut can take most
     check_return: bool = True        # the whole truck: before a load to a dump spot, plan the
