@@ -57,7 +57,9 @@ class Graph(LoadGraph):
         before = self.listener.sim_now()
         self.listener.clear('/clock')   # (a sim at rest runs fast: look at every clock since)
         assert self.listener.call(Trigger, '/mujoco_sim/reset', Trigger.Request()).success
-        self.wait_for(lambda: any(stamp_s(c.clock) < before
+        # (before 0: no clock heard yet, as on a busy machine at the first reset: any clock
+        # heard after the reset is of the new time base)
+        self.wait_for(lambda: any(stamp_s(c.clock) < before or before <= 0.0
                                   for c in self.listener.get('/clock')), 60.0, 'the reset')
         # Sim time starts again from 0: what was recorded before has stamps of another run.
         for topic in ('/joint_states', '/control/status', '/sim/clearance', '/sim/payload',
