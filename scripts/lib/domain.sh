@@ -8,32 +8,31 @@
 #   domain_auto WHO      pick a domain that nobody holds (60..101, then 1..59; never 42) and hold it
 _DOMAIN_DIR="${TMPDIR:-/tmp}/excavator_test_domains"
 
+# _domain_lock ID: hold ID's lock on fd 8 and export it as held, or return 1 (fd 8 closed).
+_domain_lock() {
+  mkdir -p "$_DOMAIN_DIR"
+  exec 8> "$_DOMAIN_DIR/$1.lock"
+  if flock -n 8; then export EXCAVATOR_DOMAIN_HELD="$1"; return 0; fi
+  exec 8>&-
+  return 1
+}
+
 domain_claim() {
   local who="$1" d="${ROS_DOMAIN_ID:-0}"
   [ "${EXCAVATOR_DOMAIN_HELD:-}" = "$d" ] && return 0
-  mkdir -p "$_DOMAIN_DIR"
-  exec 8> "$_DOMAIN_DIR/$d.lock"
-  if ! flock -n 8; then
-    exec 8>&-
+  if ! _domain_lock "$d"; then
     echo "$who: ROS domain $d is in use by another graph on this machine (a test run or an" \
       "evaluation holds $_DOMAIN_DIR/$d.lock: fuser -v $_DOMAIN_DIR/$d.lock names it)." \
       "Run on another domain (ROS_DOMAIN_ID=N, or --domain auto where the script takes it)." >&2
     exit 1
   fi
-  export EXCAVATOR_DOMAIN_HELD="$d"
 }
 
 domain_auto() {
   local who="$1" d
-  mkdir -p "$_DOMAIN_DIR"
   for d in $(seq 60 101) $(seq 1 59); do
     [ "$d" = 42 ] && continue
-    exec 8> "$_DOMAIN_DIR/$d.lock"
-    if flock -n 8; then
-      export ROS_DOMAIN_ID="$d" EXCAVATOR_DOMAIN_HELD="$d"
-      return 0
-    fi
-    exec 8>&-
+    if _domain_lock "$d"; then export ROS_DOMAIN_ID="$d"; return 0; fi
   done
   echo "$who: every ROS domain in 1..101 is held by a graph on this machine" >&2
   exit 1

@@ -188,6 +188,7 @@ class Planner:
         self.library_dir = Path(library_dir).expanduser()
         self.collision = MachineCollision()
         self.truck_geometry = TruckGeometry()
+        self._bed_inside = self.truck_geometry.bed_inside()  # (carry.hold_pitch)
         self.lock = threading.Lock()
         self.primitives: Dict[str, DMP] = {}
         self.load_errors: List[str] = []
@@ -405,7 +406,7 @@ class Planner:
         if not (cfg.hold_load and truck is not None and payload_kg > 0.0
                 and primitive.startswith('load')):
             return path, ''
-        held, t_release = hold_pitch(path, truck, self.truck_geometry.bed_inside(),
+        held, t_release = hold_pitch(path, truck, self._bed_inside,
                                      BUCKET_TIP, cfg.hold_margin, cfg.hold_release * stretch)
         if t_release is None:
             return path, ''

@@ -146,8 +146,6 @@ class TaskConfig:
     # particles of 16 kg off the pile's field at the end of a dig fitted to 1840 kg), but at
     # 1.05 and 1.10 two trucks took 11 passes, the most allowed (fill factor 0.84), and spilled
     # 0.7 and 2.3 %: no clear gain in spill for a pass more
-    scout_fill: float = 1.15         # [-] of full_bucket_kg: the fill the scouts are planned
-    # for (the heaped capacity, the planner's most): where a cut can take most
     check_return: bool = True        # the whole truck: before a load to a dump spot, plan the
     # way back from it (to where the load starts) without executing it; refused for the truck:
     # another spot (a return that no bend keeps clear would leave the arm over the bed)
@@ -615,7 +613,7 @@ class LoadSequence:
         e = self._scouts[len(self._scouted)]
         self._plan_pending = True
         self._out.append(Plan('scout', primitive=cfg.dig_primitive, bucket_empty=True,
-                              timing=cfg.timing, fill_kg=cfg.scout_fill
+                              timing=cfg.timing, fill_kg=cfg.fill_request_max
                               * cfg.full_bucket_kg, execute=False, use_start=True,
                               start=[float(v) for v in e.entry]))
 
